@@ -1,0 +1,5 @@
+add_subdirectory(util)
+add_subdirectory(geo)
+add_subdirectory(submap)
+add_subdirectory(auth)
+add_subdirectory(db)

@@ -1,0 +1,9 @@
+semedge_add_library(NAME auth
+  SRCS
+    token.cc
+  PUBLIC_LINK
+    semedge::util
+    absl::status
+    absl::statusor
+)
+semedge_add_test(NAME token_test SRCS token_test.cc LINK semedge::auth)

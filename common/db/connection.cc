@@ -1,0 +1,184 @@
+#include "common/db/connection.h"
+
+#include <poll.h>
+
+#include <cstdlib>
+#include <cstring>
+
+#include <libpq-fe.h>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/strip.h"
+
+namespace semedge::db {
+
+Result::Result(pg_result* result) : result_(result) {}
+Result::~Result() {
+  if (result_ != nullptr) PQclear(result_);
+}
+Result::Result(Result&& other) noexcept : result_(other.result_) { other.result_ = nullptr; }
+Result& Result::operator=(Result&& other) noexcept {
+  if (this != &other) {
+    if (result_ != nullptr) PQclear(result_);
+    result_ = other.result_;
+    other.result_ = nullptr;
+  }
+  return *this;
+}
+int Result::rows() const { return PQntuples(result_); }
+int Result::columns() const { return PQnfields(result_); }
+bool Result::IsNull(int row, int column) const { return PQgetisnull(result_, row, column) != 0; }
+std::string_view Result::Get(int row, int column) const {
+  return std::string_view(PQgetvalue(result_, row, column),
+                          static_cast<size_t>(PQgetlength(result_, row, column)));
+}
+int64_t Result::GetInt64(int row, int column) const {
+  return std::strtoll(PQgetvalue(result_, row, column), nullptr, 10);
+}
+double Result::GetDouble(int row, int column) const {
+  return std::strtod(PQgetvalue(result_, row, column), nullptr);
+}
+int64_t Result::AffectedRows() const {
+  const char* tuples = PQcmdTuples(result_);
+  return tuples[0] == '\0' ? 0 : std::strtoll(tuples, nullptr, 10);
+}
+
+absl::StatusOr<Connection> Connection::Open(const std::string& conninfo) {
+  pg_conn* conn = PQconnectdb(conninfo.c_str());
+  if (conn == nullptr) return absl::ResourceExhaustedError("database: out of memory");
+  if (PQstatus(conn) != CONNECTION_OK) {
+    std::string message(absl::StripTrailingAsciiWhitespace(PQerrorMessage(conn)));
+    PQfinish(conn);
+    return absl::UnavailableError(absl::StrCat("database: cannot connect: ", message));
+  }
+  // Notices (e.g. "relation already exists, skipping") are not errors; keep stderr clean.
+  PQsetNoticeProcessor(conn, [](void*, const char*) {}, nullptr);
+  return Connection(conn);
+}
+
+Connection::~Connection() {
+  if (conn_ != nullptr) PQfinish(conn_);
+}
+Connection::Connection(Connection&& other) noexcept : conn_(other.conn_) { other.conn_ = nullptr; }
+Connection& Connection::operator=(Connection&& other) noexcept {
+  if (this != &other) {
+    if (conn_ != nullptr) PQfinish(conn_);
+    conn_ = other.conn_;
+    other.conn_ = nullptr;
+  }
+  return *this;
+}
+
+bool Connection::IsHealthy() const { return conn_ != nullptr && PQstatus(conn_) == CONNECTION_OK; }
+
+absl::Status Connection::ErrorStatus(pg_result* result, const std::string& what) const {
+  const char* sqlstate = result != nullptr ? PQresultErrorField(result, PG_DIAG_SQLSTATE) : nullptr;
+  const std::string state = sqlstate != nullptr ? sqlstate : "";
+  const std::string message = absl::StrCat(
+      "database: ", what, ": ", absl::StripTrailingAsciiWhitespace(PQerrorMessage(conn_)),
+      state.empty() ? "" : absl::StrCat(" (SQLSTATE ", state, ")"));
+  if (PQstatus(conn_) != CONNECTION_OK || state.rfind("08", 0) == 0 || state == "57P01" ||
+      state == "57P02" || state == "57P03") {
+    return absl::UnavailableError(message);
+  }
+  if (state == "23505") return absl::AlreadyExistsError(message);
+  if (state == "40001" || state == "40P01") return absl::AbortedError(message);
+  if (state == "57014") return absl::DeadlineExceededError(message);
+  return absl::InternalError(message);
+}
+
+absl::StatusOr<Result> Connection::Exec(const std::string& sql, const std::vector<Param>& params) {
+  std::vector<const char*> values(params.size());
+  std::vector<int> lengths(params.size());
+  std::vector<int> formats(params.size());
+  for (size_t i = 0; i < params.size(); ++i) {
+    values[i] = params[i].value ? params[i].value->data() : nullptr;
+    lengths[i] = params[i].value ? static_cast<int>(params[i].value->size()) : 0;
+    formats[i] = params[i].binary ? 1 : 0;
+  }
+  pg_result* result = PQexecParams(conn_, sql.c_str(), static_cast<int>(params.size()), nullptr,
+                                   values.data(), lengths.data(), formats.data(), 0);
+  const ExecStatusType status = result != nullptr ? PQresultStatus(result) : PGRES_FATAL_ERROR;
+  if (status != PGRES_COMMAND_OK && status != PGRES_TUPLES_OK) {
+    absl::Status error = ErrorStatus(result, "statement failed");
+    if (result != nullptr) PQclear(result);
+    return error;
+  }
+  return Result(result);
+}
+
+absl::Status Connection::ExecScript(const std::string& sql) {
+  pg_result* result = PQexec(conn_, sql.c_str());
+  const ExecStatusType status = result != nullptr ? PQresultStatus(result) : PGRES_FATAL_ERROR;
+  absl::Status outcome = absl::OkStatus();
+  if (status != PGRES_COMMAND_OK && status != PGRES_TUPLES_OK) {
+    outcome = ErrorStatus(result, "script failed");
+  }
+  if (result != nullptr) PQclear(result);
+  return outcome;
+}
+
+absl::StatusOr<std::vector<std::pair<std::string, std::string>>> Connection::WaitForNotifications(
+    std::chrono::milliseconds timeout) {
+  std::vector<std::pair<std::string, std::string>> notifications;
+  auto drain = [&]() {
+    while (PGnotify* notify = PQnotifies(conn_)) {
+      notifications.emplace_back(notify->relname, notify->extra);
+      PQfreemem(notify);
+    }
+  };
+  if (PQconsumeInput(conn_) == 0) return ErrorStatus(nullptr, "listen");
+  drain();
+  if (!notifications.empty()) return notifications;
+  pollfd fd{PQsocket(conn_), POLLIN, 0};
+  const int ready = poll(&fd, 1, static_cast<int>(timeout.count()));
+  if (ready > 0) {
+    if (PQconsumeInput(conn_) == 0) return ErrorStatus(nullptr, "listen");
+    drain();
+  }
+  return notifications;
+}
+
+ConnectionPool::Lease::~Lease() {
+  if (pool_ != nullptr && conn_ != nullptr) pool_->Release(std::move(conn_));
+}
+
+ConnectionPool::ConnectionPool(std::string conninfo, int max_connections)
+    : conninfo_(std::move(conninfo)), max_connections_(max_connections) {}
+
+absl::StatusOr<ConnectionPool::Lease> ConnectionPool::Acquire(std::chrono::milliseconds timeout) {
+  std::unique_lock<std::mutex> lock(mutex_);
+  if (!released_.wait_for(lock, timeout, [this] { return leased_ < max_connections_; })) {
+    return absl::ResourceExhaustedError(
+        absl::StrCat("database: all ", max_connections_, " connections busy"));
+  }
+  ++leased_;
+  if (!idle_.empty()) {
+    std::unique_ptr<Connection> conn = std::move(idle_.back());
+    idle_.pop_back();
+    return Lease(this, std::move(conn));
+  }
+  lock.unlock();
+  absl::StatusOr<Connection> conn = Connection::Open(conninfo_);
+  if (!conn.ok()) {
+    lock.lock();
+    --leased_;
+    released_.notify_one();
+    return conn.status();
+  }
+  return Lease(this, std::make_unique<Connection>(std::move(*conn)));
+}
+
+void ConnectionPool::Release(std::unique_ptr<Connection> conn) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  --leased_;
+  if (conn->IsHealthy()) {
+    idle_.push_back(std::move(conn));
+  } else {
+    // Its peers were opened at the same time and have likely failed too.
+    idle_.clear();
+  }
+  released_.notify_one();
+}
+
+}  // namespace semedge::db

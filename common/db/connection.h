@@ -1,0 +1,135 @@
+#pragma once
+
+#include <chrono>
+#include <condition_variable>
+#include <cstdint>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+
+struct pg_conn;
+struct pg_result;
+
+namespace semedge::db {
+
+// A statement parameter: text, or binary (bytea) where `binary` is set; NULL when absent.
+struct Param {
+  std::optional<std::string> value;
+  bool binary = false;
+
+  static Param Text(std::string text) { return Param{std::move(text), false}; }
+  static Param Bytes(std::string bytes) { return Param{std::move(bytes), true}; }
+  static Param Null() { return Param{std::nullopt, false}; }
+};
+
+// Rows of a query; values in PostgreSQL's text format.
+class Result {
+ public:
+  explicit Result(pg_result* result);
+  ~Result();
+  Result(Result&& other) noexcept;
+  Result& operator=(Result&& other) noexcept;
+  Result(const Result&) = delete;
+  Result& operator=(const Result&) = delete;
+
+  int rows() const;
+  int columns() const;
+  bool IsNull(int row, int column) const;
+  std::string_view Get(int row, int column) const;
+  int64_t GetInt64(int row, int column) const;
+  double GetDouble(int row, int column) const;
+  // Rows affected by INSERT/UPDATE/DELETE.
+  int64_t AffectedRows() const;
+
+ private:
+  pg_result* result_;
+};
+
+// One libpq connection. Errors map to absl codes: connection loss and server shutdown to
+// UNAVAILABLE, unique violations to ALREADY_EXISTS, serialization failures and deadlocks to
+// ABORTED, statement timeouts to DEADLINE_EXCEEDED, everything else to INTERNAL.
+//
+//   SEMEDGE_ASSIGN_OR_RETURN(Connection conn, Connection::Open(url));
+//   SEMEDGE_ASSIGN_OR_RETURN(Result r, conn.Exec("SELECT $1::int + 1", {Param::Text("41")}));
+class Connection {
+ public:
+  // `conninfo`: a libpq connection string or postgresql:// URL.
+  static absl::StatusOr<Connection> Open(const std::string& conninfo);
+
+  ~Connection();
+  Connection(Connection&& other) noexcept;
+  Connection& operator=(Connection&& other) noexcept;
+  Connection(const Connection&) = delete;
+  Connection& operator=(const Connection&) = delete;
+
+  // Runs one statement with parameters ($1, $2, ...).
+  absl::StatusOr<Result> Exec(const std::string& sql, const std::vector<Param>& params = {});
+  // Runs a script of several statements without parameters.
+  absl::Status ExecScript(const std::string& sql);
+
+  // False after the server went away; such a connection is thrown away, not reused.
+  bool IsHealthy() const;
+
+  // Waits up to `timeout` for a NOTIFY on a channel this connection LISTENs on; returns the
+  // channel names and payloads received (possibly none).
+  absl::StatusOr<std::vector<std::pair<std::string, std::string>>> WaitForNotifications(
+      std::chrono::milliseconds timeout);
+
+  pg_conn* raw() { return conn_; }
+
+ private:
+  explicit Connection(pg_conn* conn) : conn_(conn) {}
+  absl::Status ErrorStatus(pg_result* result, const std::string& what) const;
+
+  pg_conn* conn_;
+};
+
+// A bounded pool of connections to one database. Broken connections are dropped when handed
+// back, so that the pool reconnects by itself once the database is reachable again.
+//
+//   ConnectionPool pool(url, 8);
+//   SEMEDGE_ASSIGN_OR_RETURN(ConnectionPool::Lease conn, pool.Acquire());
+//   conn->Exec("SELECT 1");
+class ConnectionPool {
+ public:
+  class Lease {
+   public:
+    Lease(ConnectionPool* pool, std::unique_ptr<Connection> conn)
+        : pool_(pool), conn_(std::move(conn)) {}
+    ~Lease();
+    Lease(Lease&& other) noexcept = default;
+    Lease& operator=(Lease&&) = delete;
+    Connection* operator->() { return conn_.get(); }
+    Connection& operator*() { return *conn_; }
+
+   private:
+    ConnectionPool* pool_;
+    std::unique_ptr<Connection> conn_;
+  };
+
+  ConnectionPool(std::string conninfo, int max_connections);
+
+  // A connection, opened if none is idle; waits while `max_connections` are leased, up to
+  // `timeout` (then RESOURCE_EXHAUSTED). UNAVAILABLE when the database cannot be reached.
+  absl::StatusOr<Lease> Acquire(std::chrono::milliseconds timeout = std::chrono::seconds(10));
+
+  const std::string& conninfo() const { return conninfo_; }
+
+ private:
+  void Release(std::unique_ptr<Connection> conn);
+
+  const std::string conninfo_;
+  const int max_connections_;
+  std::mutex mutex_;
+  std::condition_variable released_;
+  std::vector<std::unique_ptr<Connection>> idle_;
+  int leased_ = 0;
+};
+
+}  // namespace semedge::db

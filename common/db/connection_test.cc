@@ -1,0 +1,75 @@
+#include "common/db/connection.h"
+
+#include <gtest/gtest.h>
+
+#include "common/db/test_database.h"
+
+namespace semedge::db {
+namespace {
+
+using testing::TestDatabase;
+
+TEST(Connection, RunsParameterizedStatements) {
+  absl::StatusOr<Connection> conn = TestDatabase::Get().Connect();
+  ASSERT_TRUE(conn.ok()) << conn.status();
+  absl::StatusOr<Result> result = conn->Exec("SELECT $1::int + 1, $2::text", {Param::Text("41"), Param::Null()});
+  ASSERT_TRUE(result.ok()) << result.status();
+  EXPECT_EQ(result->GetInt64(0, 0), 42);
+  EXPECT_TRUE(result->IsNull(0, 1));
+}
+
+TEST(Connection, BinaryParametersKeepEveryByte) {
+  absl::StatusOr<Connection> conn = TestDatabase::Get().Connect();
+  ASSERT_TRUE(conn.ok());
+  const std::string bytes("\x00\x01'\\\xff", 5);
+  absl::StatusOr<Result> result = conn->Exec("SELECT length($1::bytea), encode($1::bytea, 'hex')", {Param::Bytes(bytes)});
+  ASSERT_TRUE(result.ok()) << result.status();
+  EXPECT_EQ(result->GetInt64(0, 0), 5);
+  EXPECT_EQ(result->Get(0, 1), "0001275cff");
+}
+
+TEST(Connection, MapsErrorsToCodes) {
+  absl::StatusOr<Connection> conn = TestDatabase::Get().Connect();
+  ASSERT_TRUE(conn.ok());
+  EXPECT_EQ(conn->Exec("SELECT * FROM no_such_table").status().code(), absl::StatusCode::kInternal);
+  ASSERT_TRUE(conn->ExecScript("CREATE TEMP TABLE t (k int PRIMARY KEY); INSERT INTO t VALUES (1)").ok());
+  EXPECT_EQ(conn->Exec("INSERT INTO t VALUES (1)").status().code(), absl::StatusCode::kAlreadyExists);
+  ASSERT_TRUE(conn->ExecScript("SET statement_timeout = 50").ok());
+  EXPECT_EQ(conn->Exec("SELECT pg_sleep(1)").status().code(), absl::StatusCode::kDeadlineExceeded);
+  EXPECT_EQ(Connection::Open("host=/nonexistent port=1").status().code(), absl::StatusCode::kUnavailable);
+}
+
+TEST(Connection, ReceivesNotifications) {
+  absl::StatusOr<Connection> listener = TestDatabase::Get().Connect();
+  absl::StatusOr<Connection> sender = TestDatabase::Get().Connect();
+  ASSERT_TRUE(listener.ok() && sender.ok());
+  ASSERT_TRUE(listener->ExecScript("LISTEN semedge_test").ok());
+  ASSERT_TRUE(sender->ExecScript("NOTIFY semedge_test, 'hello'").ok());
+  auto notifications = listener->WaitForNotifications(std::chrono::seconds(5));
+  ASSERT_TRUE(notifications.ok());
+  ASSERT_EQ(notifications->size(), 1u);
+  EXPECT_EQ((*notifications)[0].first, "semedge_test");
+  EXPECT_EQ((*notifications)[0].second, "hello");
+}
+
+TEST(ConnectionPool, ReusesAndBoundsConnections) {
+  ConnectionPool pool(TestDatabase::Get().conninfo(), 2);
+  {
+    auto a = pool.Acquire();
+    auto b = pool.Acquire();
+    ASSERT_TRUE(a.ok() && b.ok());
+    EXPECT_EQ(pool.Acquire(std::chrono::milliseconds(50)).status().code(),
+              absl::StatusCode::kResourceExhausted);
+  }
+  auto c = pool.Acquire();
+  ASSERT_TRUE(c.ok());
+  EXPECT_TRUE((*c)->Exec("SELECT 1").ok());
+}
+
+TEST(ConnectionPool, ReportsAnUnreachableDatabase) {
+  ConnectionPool pool("host=/nonexistent port=1 connect_timeout=1", 2);
+  EXPECT_EQ(pool.Acquire().status().code(), absl::StatusCode::kUnavailable);
+}
+
+}  // namespace
+}  // namespace semedge::db

@@ -1,0 +1,52 @@
+#include "common/db/migrations.h"
+
+#include "absl/strings/str_cat.h"
+
+namespace semedge::db {
+namespace {
+
+// Arbitrary but fixed: every semedge process takes this advisory lock to migrate.
+constexpr const char* kMigrationLockKey = "7355608001";
+
+absl::StatusOr<MigrationSummary> ApplyLocked(Connection& conn) {
+  absl::Status created = conn.ExecScript(
+      "CREATE TABLE IF NOT EXISTS schema_migrations ("
+      "  version integer PRIMARY KEY,"
+      "  name text NOT NULL,"
+      "  applied_at timestamptz NOT NULL DEFAULT now())");
+  if (!created.ok()) return created;
+  absl::StatusOr<Result> current = conn.Exec("SELECT coalesce(max(version), 0) FROM schema_migrations");
+  if (!current.ok()) return current.status();
+  MigrationSummary summary;
+  summary.schema_version = static_cast<int>(current->GetInt64(0, 0));
+  const int newest = Migrations().empty() ? 0 : Migrations().back().version;
+  if (summary.schema_version > newest) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "database schema is version ", summary.schema_version, ", this program knows up to ", newest));
+  }
+  for (const Migration& migration : Migrations()) {
+    if (migration.version <= summary.schema_version) continue;
+    absl::Status status = conn.ExecScript(absl::StrCat(
+        "BEGIN;\n", migration.sql, "\n;INSERT INTO schema_migrations (version, name) VALUES (",
+        migration.version, ", '", migration.name, "');\nCOMMIT;"));
+    if (!status.ok()) {
+      (void)conn.ExecScript("ROLLBACK");
+      return absl::Status(status.code(), absl::StrCat("migration ", migration.name, ": ", status.message()));
+    }
+    summary.schema_version = migration.version;
+    ++summary.applied;
+  }
+  return summary;
+}
+
+}  // namespace
+
+absl::StatusOr<MigrationSummary> ApplyMigrations(Connection& conn) {
+  absl::Status locked = conn.ExecScript(absl::StrCat("SELECT pg_advisory_lock(", kMigrationLockKey, ")"));
+  if (!locked.ok()) return locked;
+  absl::StatusOr<MigrationSummary> summary = ApplyLocked(conn);
+  (void)conn.ExecScript(absl::StrCat("SELECT pg_advisory_unlock(", kMigrationLockKey, ")"));
+  return summary;
+}
+
+}  // namespace semedge::db

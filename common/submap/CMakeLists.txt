@@ -1,0 +1,23 @@
+semedge_add_library(NAME submap
+  SRCS
+    codec.cc
+    random_submap.cc
+    submap_geometry.cc
+    validate.cc
+  PUBLIC_LINK
+    semedge::geo
+    semedge::proto
+    absl::status
+    absl::statusor
+    absl::strings
+  PRIVATE_LINK
+    PkgConfig::ZSTD
+)
+semedge_add_test(NAME submap_test
+  SRCS
+    codec_test.cc
+    submap_geometry_test.cc
+    validate_test.cc
+  LINK
+    semedge::submap
+)

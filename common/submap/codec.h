@@ -1,0 +1,52 @@
+#pragma once
+
+#include <cstddef>
+#include <string>
+#include <string_view>
+
+#include "absl/status/statusor.h"
+#include "common/submap/submap.h"
+#include "semedge/v1/submap.pb.h"
+
+namespace semedge::submap {
+
+// The submap codec: quantize and delta-code (ToProto), serialize, zstd-compress; and back.
+// Quantization steps are those of proto/semedge/v1/submap.proto: mm for positions,
+// microradians for rotations, microseconds for time, 1/8 px for keypoints, 1/4 px for
+// contour points, 1e-7 deg for GPS. Consecutive contour points that quantize to the same
+// value are sent once.
+//
+//   absl::StatusOr<std::string> blob = EncodeCompressed(submap);
+//   absl::StatusOr<Submap> back = DecodeCompressed(*blob, CodecOptions());
+
+struct CodecOptions {
+  // zstd compression level (1 fast .. 19 small).
+  int zstd_level = 9;
+  // Upper bound of the decompressed size, bytes; protects against decompression bombs.
+  size_t max_decompressed_bytes = 128u << 20;
+};
+
+// Quantizes a submap into its wire message. Fails with INVALID_ARGUMENT (naming the field)
+// where a value does not fit its quantized range; Validate() first to get all rules checked.
+absl::StatusOr<v1::Submap> ToProto(const Submap& submap);
+
+// Decodes a wire message. Fails with INVALID_ARGUMENT and the field path on structural errors
+// (wrong descriptor length, odd coordinate counts, mismatched lists, overflowing sums). Does
+// not check semantic rules: call Validate() on the result.
+absl::StatusOr<Submap> FromProto(const v1::Submap& message);
+
+absl::StatusOr<std::string> EncodeCompressed(const Submap& submap,
+                                             const CodecOptions& options = CodecOptions());
+
+// zstd-decompresses and parses the wire message, without converting it.
+absl::StatusOr<v1::Submap> DecompressToProto(std::string_view compressed,
+                                             const CodecOptions& options = CodecOptions());
+
+absl::StatusOr<Submap> DecodeCompressed(std::string_view compressed,
+                                        const CodecOptions& options = CodecOptions());
+
+// zstd helpers.
+absl::StatusOr<std::string> Compress(std::string_view raw, int level);
+absl::StatusOr<std::string> Decompress(std::string_view compressed, size_t max_bytes);
+
+}  // namespace semedge::submap

@@ -1,0 +1,154 @@
+#include "common/submap/codec.h"
+
+#include <gtest/gtest.h>
+
+#include "common/submap/random_submap.h"
+#include "absl/strings/match.h"
+#include "common/submap/validate.h"
+
+namespace semedge::submap {
+namespace {
+
+double AngleBetween(const Eigen::Quaterniond& a, const Eigen::Quaterniond& b) {
+  return a.angularDistance(b);
+}
+
+void ExpectNear(const Submap& a, const Submap& b) {
+  EXPECT_EQ(a.submap_id, b.submap_id);
+  EXPECT_EQ(a.vehicle_id, b.vehicle_id);
+  EXPECT_EQ(a.session_id, b.session_id);
+  EXPECT_EQ(a.sequence, b.sequence);
+  EXPECT_EQ(a.calibration.width_px, b.calibration.width_px);
+  EXPECT_NEAR(a.calibration.fx_px, b.calibration.fx_px, 5e-4);
+  EXPECT_NEAR(a.calibration.camera_height_m, b.calibration.camera_height_m, 5e-4);
+  EXPECT_LT(AngleBetween(a.calibration.camera_from_vehicle.rotation,
+                         b.calibration.camera_from_vehicle.rotation), 2e-6);
+  EXPECT_DOUBLE_EQ(a.anchor.latitude_deg, b.anchor.latitude_deg);
+  EXPECT_DOUBLE_EQ(a.anchor.longitude_deg, b.anchor.longitude_deg);
+  EXPECT_LT(AngleBetween(a.anchor.enu_from_anchor, b.anchor.enu_from_anchor), 2e-6);
+  ASSERT_EQ(a.keyframes.size(), b.keyframes.size());
+  for (size_t i = 0; i < a.keyframes.size(); ++i) {
+    const Keyframe& ka = a.keyframes[i];
+    const Keyframe& kb = b.keyframes[i];
+    EXPECT_LT(std::abs(ka.stamp_ns - kb.stamp_ns), 1000);
+    // Positions are quantized to mm with no drift: each error is at most half a step.
+    EXPECT_LE((ka.anchor_from_vehicle.translation - kb.anchor_from_vehicle.translation)
+                  .cwiseAbs()
+                  .maxCoeff(),
+              0.5e-3 + 1e-12);
+    EXPECT_LT(AngleBetween(ka.anchor_from_vehicle.rotation, kb.anchor_from_vehicle.rotation), 2e-6);
+    ASSERT_EQ(ka.gps.has_value(), kb.gps.has_value());
+    if (ka.gps) {
+      EXPECT_NEAR(ka.gps->latitude_deg, kb.gps->latitude_deg, 0.5e-7 + 1e-12);
+      EXPECT_NEAR(ka.gps->longitude_deg, kb.gps->longitude_deg, 0.5e-7 + 1e-12);
+      EXPECT_NEAR(ka.gps->altitude_m, kb.gps->altitude_m, 0.5e-3 + 1e-12);
+      EXPECT_NEAR(ka.gps->sigma_enu_m.x(), kb.gps->sigma_enu_m.x(), 0.5e-3);
+    }
+    EXPECT_NEAR(ka.odometry.distance_m, kb.odometry.distance_m, 0.5e-3 + 1e-12);
+    EXPECT_NEAR(ka.odometry.yaw_change_rad, kb.odometry.yaw_change_rad, 0.5e-6 + 1e-12);
+    ASSERT_EQ(ka.observations.size(), kb.observations.size());
+    for (size_t j = 0; j < ka.observations.size(); ++j) {
+      EXPECT_EQ(ka.observations[j].landmark_index, kb.observations[j].landmark_index);
+      EXPECT_LE((ka.observations[j].keypoint_px - kb.observations[j].keypoint_px).cwiseAbs().maxCoeff(),
+                1.0 / 16 + 1e-12);
+    }
+    ASSERT_EQ(ka.contours.size(), kb.contours.size());
+    for (size_t j = 0; j < ka.contours.size(); ++j) {
+      const Contour& ca = ka.contours[j];
+      const Contour& cb = kb.contours[j];
+      EXPECT_EQ(ca.semantic_class, cb.semantic_class);
+      EXPECT_EQ(ca.closed, cb.closed);
+      EXPECT_EQ(ca.start_cut, cb.start_cut);
+      EXPECT_EQ(ca.end_cut, cb.end_cut);
+      ASSERT_EQ(ca.points_px.size(), cb.points_px.size());
+      for (size_t k = 0; k < ca.points_px.size(); ++k) {
+        EXPECT_LE((ca.points_px[k] - cb.points_px[k]).cwiseAbs().maxCoeff(), 1.0 / 8 + 1e-12);
+      }
+    }
+  }
+  ASSERT_EQ(a.landmarks.size(), b.landmarks.size());
+  for (size_t i = 0; i < a.landmarks.size(); ++i) {
+    EXPECT_LE((a.landmarks[i].position_in_anchor - b.landmarks[i].position_in_anchor).cwiseAbs().maxCoeff(),
+              0.5e-3 + 1e-12);
+    EXPECT_EQ(a.landmarks[i].descriptor, b.landmarks[i].descriptor);
+  }
+}
+
+class CodecRoundTrip : public ::testing::TestWithParam<uint64_t> {};
+
+TEST_P(CodecRoundTrip, RandomSubmapSurvivesWithinQuantization) {
+  RandomSubmapOptions options;
+  options.seed = GetParam();
+  options.length_m = 50.0 + 50.0 * static_cast<double>(GetParam() % 5);
+  const Submap original = RandomSubmap(options);
+  ASSERT_TRUE(Validate(original).ok()) << Validate(original);
+  const absl::StatusOr<std::string> blob = EncodeCompressed(original);
+  ASSERT_TRUE(blob.ok()) << blob.status();
+  const absl::StatusOr<Submap> decoded = DecodeCompressed(*blob);
+  ASSERT_TRUE(decoded.ok()) << decoded.status();
+  EXPECT_TRUE(Validate(*decoded).ok()) << Validate(*decoded);
+  ExpectNear(original, *decoded);
+
+  // Decoding is exact on quantized values: a second round trip changes nothing.
+  const absl::StatusOr<std::string> again = EncodeCompressed(*decoded);
+  ASSERT_TRUE(again.ok());
+  EXPECT_EQ(*again, *blob);
+}
+
+INSTANTIATE_TEST_SUITE_P(Seeds, CodecRoundTrip, ::testing::Range<uint64_t>(1, 21));
+
+TEST(Codec, CompressesRealisticSubmapsToTensOfKilobytes) {
+  const Submap submap = RandomSubmap(RandomSubmapOptions());
+  const absl::StatusOr<std::string> blob = EncodeCompressed(submap);
+  ASSERT_TRUE(blob.ok());
+  const v1::Submap message = *ToProto(submap);
+  EXPECT_LT(blob->size(), message.ByteSizeLong());
+  EXPECT_GT(blob->size(), 10'000u);
+  EXPECT_LT(blob->size(), 400'000u);
+}
+
+TEST(Codec, RejectsGarbageAndTruncation) {
+  const absl::StatusOr<std::string> blob = EncodeCompressed(RandomSubmap(RandomSubmapOptions()));
+  ASSERT_TRUE(blob.ok());
+  const absl::StatusOr<Submap> truncated = DecodeCompressed(blob->substr(0, blob->size() / 2));
+  EXPECT_EQ(truncated.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(DecodeCompressed("definitely not zstd").status().code(),
+            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(DecodeCompressed("").status().code(), absl::StatusCode::kInvalidArgument);
+}
+
+TEST(Codec, BoundsDecompressedSize) {
+  const std::string zeros(1 << 20, '\0');
+  const absl::StatusOr<std::string> bomb = Compress(zeros, 3);
+  ASSERT_TRUE(bomb.ok());
+  CodecOptions options;
+  options.max_decompressed_bytes = 1 << 16;
+  const absl::StatusOr<std::string> raw = Decompress(*bomb, options.max_decompressed_bytes);
+  EXPECT_EQ(raw.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(Decompress(*bomb, 1 << 21).value(), zeros);
+}
+
+TEST(Codec, NamesStructuralErrorsByPath) {
+  v1::Submap message = *ToProto(RandomSubmap(RandomSubmapOptions()));
+  message.mutable_landmarks(4)->set_orb_descriptor("short");
+  EXPECT_EQ(FromProto(message).status().message(), "landmarks[4].orb_descriptor: 5 bytes, need 32");
+
+  message = *ToProto(RandomSubmap(RandomSubmapOptions()));
+  message.mutable_keyframes(2)->mutable_contours(1)->add_uv_delta_quarter_px(3);
+  EXPECT_EQ(FromProto(message).status().message(),
+            "keyframes[2].contours[1].points: 49 coordinates, need an even count (u, v pairs)");
+
+  message = *ToProto(RandomSubmap(RandomSubmapOptions()));
+  message.mutable_keyframes(3)->mutable_observations()->add_u_eighth_px(1);
+  EXPECT_TRUE(absl::StartsWith(FromProto(message).status().message(), "keyframes[3].observations: "));
+
+  message = *ToProto(RandomSubmap(RandomSubmapOptions()));
+  message.mutable_keyframes(1)->set_position_delta_x_mm(2'000'000'000);
+  message.mutable_keyframes(2)->set_position_delta_x_mm(2'000'000'000);
+  const absl::StatusOr<Submap> far = FromProto(message);
+  ASSERT_TRUE(far.ok());
+  EXPECT_TRUE(absl::StartsWith(Validate(*far).message(), "keyframes[1].anchor_from_vehicle.translation: "));
+}
+
+}  // namespace
+}  // namespace semedge::submap

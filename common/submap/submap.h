@@ -1,0 +1,97 @@
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "common/geo/rigid3.h"
+#include "semedge/v1/submap.pb.h"
+
+namespace semedge::submap {
+
+// The decoded, unquantized form of a semedge.v1.Submap (proto/semedge/v1/submap.proto gives
+// the frames). Codec: EncodeCompressed / DecodeCompressed in common/submap/codec.h.
+
+inline constexpr int kFormatVersion = 1;
+inline constexpr int kDescriptorBytes = 32;
+
+using Descriptor = std::array<uint8_t, kDescriptorBytes>;
+using SemanticClass = v1::SemanticClass;
+
+struct CameraCalibration {
+  int width_px = 1280;
+  int height_px = 720;
+  double fx_px = 800.0;
+  double fy_px = 800.0;
+  double cx_px = 640.0;
+  double cy_px = 360.0;
+  geo::Rigid3d camera_from_vehicle;
+  double camera_height_m = 1.4;
+};
+
+struct AnchorPose {
+  double latitude_deg = 0.0;
+  double longitude_deg = 0.0;
+  double altitude_m = 0.0;
+  Eigen::Quaterniond enu_from_anchor = Eigen::Quaterniond::Identity();
+  int64_t stamp_ns = 0;
+};
+
+// A GPS fix in WGS84 with the receiver's standard deviations.
+struct GpsFix {
+  double latitude_deg = 0.0;
+  double longitude_deg = 0.0;
+  double altitude_m = 0.0;
+  Eigen::Vector3d sigma_enu_m = Eigen::Vector3d::Constant(1.5);
+};
+
+// Wheel odometry integrated since the previous keyframe.
+struct Odometry {
+  double distance_m = 0.0;
+  double yaw_change_rad = 0.0;
+};
+
+struct Observation {
+  uint32_t landmark_index = 0;
+  Eigen::Vector2d keypoint_px = Eigen::Vector2d::Zero();
+};
+
+struct Contour {
+  SemanticClass semantic_class = v1::SEMANTIC_CLASS_UNSPECIFIED;
+  bool closed = false;
+  bool start_cut = false;
+  bool end_cut = false;
+  std::vector<Eigen::Vector2d> points_px;
+};
+
+struct Keyframe {
+  int64_t stamp_ns = 0;
+  geo::Rigid3d anchor_from_vehicle;
+  std::optional<GpsFix> gps;
+  Odometry odometry;
+  std::vector<Observation> observations;
+  std::vector<Contour> contours;
+};
+
+struct Landmark {
+  Eigen::Vector3d position_in_anchor = Eigen::Vector3d::Zero();
+  Descriptor descriptor{};
+};
+
+struct Submap {
+  int format_version = kFormatVersion;
+  std::string submap_id;
+  std::string vehicle_id;
+  std::string session_id;
+  uint32_t sequence = 0;
+  CameraCalibration calibration;
+  AnchorPose anchor;
+  std::vector<Keyframe> keyframes;
+  std::vector<Landmark> landmarks;
+};
+
+}  // namespace semedge::submap

@@ -1,0 +1,235 @@
+#include "common/submap/validate.h"
+
+#include <cmath>
+#include <string>
+
+#include "absl/strings/str_cat.h"
+#include "common/geo/tile_math.h"
+#include "common/util/status_macros.h"
+
+namespace semedge::submap {
+namespace {
+
+absl::Status Invalid(const std::string& path, const std::string& reason) {
+  return absl::InvalidArgumentError(absl::StrCat(path, ": ", reason));
+}
+
+bool IsIdCharacter(char c) {
+  return (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '-' ||
+         c == '_' || c == '.' || c == ':' || c == '/' || c == '@';
+}
+
+absl::Status CheckId(const std::string& path, const std::string& id, size_t max_length) {
+  if (id.empty()) return Invalid(path, "empty");
+  if (id.size() > max_length) {
+    return Invalid(path, absl::StrCat(id.size(), " characters, at most ", max_length));
+  }
+  for (size_t i = 0; i < id.size(); ++i) {
+    if (!IsIdCharacter(id[i])) {
+      return Invalid(path, absl::StrCat("character ", i,
+                                        " is not one of A-Z a-z 0-9 - _ . : / @"));
+    }
+  }
+  return absl::OkStatus();
+}
+
+absl::Status CheckFinite(const std::string& path, double value) {
+  if (!std::isfinite(value)) return Invalid(path, absl::StrCat(value, " is not finite"));
+  return absl::OkStatus();
+}
+
+absl::Status CheckRange(const std::string& path, double value, double lo, double hi) {
+  SEMEDGE_RETURN_IF_ERROR(CheckFinite(path, value));
+  if (value < lo || value > hi) {
+    return Invalid(path, absl::StrCat(value, " is outside [", lo, ", ", hi, "]"));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status CheckCount(const std::string& path, size_t count, size_t lo, size_t hi,
+                        const char* noun) {
+  if (count < lo) {
+    return Invalid(path, absl::StrCat(count, " ", noun, count == 1 ? "" : "s", ", need ", lo));
+  }
+  if (count > hi) {
+    return Invalid(path, absl::StrCat(count, " ", noun, count == 1 ? "" : "s", ", at most ", hi));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status CheckQuaternion(const std::string& path, const Eigen::Quaterniond& q) {
+  const double norm = q.norm();
+  if (!std::isfinite(norm) || std::abs(norm - 1.0) > 1e-6) {
+    return Invalid(path, "not a unit quaternion");
+  }
+  return absl::OkStatus();
+}
+
+absl::Status CheckImagePoint(const std::string& path,
+                             const Eigen::Vector2d& point,
+                             const CameraCalibration& calibration,
+                             double margin_px) {
+  if (!std::isfinite(point.x()) || !std::isfinite(point.y()) || point.x() < -margin_px ||
+      point.y() < -margin_px || point.x() > calibration.width_px + margin_px ||
+      point.y() > calibration.height_px + margin_px) {
+    return Invalid(path, absl::StrCat("(", point.x(), ", ", point.y(), ") lies outside the ",
+                                      calibration.width_px, "x", calibration.height_px, " image"));
+  }
+  return absl::OkStatus();
+}
+
+bool IsKnownClass(SemanticClass semantic_class) {
+  return semantic_class != v1::SEMANTIC_CLASS_UNSPECIFIED && v1::SemanticClass_IsValid(semantic_class);
+}
+
+absl::Status ValidateCalibration(const CameraCalibration& c) {
+  SEMEDGE_RETURN_IF_ERROR(CheckRange("calibration.width_px", c.width_px, 16, 16384));
+  SEMEDGE_RETURN_IF_ERROR(CheckRange("calibration.height_px", c.height_px, 16, 16384));
+  SEMEDGE_RETURN_IF_ERROR(CheckRange("calibration.fx_px", c.fx_px, 1.0, 100000.0));
+  SEMEDGE_RETURN_IF_ERROR(CheckRange("calibration.fy_px", c.fy_px, 1.0, 100000.0));
+  SEMEDGE_RETURN_IF_ERROR(CheckRange("calibration.cx_px", c.cx_px, 0.0, c.width_px));
+  SEMEDGE_RETURN_IF_ERROR(CheckRange("calibration.cy_px", c.cy_px, 0.0, c.height_px));
+  SEMEDGE_RETURN_IF_ERROR(CheckRange("calibration.camera_height_m", c.camera_height_m, 0.2, 5.0));
+  SEMEDGE_RETURN_IF_ERROR(
+      CheckQuaternion("calibration.camera_from_vehicle.rotation", c.camera_from_vehicle.rotation));
+  for (int axis = 0; axis < 3; ++axis) {
+    SEMEDGE_RETURN_IF_ERROR(CheckRange("calibration.camera_from_vehicle.translation",
+                                       c.camera_from_vehicle.translation[axis], -10.0, 10.0));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status ValidateKeyframe(const Submap& submap,
+                              size_t index,
+                              const ValidationLimits& limits,
+                              int64_t previous_stamp_ns) {
+  const Keyframe& kf = submap.keyframes[index];
+  const std::string p = absl::StrCat("keyframes[", index, "]");
+  if (index > 0 && kf.stamp_ns <= previous_stamp_ns) {
+    return Invalid(p + ".stamp_ns", "not later than the previous keyframe");
+  }
+  if (index == 0 && kf.stamp_ns < submap.anchor.stamp_ns) {
+    return Invalid(p + ".stamp_ns", "earlier than anchor.stamp_ns");
+  }
+  SEMEDGE_RETURN_IF_ERROR(
+      CheckQuaternion(p + ".anchor_from_vehicle.rotation", kf.anchor_from_vehicle.rotation));
+  const Eigen::Vector3d& position = kf.anchor_from_vehicle.translation;
+  if (!position.allFinite() || position.norm() > limits.max_distance_from_anchor_m) {
+    return Invalid(p + ".anchor_from_vehicle.translation",
+                   absl::StrCat(position.norm(), " m from the anchor, at most ",
+                                limits.max_distance_from_anchor_m));
+  }
+  if (kf.gps) {
+    const GpsFix& gps = *kf.gps;
+    const double max = limits.max_gps_offset_deg;
+    SEMEDGE_RETURN_IF_ERROR(CheckRange(p + ".gps.latitude_deg", gps.latitude_deg,
+                                       submap.anchor.latitude_deg - max,
+                                       submap.anchor.latitude_deg + max));
+    SEMEDGE_RETURN_IF_ERROR(CheckRange(p + ".gps.longitude_deg", gps.longitude_deg,
+                                       submap.anchor.longitude_deg - max,
+                                       submap.anchor.longitude_deg + max));
+    SEMEDGE_RETURN_IF_ERROR(CheckRange(p + ".gps.altitude_m", gps.altitude_m,
+                                       submap.anchor.altitude_m - 1000.0,
+                                       submap.anchor.altitude_m + 1000.0));
+    for (int axis = 0; axis < 3; ++axis) {
+      SEMEDGE_RETURN_IF_ERROR(
+          CheckRange(p + ".gps.sigma_enu_m", gps.sigma_enu_m[axis], 0.001, limits.max_gps_sigma_m));
+    }
+  }
+  SEMEDGE_RETURN_IF_ERROR(
+      CheckRange(p + ".odometry.distance_m", kf.odometry.distance_m, 0.0, limits.max_odometry_step_m));
+  SEMEDGE_RETURN_IF_ERROR(
+      CheckRange(p + ".odometry.yaw_change_rad", kf.odometry.yaw_change_rad, -M_PI, M_PI));
+
+  SEMEDGE_RETURN_IF_ERROR(CheckCount(p + ".observations", kf.observations.size(), 0,
+                                     limits.max_observations_per_keyframe, "observation"));
+  for (size_t j = 0; j < kf.observations.size(); ++j) {
+    const Observation& o = kf.observations[j];
+    const std::string op = absl::StrCat(p, ".observations[", j, "]");
+    if (o.landmark_index >= submap.landmarks.size()) {
+      return Invalid(op + ".landmark_index", absl::StrCat(o.landmark_index, " but the submap has ",
+                                                          submap.landmarks.size(), " landmarks"));
+    }
+    if (j > 0 && o.landmark_index <= kf.observations[j - 1].landmark_index) {
+      return Invalid(op + ".landmark_index", "not above the previous observation's (sorted, unique)");
+    }
+    SEMEDGE_RETURN_IF_ERROR(
+        CheckImagePoint(op + ".keypoint_px", o.keypoint_px, submap.calibration, 0.0));
+  }
+
+  SEMEDGE_RETURN_IF_ERROR(CheckCount(p + ".contours", kf.contours.size(), 0,
+                                     limits.max_contours_per_keyframe, "contour"));
+  for (size_t j = 0; j < kf.contours.size(); ++j) {
+    const Contour& c = kf.contours[j];
+    const std::string cp = absl::StrCat(p, ".contours[", j, "]");
+    if (!IsKnownClass(c.semantic_class)) {
+      return Invalid(cp + ".semantic_class", absl::StrCat(static_cast<int>(c.semantic_class),
+                                                          " is not a known class"));
+    }
+    SEMEDGE_RETURN_IF_ERROR(CheckCount(cp + ".points", c.points_px.size(), c.closed ? 3 : 2,
+                                       limits.max_points_per_contour, "point"));
+    if (c.closed && (c.start_cut || c.end_cut)) {
+      return Invalid(cp + ".closed", "a closed contour has no cut ends");
+    }
+    for (size_t k = 0; k < c.points_px.size(); ++k) {
+      SEMEDGE_RETURN_IF_ERROR(CheckImagePoint(absl::StrCat(cp, ".points[", k, "]"), c.points_px[k],
+                                              submap.calibration, limits.image_margin_px));
+      if (k > 0 && c.points_px[k] == c.points_px[k - 1]) {
+        return Invalid(absl::StrCat(cp, ".points[", k, "]"), "repeats the previous point");
+      }
+    }
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::Status ValidationLimits::Validate() const {
+  if (max_id_length == 0 || max_keyframes == 0 || max_points_per_contour < 3) {
+    return absl::InvalidArgumentError("ValidationLimits: counts must admit a minimal submap");
+  }
+  if (!(max_distance_from_anchor_m > 0) || !(max_gps_offset_deg > 0) || !(max_gps_sigma_m > 0) ||
+      !(image_margin_px >= 0)) {
+    return absl::InvalidArgumentError("ValidationLimits: distances must be positive");
+  }
+  return absl::OkStatus();
+}
+
+absl::Status Validate(const Submap& submap, const ValidationLimits& limits) {
+  if (submap.format_version != kFormatVersion) {
+    return Invalid("format_version",
+                   absl::StrCat(submap.format_version, " is not supported (supported: ", kFormatVersion, ")"));
+  }
+  SEMEDGE_RETURN_IF_ERROR(CheckId("submap_id", submap.submap_id, limits.max_id_length));
+  SEMEDGE_RETURN_IF_ERROR(CheckId("vehicle_id", submap.vehicle_id, limits.max_id_length));
+  SEMEDGE_RETURN_IF_ERROR(CheckId("session_id", submap.session_id, limits.max_id_length));
+  SEMEDGE_RETURN_IF_ERROR(ValidateCalibration(submap.calibration));
+
+  const AnchorPose& anchor = submap.anchor;
+  SEMEDGE_RETURN_IF_ERROR(
+      CheckRange("anchor.latitude_deg", anchor.latitude_deg, -geo::kMaxLatitudeDeg, geo::kMaxLatitudeDeg));
+  SEMEDGE_RETURN_IF_ERROR(CheckRange("anchor.longitude_deg", anchor.longitude_deg, -180.0, 180.0));
+  SEMEDGE_RETURN_IF_ERROR(CheckRange("anchor.altitude_m", anchor.altitude_m, -1000.0, 10000.0));
+  SEMEDGE_RETURN_IF_ERROR(CheckQuaternion("anchor.enu_from_anchor", anchor.enu_from_anchor));
+
+  SEMEDGE_RETURN_IF_ERROR(
+      CheckCount("keyframes", submap.keyframes.size(), 1, limits.max_keyframes, "keyframe"));
+  SEMEDGE_RETURN_IF_ERROR(
+      CheckCount("landmarks", submap.landmarks.size(), 0, limits.max_landmarks, "landmark"));
+  int64_t previous_stamp_ns = 0;
+  for (size_t i = 0; i < submap.keyframes.size(); ++i) {
+    SEMEDGE_RETURN_IF_ERROR(ValidateKeyframe(submap, i, limits, previous_stamp_ns));
+    previous_stamp_ns = submap.keyframes[i].stamp_ns;
+  }
+  for (size_t i = 0; i < submap.landmarks.size(); ++i) {
+    const Eigen::Vector3d& position = submap.landmarks[i].position_in_anchor;
+    if (!position.allFinite() || position.norm() > limits.max_distance_from_anchor_m) {
+      return Invalid(absl::StrCat("landmarks[", i, "].position_in_anchor"),
+                     absl::StrCat(position.norm(), " m from the anchor, at most ",
+                                  limits.max_distance_from_anchor_m));
+    }
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace semedge::submap

@@ -1,0 +1,44 @@
+#pragma once
+
+#include <cstddef>
+
+#include "absl/status/status.h"
+#include "common/submap/submap.h"
+
+namespace semedge::submap {
+
+// Limits of a valid submap. The defaults admit every plausible drive and reject what would
+// harm the backend (absurd sizes, coordinates off the planet, non-finite numbers).
+struct ValidationLimits {
+  // Longest id (submap, vehicle, session), characters.
+  size_t max_id_length = 128;
+  // Keyframes per submap.
+  size_t max_keyframes = 5000;
+  // Landmarks per submap.
+  size_t max_landmarks = 200000;
+  // Observations per keyframe.
+  size_t max_observations_per_keyframe = 5000;
+  // Contours per keyframe.
+  size_t max_contours_per_keyframe = 1000;
+  // Points per contour.
+  size_t max_points_per_contour = 20000;
+  // Farthest keyframe or landmark from the anchor, metres.
+  double max_distance_from_anchor_m = 5000.0;
+  // Largest GPS offset from the anchor, degrees.
+  double max_gps_offset_deg = 0.1;
+  // Largest GPS standard deviation, metres.
+  double max_gps_sigma_m = 1000.0;
+  // Largest odometry step between keyframes, metres.
+  double max_odometry_step_m = 1000.0;
+  // How far contour points and keypoints may lie outside the image, pixels.
+  double image_margin_px = 1.0;
+
+  absl::Status Validate() const;
+};
+
+// Checks every rule a submap must satisfy before it is stored. On the first violation,
+// INVALID_ARGUMENT whose message starts with the field path, for example
+// "keyframes[12].contours[3].points: 1 point, need 2".
+absl::Status Validate(const Submap& submap, const ValidationLimits& limits = ValidationLimits());
+
+}  // namespace semedge::submap
