@@ -1,5 +1,6 @@
 # One library with the whole contract, linked by every service and client.
 set(PROTO_FILES
+  grpc/health/v1/health.proto
   semedge/v1/ingest.proto
   semedge/v1/map.proto
   semedge/v1/submap.proto

@@ -1,0 +1,11 @@
+semedge_add_library(NAME uploader
+  SRCS
+    uploader.cc
+  PUBLIC_LINK
+    semedge::proto
+    gRPC::grpc++
+    absl::status
+    absl::statusor
+  PRIVATE_LINK
+    semedge::util
+)

@@ -92,8 +92,8 @@ absl::StatusOr<Result> Connection::Exec(const std::string& sql, const std::vecto
   std::vector<int> lengths(params.size());
   std::vector<int> formats(params.size());
   for (size_t i = 0; i < params.size(); ++i) {
-    values[i] = params[i].value ? params[i].value->data() : nullptr;
-    lengths[i] = params[i].value ? static_cast<int>(params[i].value->size()) : 0;
+    values[i] = params[i].data();
+    lengths[i] = static_cast<int>(params[i].size());
     formats[i] = params[i].binary ? 1 : 0;
   }
   pg_result* result = PQexecParams(conn_, sql.c_str(), static_cast<int>(params.size()), nullptr,

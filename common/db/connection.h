@@ -18,14 +18,24 @@ struct pg_result;
 
 namespace semedge::db {
 
-// A statement parameter: text, or binary (bytea) where `binary` is set; NULL when absent.
+// A statement parameter: text, or binary (bytea); NULL where `null` is set. BytesView refers
+// to the caller's memory, which must outlive the statement (large blobs are not copied).
 struct Param {
-  std::optional<std::string> value;
+  std::string owned;
+  const char* external_data = nullptr;
+  size_t external_size = 0;
   bool binary = false;
+  bool null = false;
 
-  static Param Text(std::string text) { return Param{std::move(text), false}; }
-  static Param Bytes(std::string bytes) { return Param{std::move(bytes), true}; }
-  static Param Null() { return Param{std::nullopt, false}; }
+  static Param Text(std::string text) { return Param{std::move(text), nullptr, 0, false, false}; }
+  static Param Bytes(std::string bytes) { return Param{std::move(bytes), nullptr, 0, true, false}; }
+  static Param BytesView(std::string_view bytes) {
+    return Param{std::string(), bytes.data(), bytes.size(), true, false};
+  }
+  static Param Null() { return Param{std::string(), nullptr, 0, false, true}; }
+
+  const char* data() const { return null ? nullptr : external_data ? external_data : owned.data(); }
+  size_t size() const { return external_data ? external_size : owned.size(); }
 };
 
 // Rows of a query; values in PostgreSQL's text format.

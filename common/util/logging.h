@@ -3,7 +3,17 @@
 #include <memory>
 #include <string>
 
+#include "absl/strings/string_view.h"
 #include "spdlog/spdlog.h"
+
+// Abseil's string_view (its own type in Debian's build) formats like a string in log lines.
+template <>
+struct fmt::formatter<absl::string_view> : fmt::formatter<fmt::string_view> {
+  template <typename FormatContext>
+  auto format(absl::string_view value, FormatContext& context) const {
+    return fmt::formatter<fmt::string_view>::format(fmt::string_view(value.data(), value.size()), context);
+  }
+};
 
 namespace semedge::util {
 
