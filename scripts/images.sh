@@ -5,8 +5,8 @@
 #
 # 1. Base: `debian:bookworm-slim`. Where the tag is missing it is made locally with
 #    debootstrap (minbase) from the Debian mirror named in the machine's apt configuration
-#    and `docker import`ed. Where a registry is reachable and the tag was pulled, it is used
-#    as is; the Dockerfiles only ever say `FROM debian:bookworm-slim`.
+#    and `docker import`ed; a pulled tag (SEMEDGE_BASE_PULL=1 or beforehand) is used as is.
+#    The Dockerfiles only ever say `FROM debian:bookworm-slim`.
 # 2. Whether a `docker build` step reaches the mirror is probed once per run (bridge network,
 #    then host network). If neither does, each image's Debian packages are installed into a
 #    copy of the base root with chroot on the host and imported as that image's base, so the
@@ -22,6 +22,7 @@
 #   SEMEDGE_RUNTIME_BINS     space-separated program paths for the runtime image
 #                            (default: BUILD_DIR/bin/semedge-*)
 #   SEMEDGE_SKIP_RUNTIME=1   build only the base and PostGIS images
+#   SEMEDGE_BASE_PULL=1      pull debian:bookworm-slim from a registry instead of debootstrap
 # Idempotent: existing base tags are kept, Docker's layer cache makes reruns quick.
 set -euo pipefail
 
@@ -138,7 +139,7 @@ trim_root() {
 }
 
 build_base() {
-  local root="$WORK/base-root"
+  local root="$WORK/base-root" t0=$SECONDS
   log "base: $BASE_IMAGE missing; debootstrap $SUITE from $MIRROR (about a minute)"
   mkdir -p "$root"
   if ! debootstrap --variant=minbase "$SUITE" "$root" "$MIRROR" >"$WORK/debootstrap.log" 2>&1; then
@@ -182,11 +183,14 @@ EOF
   tar -C "$root" --numeric-owner -c . |
     docker import -c 'CMD ["bash"]' -m "debootstrap --variant=minbase $SUITE" - "$BASE_IMAGE" >/dev/null
   rm -rf --one-file-system "$root"
-  log "base: imported $BASE_IMAGE ($(docker image inspect -f '{{.Size}}' "$BASE_IMAGE" | awk '{printf "%.0f MB", $1/1e6}'))"
+  log "base: imported $BASE_IMAGE ($(docker image inspect -f '{{.Size}}' "$BASE_IMAGE" | awk '{printf "%.0f MB", $1/1e6}')) in $((SECONDS - t0)) s"
 }
 
 if image_exists "$BASE_IMAGE"; then
   log "base: $BASE_IMAGE present"
+elif [ "${SEMEDGE_BASE_PULL:-0}" = 1 ]; then
+  log "base: pulling $BASE_IMAGE"
+  docker pull -q "$BASE_IMAGE" >/dev/null || die "docker pull $BASE_IMAGE failed"
 else
   build_base
 fi
@@ -284,7 +288,7 @@ build_image postgis "$IMAGES_DIR/postgis" "$(base_for postgis "$IMAGES_DIR/postg
 # Libraries that no package owns (e.g. built in the tree) are copied to CONTEXT/lib instead.
 runtime_packages() {
   local context="$1"; shift
-  local bin lib path cand owner
+  local bin lib path cand owner libs=() cands=()
   for bin in "$@"; do
     ldd "$bin" >/dev/null 2>&1 || die "runtime: $bin is not a dynamic executable"
     if ldd "$bin" | grep -q 'not found'; then
@@ -292,18 +296,37 @@ runtime_packages() {
       die "runtime: $bin has unresolved libraries"
     fi
   done
-  for bin in "$@"; do
-    # "libfoo.so.1 => /path/libfoo.so.1 (0x...)" and "/lib64/ld-linux-x86-64.so.2 (0x...)"
+  # "libfoo.so.1 => /path/libfoo.so.1 (0x...)" and "/lib64/ld-linux-x86-64.so.2 (0x...)"
+  mapfile -t libs < <(for bin in "$@"; do
     ldd "$bin" | awk '$2 == "=>" && $3 ~ /^\// { print $3 } $1 ~ /^\// { print $1 }'
-  done | sort -u | while read -r lib; do
+  done | sort -u)
+  # dpkg records one spelling of a path; with merged /usr the loader may report the other.
+  candidates_of() {
+    local p
+    for p in "$1" "$(readlink -f "$1")"; do
+      printf '%s\n' "$p" "/usr${p#/usr}" "${p#/usr}"
+    done | awk '!seen[$0]++'
+  }
+  for lib in "${libs[@]}"; do
+    mapfile -t -O "${#cands[@]}" cands < <(candidates_of "$lib")
+  done
+  # One dpkg-query call for all paths ("pkg[:arch][, pkg2]: /path"); each call costs a
+  # read of dpkg's whole file database.
+  declare -A owner_of=()
+  while IFS= read -r line; do
+    case "$line" in diversion*) continue ;; esac
+    path="${line#*: }"
+    owner="${line%%: /*}"
+    owner="${owner%%,*}"
+    owner="${owner%%:*}"
+    [ -n "${owner_of[$path]:-}" ] || owner_of[$path]="$owner"
+  done < <(dpkg-query -S "${cands[@]}" 2>/dev/null || true)
+  for lib in "${libs[@]}"; do
     owner=""
-    # dpkg records one spelling of a path; with merged /usr the loader may report the other.
-    for path in "$lib" "$(readlink -f "$lib")"; do
-      for cand in "$path" "/usr${path#/usr}" "${path#/usr}"; do
-        owner="$(dpkg-query -S "$cand" 2>/dev/null | grep -v "^diversion" | head -n1 | cut -d: -f1 || true)"
-        [ -n "$owner" ] && break 2
-      done
-    done
+    while IFS= read -r cand; do
+      owner="${owner_of[$cand]:-}"
+      [ -n "$owner" ] && break
+    done < <(candidates_of "$lib")
     if [ -n "$owner" ]; then
       echo "$owner"
     else

@@ -1,1 +1,2 @@
+add_subdirectory(devdb)
 add_subdirectory(upload)
