@@ -4,10 +4,12 @@
 #include <cstdint>
 #include <limits>
 
+#include <google/protobuf/arena.h>
 #include <zstd.h>
 
 #include "absl/strings/str_cat.h"
 #include "common/geo/rigid3.h"
+#include "common/submap/field_path.h"
 #include "common/util/status_macros.h"
 
 namespace semedge::submap {
@@ -63,10 +65,10 @@ absl::StatusOr<int32_t> Delta(int64_t current, int64_t previous, const std::stri
 class Accumulator {
  public:
   explicit Accumulator(int64_t limit) : limit_(limit) {}
-  absl::StatusOr<int64_t> Add(int64_t delta, const std::string& path) {
+  absl::StatusOr<int64_t> Add(int64_t delta, const FieldPath& path) {
     value_ += delta;
     if (value_ > limit_ || value_ < -limit_) {
-      return absl::InvalidArgumentError(absl::StrCat(path, ": accumulated value ", value_,
+      return absl::InvalidArgumentError(absl::StrCat(path.ToString(), ": accumulated value ", value_,
                                                      " exceeds the limit ", limit_));
     }
     return value_;
@@ -273,31 +275,30 @@ absl::Status DecodeKeyframes(const v1::Submap& in, Submap* out) {
                              Accumulator(kAccumulatorLimit)};
   Accumulator rotation[3] = {Accumulator(kAccumulatorLimit), Accumulator(kAccumulatorLimit),
                              Accumulator(kAccumulatorLimit)};
+  const FieldPath keyframes("keyframes");
   out->keyframes.resize(in.keyframes_size());
   for (int i = 0; i < in.keyframes_size(); ++i) {
     const v1::Keyframe& kf = in.keyframes(i);
     Keyframe& kf_out = out->keyframes[i];
-    const std::string p = absl::StrCat("keyframes[", i, "]");
+    const FieldPath p = keyframes.Index(i);
 
     if (kf.stamp_delta_us() > static_cast<uint64_t>(kAccumulatorLimit)) {
-      return absl::InvalidArgumentError(p + ".stamp_delta_us: step is too large");
+      return absl::InvalidArgumentError(p.Field("stamp_delta_us").ToString() + ": step is too large");
     }
-    SEMEDGE_ASSIGN_OR_RETURN(
-        int64_t stamp, stamp_us.Add(static_cast<int64_t>(kf.stamp_delta_us()), p + ".stamp_delta_us"));
+    SEMEDGE_ASSIGN_OR_RETURN(int64_t stamp,
+                             stamp_us.Add(static_cast<int64_t>(kf.stamp_delta_us()), p.Field("stamp_delta_us")));
     kf_out.stamp_ns = out->anchor.stamp_ns + stamp * kNsPerUs;
 
     const int64_t position_delta[3] = {kf.position_delta_x_mm(), kf.position_delta_y_mm(),
                                        kf.position_delta_z_mm()};
     for (int axis = 0; axis < 3; ++axis) {
-      SEMEDGE_ASSIGN_OR_RETURN(int64_t value,
-                               position[axis].Add(position_delta[axis], p + ".position_delta_mm"));
+      SEMEDGE_ASSIGN_OR_RETURN(int64_t value, position[axis].Add(position_delta[axis], p.Field("position_delta_mm")));
       kf_out.anchor_from_vehicle.translation[axis] = static_cast<double>(value) / kMm;
     }
     const int64_t rotation_delta[3] = {kf.rotation_delta_rx_urad(), kf.rotation_delta_ry_urad(),
                                        kf.rotation_delta_rz_urad()};
     for (int axis = 0; axis < 3; ++axis) {
-      SEMEDGE_RETURN_IF_ERROR(
-          rotation[axis].Add(rotation_delta[axis], p + ".rotation_delta_urad").status());
+      SEMEDGE_RETURN_IF_ERROR(rotation[axis].Add(rotation_delta[axis], p.Field("rotation_delta_urad")).status());
     }
     kf_out.anchor_from_vehicle.rotation =
         DecodeRotationVector(rotation[0].value(), rotation[1].value(), rotation[2].value());
@@ -315,31 +316,35 @@ absl::Status DecodeKeyframes(const v1::Submap& in, Submap* out) {
     kf_out.odometry.yaw_change_rad = kf.odometry().yaw_change_urad() / kUrad;
 
     const v1::Observations& obs = kf.observations();
-    if (obs.u_eighth_px_size() != obs.landmark_delta_size() ||
-        obs.v_eighth_px_size() != obs.landmark_delta_size()) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          p, ".observations: ", obs.landmark_delta_size(), " landmarks but ",
-          obs.u_eighth_px_size(), " u and ", obs.v_eighth_px_size(), " v coordinates"));
+    const FieldPath observations = p.Field("observations");
+    if (obs.u_eighth_px_size() != obs.landmark_delta_size() || obs.v_eighth_px_size() != obs.landmark_delta_size()) {
+      return absl::InvalidArgumentError(absl::StrCat(observations.ToString(), ": ", obs.landmark_delta_size(),
+                                                     " landmarks but ", obs.u_eighth_px_size(), " u and ",
+                                                     obs.v_eighth_px_size(), " v coordinates"));
     }
     Accumulator landmark_index(std::numeric_limits<uint32_t>::max());
     kf_out.observations.resize(obs.landmark_delta_size());
     for (int j = 0; j < obs.landmark_delta_size(); ++j) {
-      const std::string op = absl::StrCat(p, ".observations[", j, "].landmark_index");
-      SEMEDGE_ASSIGN_OR_RETURN(int64_t index, landmark_index.Add(obs.landmark_delta(j), op));
-      if (index < 0) return absl::InvalidArgumentError(op + ": negative landmark index");
+      const FieldPath observation = observations.Index(j);
+      SEMEDGE_ASSIGN_OR_RETURN(int64_t index,
+                               landmark_index.Add(obs.landmark_delta(j), observation.Field("landmark_index")));
+      if (index < 0) {
+        return absl::InvalidArgumentError(observation.Field("landmark_index").ToString() + ": negative landmark index");
+      }
       kf_out.observations[j].landmark_index = static_cast<uint32_t>(index);
-      kf_out.observations[j].keypoint_px =
-          Eigen::Vector2d(obs.u_eighth_px(j), obs.v_eighth_px(j)) / kEighthPx;
+      kf_out.observations[j].keypoint_px = Eigen::Vector2d(obs.u_eighth_px(j), obs.v_eighth_px(j)) / kEighthPx;
     }
 
+    const FieldPath contours = p.Field("contours");
     kf_out.contours.resize(kf.contours_size());
     for (int j = 0; j < kf.contours_size(); ++j) {
       const v1::Contour& c = kf.contours(j);
       Contour& c_out = kf_out.contours[j];
-      const std::string cp = absl::StrCat(p, ".contours[", j, "].points");
+      const FieldPath contour = contours.Index(j);
+      const FieldPath points = contour.Field("points");
       if (c.uv_delta_quarter_px_size() % 2 != 0) {
-        return absl::InvalidArgumentError(absl::StrCat(
-            cp, ": ", c.uv_delta_quarter_px_size(), " coordinates, need an even count (u, v pairs)"));
+        return absl::InvalidArgumentError(absl::StrCat(points.ToString(), ": ", c.uv_delta_quarter_px_size(),
+                                                       " coordinates, need an even count (u, v pairs)"));
       }
       c_out.semantic_class = c.semantic_class();
       c_out.closed = c.closed();
@@ -349,8 +354,8 @@ absl::Status DecodeKeyframes(const v1::Submap& in, Submap* out) {
       Accumulator u(kAccumulatorLimit);
       Accumulator v(kAccumulatorLimit);
       for (size_t k = 0; k < c_out.points_px.size(); ++k) {
-        SEMEDGE_ASSIGN_OR_RETURN(int64_t uq, u.Add(c.uv_delta_quarter_px(2 * k), cp));
-        SEMEDGE_ASSIGN_OR_RETURN(int64_t vq, v.Add(c.uv_delta_quarter_px(2 * k + 1), cp));
+        SEMEDGE_ASSIGN_OR_RETURN(int64_t uq, u.Add(c.uv_delta_quarter_px(2 * k), points));
+        SEMEDGE_ASSIGN_OR_RETURN(int64_t vq, v.Add(c.uv_delta_quarter_px(2 * k + 1), points));
         c_out.points_px[k] = Eigen::Vector2d(static_cast<double>(uq), static_cast<double>(vq)) / kQuarterPx;
       }
     }
@@ -428,18 +433,19 @@ absl::StatusOr<Submap> FromProto(const v1::Submap& in) {
 
   Accumulator position[3] = {Accumulator(kAccumulatorLimit), Accumulator(kAccumulatorLimit),
                              Accumulator(kAccumulatorLimit)};
+  const FieldPath landmarks("landmarks");
   out.landmarks.resize(in.landmarks_size());
   for (int i = 0; i < in.landmarks_size(); ++i) {
     const v1::Landmark& lm = in.landmarks(i);
-    const std::string p = absl::StrCat("landmarks[", i, "]");
+    const FieldPath p = landmarks.Index(i);
     const int64_t delta[3] = {lm.position_delta_x_mm(), lm.position_delta_y_mm(),
                               lm.position_delta_z_mm()};
     for (int axis = 0; axis < 3; ++axis) {
-      SEMEDGE_ASSIGN_OR_RETURN(int64_t value, position[axis].Add(delta[axis], p + ".position_delta_mm"));
+      SEMEDGE_ASSIGN_OR_RETURN(int64_t value, position[axis].Add(delta[axis], p.Field("position_delta_mm")));
       out.landmarks[i].position_in_anchor[axis] = static_cast<double>(value) / kMm;
     }
     if (lm.orb_descriptor().size() != kDescriptorBytes) {
-      return absl::InvalidArgumentError(absl::StrCat(p, ".orb_descriptor: ", lm.orb_descriptor().size(),
+      return absl::InvalidArgumentError(absl::StrCat(p.Field("orb_descriptor").ToString(), ": ", lm.orb_descriptor().size(),
                                                      " bytes, need ", kDescriptorBytes));
     }
     std::copy(lm.orb_descriptor().begin(), lm.orb_descriptor().end(), out.landmarks[i].descriptor.begin());
@@ -505,8 +511,14 @@ absl::StatusOr<v1::Submap> DecompressToProto(std::string_view compressed, const 
 }
 
 absl::StatusOr<Submap> DecodeCompressed(std::string_view compressed, const CodecOptions& options) {
-  SEMEDGE_ASSIGN_OR_RETURN(v1::Submap message, DecompressToProto(compressed, options));
-  return FromProto(message);
+  SEMEDGE_ASSIGN_OR_RETURN(std::string raw, Decompress(compressed, options.max_decompressed_bytes));
+  // An arena makes parsing the many small messages (contours, landmarks) cheap.
+  google::protobuf::Arena arena;
+  v1::Submap* message = google::protobuf::Arena::CreateMessage<v1::Submap>(&arena);
+  if (!message->ParseFromString(raw)) {
+    return absl::InvalidArgumentError("blob: not a serialized semedge.v1.Submap");
+  }
+  return FromProto(*message);
 }
 
 }  // namespace semedge::submap

@@ -5,13 +5,14 @@
 
 #include "absl/strings/str_cat.h"
 #include "common/geo/tile_math.h"
+#include "common/submap/field_path.h"
 #include "common/util/status_macros.h"
 
 namespace semedge::submap {
 namespace {
 
-absl::Status Invalid(const std::string& path, const std::string& reason) {
-  return absl::InvalidArgumentError(absl::StrCat(path, ": ", reason));
+absl::Status Invalid(const FieldPath& path, const std::string& reason) {
+  return absl::InvalidArgumentError(absl::StrCat(path.ToString(), ": ", reason));
 }
 
 bool IsIdCharacter(char c) {
@@ -19,35 +20,28 @@ bool IsIdCharacter(char c) {
          c == '_' || c == '.' || c == ':' || c == '/' || c == '@';
 }
 
-absl::Status CheckId(const std::string& path, const std::string& id, size_t max_length) {
+absl::Status CheckId(const FieldPath& path, const std::string& id, size_t max_length) {
   if (id.empty()) return Invalid(path, "empty");
   if (id.size() > max_length) {
     return Invalid(path, absl::StrCat(id.size(), " characters, at most ", max_length));
   }
   for (size_t i = 0; i < id.size(); ++i) {
     if (!IsIdCharacter(id[i])) {
-      return Invalid(path, absl::StrCat("character ", i,
-                                        " is not one of A-Z a-z 0-9 - _ . : / @"));
+      return Invalid(path, absl::StrCat("character ", i, " is not one of A-Z a-z 0-9 - _ . : / @"));
     }
   }
   return absl::OkStatus();
 }
 
-absl::Status CheckFinite(const std::string& path, double value) {
+absl::Status CheckRange(const FieldPath& path, double value, double lo, double hi) {
   if (!std::isfinite(value)) return Invalid(path, absl::StrCat(value, " is not finite"));
-  return absl::OkStatus();
-}
-
-absl::Status CheckRange(const std::string& path, double value, double lo, double hi) {
-  SEMEDGE_RETURN_IF_ERROR(CheckFinite(path, value));
   if (value < lo || value > hi) {
     return Invalid(path, absl::StrCat(value, " is outside [", lo, ", ", hi, "]"));
   }
   return absl::OkStatus();
 }
 
-absl::Status CheckCount(const std::string& path, size_t count, size_t lo, size_t hi,
-                        const char* noun) {
+absl::Status CheckCount(const FieldPath& path, size_t count, size_t lo, size_t hi, const char* noun) {
   if (count < lo) {
     return Invalid(path, absl::StrCat(count, " ", noun, count == 1 ? "" : "s", ", need ", lo));
   }
@@ -57,23 +51,21 @@ absl::Status CheckCount(const std::string& path, size_t count, size_t lo, size_t
   return absl::OkStatus();
 }
 
-absl::Status CheckQuaternion(const std::string& path, const Eigen::Quaterniond& q) {
+absl::Status CheckQuaternion(const FieldPath& path, const Eigen::Quaterniond& q) {
   const double norm = q.norm();
-  if (!std::isfinite(norm) || std::abs(norm - 1.0) > 1e-6) {
-    return Invalid(path, "not a unit quaternion");
-  }
+  if (!std::isfinite(norm) || std::abs(norm - 1.0) > 1e-6) return Invalid(path, "not a unit quaternion");
   return absl::OkStatus();
 }
 
-absl::Status CheckImagePoint(const std::string& path,
+absl::Status CheckImagePoint(const FieldPath& path,
                              const Eigen::Vector2d& point,
                              const CameraCalibration& calibration,
                              double margin_px) {
-  if (!std::isfinite(point.x()) || !std::isfinite(point.y()) || point.x() < -margin_px ||
-      point.y() < -margin_px || point.x() > calibration.width_px + margin_px ||
-      point.y() > calibration.height_px + margin_px) {
-    return Invalid(path, absl::StrCat("(", point.x(), ", ", point.y(), ") lies outside the ",
-                                      calibration.width_px, "x", calibration.height_px, " image"));
+  // Written so that NaN fails too.
+  if (!(point.x() >= -margin_px && point.y() >= -margin_px && point.x() <= calibration.width_px + margin_px &&
+        point.y() <= calibration.height_px + margin_px)) {
+    return Invalid(path, absl::StrCat("(", point.x(), ", ", point.y(), ") lies outside the ", calibration.width_px,
+                                      "x", calibration.height_px, " image"));
   }
   return absl::OkStatus();
 }
@@ -83,101 +75,102 @@ bool IsKnownClass(SemanticClass semantic_class) {
 }
 
 absl::Status ValidateCalibration(const CameraCalibration& c) {
-  SEMEDGE_RETURN_IF_ERROR(CheckRange("calibration.width_px", c.width_px, 16, 16384));
-  SEMEDGE_RETURN_IF_ERROR(CheckRange("calibration.height_px", c.height_px, 16, 16384));
-  SEMEDGE_RETURN_IF_ERROR(CheckRange("calibration.fx_px", c.fx_px, 1.0, 100000.0));
-  SEMEDGE_RETURN_IF_ERROR(CheckRange("calibration.fy_px", c.fy_px, 1.0, 100000.0));
-  SEMEDGE_RETURN_IF_ERROR(CheckRange("calibration.cx_px", c.cx_px, 0.0, c.width_px));
-  SEMEDGE_RETURN_IF_ERROR(CheckRange("calibration.cy_px", c.cy_px, 0.0, c.height_px));
-  SEMEDGE_RETURN_IF_ERROR(CheckRange("calibration.camera_height_m", c.camera_height_m, 0.2, 5.0));
+  const FieldPath path("calibration");
+  SEMEDGE_RETURN_IF_ERROR(CheckRange(path.Field("width_px"), c.width_px, 16, 16384));
+  SEMEDGE_RETURN_IF_ERROR(CheckRange(path.Field("height_px"), c.height_px, 16, 16384));
+  SEMEDGE_RETURN_IF_ERROR(CheckRange(path.Field("fx_px"), c.fx_px, 1.0, 100000.0));
+  SEMEDGE_RETURN_IF_ERROR(CheckRange(path.Field("fy_px"), c.fy_px, 1.0, 100000.0));
+  SEMEDGE_RETURN_IF_ERROR(CheckRange(path.Field("cx_px"), c.cx_px, 0.0, c.width_px));
+  SEMEDGE_RETURN_IF_ERROR(CheckRange(path.Field("cy_px"), c.cy_px, 0.0, c.height_px));
+  SEMEDGE_RETURN_IF_ERROR(CheckRange(path.Field("camera_height_m"), c.camera_height_m, 0.2, 5.0));
   SEMEDGE_RETURN_IF_ERROR(
-      CheckQuaternion("calibration.camera_from_vehicle.rotation", c.camera_from_vehicle.rotation));
+      CheckQuaternion(path.Field("camera_from_vehicle.rotation"), c.camera_from_vehicle.rotation));
   for (int axis = 0; axis < 3; ++axis) {
-    SEMEDGE_RETURN_IF_ERROR(CheckRange("calibration.camera_from_vehicle.translation",
+    SEMEDGE_RETURN_IF_ERROR(CheckRange(path.Field("camera_from_vehicle.translation"),
                                        c.camera_from_vehicle.translation[axis], -10.0, 10.0));
   }
   return absl::OkStatus();
 }
 
-absl::Status ValidateKeyframe(const Submap& submap,
+absl::Status ValidateGps(const FieldPath& path, const Submap& submap, const GpsFix& gps,
+                         const ValidationLimits& limits) {
+  const double max = limits.max_gps_offset_deg;
+  SEMEDGE_RETURN_IF_ERROR(CheckRange(path.Field("latitude_deg"), gps.latitude_deg,
+                                     submap.anchor.latitude_deg - max, submap.anchor.latitude_deg + max));
+  SEMEDGE_RETURN_IF_ERROR(CheckRange(path.Field("longitude_deg"), gps.longitude_deg,
+                                     submap.anchor.longitude_deg - max, submap.anchor.longitude_deg + max));
+  SEMEDGE_RETURN_IF_ERROR(CheckRange(path.Field("altitude_m"), gps.altitude_m, submap.anchor.altitude_m - 1000.0,
+                                     submap.anchor.altitude_m + 1000.0));
+  for (int axis = 0; axis < 3; ++axis) {
+    SEMEDGE_RETURN_IF_ERROR(
+        CheckRange(path.Field("sigma_enu_m"), gps.sigma_enu_m[axis], 0.001, limits.max_gps_sigma_m));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status ValidateContour(const FieldPath& path, const Contour& c, const CameraCalibration& calibration,
+                             const ValidationLimits& limits) {
+  if (!IsKnownClass(c.semantic_class)) {
+    return Invalid(path.Field("semantic_class"),
+                   absl::StrCat(static_cast<int>(c.semantic_class), " is not a known class"));
+  }
+  const FieldPath points = path.Field("points");
+  SEMEDGE_RETURN_IF_ERROR(
+      CheckCount(points, c.points_px.size(), c.closed ? 3 : 2, limits.max_points_per_contour, "point"));
+  if (c.closed && (c.start_cut || c.end_cut)) {
+    return Invalid(path.Field("closed"), "a closed contour has no cut ends");
+  }
+  for (size_t k = 0; k < c.points_px.size(); ++k) {
+    SEMEDGE_RETURN_IF_ERROR(CheckImagePoint(points.Index(k), c.points_px[k], calibration, limits.image_margin_px));
+    if (k > 0 && c.points_px[k] == c.points_px[k - 1]) {
+      return Invalid(points.Index(k), "repeats the previous point");
+    }
+  }
+  return absl::OkStatus();
+}
+
+absl::Status ValidateKeyframe(const FieldPath& path,
+                              const Submap& submap,
                               size_t index,
-                              const ValidationLimits& limits,
-                              int64_t previous_stamp_ns) {
+                              const ValidationLimits& limits) {
   const Keyframe& kf = submap.keyframes[index];
-  const std::string p = absl::StrCat("keyframes[", index, "]");
-  if (index > 0 && kf.stamp_ns <= previous_stamp_ns) {
-    return Invalid(p + ".stamp_ns", "not later than the previous keyframe");
+  if (index > 0 && kf.stamp_ns <= submap.keyframes[index - 1].stamp_ns) {
+    return Invalid(path.Field("stamp_ns"), "not later than the previous keyframe");
   }
   if (index == 0 && kf.stamp_ns < submap.anchor.stamp_ns) {
-    return Invalid(p + ".stamp_ns", "earlier than anchor.stamp_ns");
+    return Invalid(path.Field("stamp_ns"), "earlier than anchor.stamp_ns");
   }
-  SEMEDGE_RETURN_IF_ERROR(
-      CheckQuaternion(p + ".anchor_from_vehicle.rotation", kf.anchor_from_vehicle.rotation));
+  SEMEDGE_RETURN_IF_ERROR(CheckQuaternion(path.Field("anchor_from_vehicle.rotation"), kf.anchor_from_vehicle.rotation));
   const Eigen::Vector3d& position = kf.anchor_from_vehicle.translation;
   if (!position.allFinite() || position.norm() > limits.max_distance_from_anchor_m) {
-    return Invalid(p + ".anchor_from_vehicle.translation",
-                   absl::StrCat(position.norm(), " m from the anchor, at most ",
-                                limits.max_distance_from_anchor_m));
+    return Invalid(path.Field("anchor_from_vehicle.translation"),
+                   absl::StrCat(position.norm(), " m from the anchor, at most ", limits.max_distance_from_anchor_m));
   }
-  if (kf.gps) {
-    const GpsFix& gps = *kf.gps;
-    const double max = limits.max_gps_offset_deg;
-    SEMEDGE_RETURN_IF_ERROR(CheckRange(p + ".gps.latitude_deg", gps.latitude_deg,
-                                       submap.anchor.latitude_deg - max,
-                                       submap.anchor.latitude_deg + max));
-    SEMEDGE_RETURN_IF_ERROR(CheckRange(p + ".gps.longitude_deg", gps.longitude_deg,
-                                       submap.anchor.longitude_deg - max,
-                                       submap.anchor.longitude_deg + max));
-    SEMEDGE_RETURN_IF_ERROR(CheckRange(p + ".gps.altitude_m", gps.altitude_m,
-                                       submap.anchor.altitude_m - 1000.0,
-                                       submap.anchor.altitude_m + 1000.0));
-    for (int axis = 0; axis < 3; ++axis) {
-      SEMEDGE_RETURN_IF_ERROR(
-          CheckRange(p + ".gps.sigma_enu_m", gps.sigma_enu_m[axis], 0.001, limits.max_gps_sigma_m));
-    }
-  }
+  if (kf.gps) SEMEDGE_RETURN_IF_ERROR(ValidateGps(path.Field("gps"), submap, *kf.gps, limits));
   SEMEDGE_RETURN_IF_ERROR(
-      CheckRange(p + ".odometry.distance_m", kf.odometry.distance_m, 0.0, limits.max_odometry_step_m));
-  SEMEDGE_RETURN_IF_ERROR(
-      CheckRange(p + ".odometry.yaw_change_rad", kf.odometry.yaw_change_rad, -M_PI, M_PI));
+      CheckRange(path.Field("odometry.distance_m"), kf.odometry.distance_m, 0.0, limits.max_odometry_step_m));
+  SEMEDGE_RETURN_IF_ERROR(CheckRange(path.Field("odometry.yaw_change_rad"), kf.odometry.yaw_change_rad, -M_PI, M_PI));
 
-  SEMEDGE_RETURN_IF_ERROR(CheckCount(p + ".observations", kf.observations.size(), 0,
-                                     limits.max_observations_per_keyframe, "observation"));
+  const FieldPath observations = path.Field("observations");
+  SEMEDGE_RETURN_IF_ERROR(
+      CheckCount(observations, kf.observations.size(), 0, limits.max_observations_per_keyframe, "observation"));
   for (size_t j = 0; j < kf.observations.size(); ++j) {
     const Observation& o = kf.observations[j];
-    const std::string op = absl::StrCat(p, ".observations[", j, "]");
+    const FieldPath observation = observations.Index(j);
     if (o.landmark_index >= submap.landmarks.size()) {
-      return Invalid(op + ".landmark_index", absl::StrCat(o.landmark_index, " but the submap has ",
-                                                          submap.landmarks.size(), " landmarks"));
+      return Invalid(observation.Field("landmark_index"),
+                     absl::StrCat(o.landmark_index, " but the submap has ", submap.landmarks.size(), " landmarks"));
     }
     if (j > 0 && o.landmark_index <= kf.observations[j - 1].landmark_index) {
-      return Invalid(op + ".landmark_index", "not above the previous observation's (sorted, unique)");
+      return Invalid(observation.Field("landmark_index"), "not above the previous observation's (sorted, unique)");
     }
-    SEMEDGE_RETURN_IF_ERROR(
-        CheckImagePoint(op + ".keypoint_px", o.keypoint_px, submap.calibration, 0.0));
+    SEMEDGE_RETURN_IF_ERROR(CheckImagePoint(observation.Field("keypoint_px"), o.keypoint_px, submap.calibration, 0.0));
   }
 
-  SEMEDGE_RETURN_IF_ERROR(CheckCount(p + ".contours", kf.contours.size(), 0,
-                                     limits.max_contours_per_keyframe, "contour"));
+  const FieldPath contours = path.Field("contours");
+  SEMEDGE_RETURN_IF_ERROR(CheckCount(contours, kf.contours.size(), 0, limits.max_contours_per_keyframe, "contour"));
   for (size_t j = 0; j < kf.contours.size(); ++j) {
-    const Contour& c = kf.contours[j];
-    const std::string cp = absl::StrCat(p, ".contours[", j, "]");
-    if (!IsKnownClass(c.semantic_class)) {
-      return Invalid(cp + ".semantic_class", absl::StrCat(static_cast<int>(c.semantic_class),
-                                                          " is not a known class"));
-    }
-    SEMEDGE_RETURN_IF_ERROR(CheckCount(cp + ".points", c.points_px.size(), c.closed ? 3 : 2,
-                                       limits.max_points_per_contour, "point"));
-    if (c.closed && (c.start_cut || c.end_cut)) {
-      return Invalid(cp + ".closed", "a closed contour has no cut ends");
-    }
-    for (size_t k = 0; k < c.points_px.size(); ++k) {
-      SEMEDGE_RETURN_IF_ERROR(CheckImagePoint(absl::StrCat(cp, ".points[", k, "]"), c.points_px[k],
-                                              submap.calibration, limits.image_margin_px));
-      if (k > 0 && c.points_px[k] == c.points_px[k - 1]) {
-        return Invalid(absl::StrCat(cp, ".points[", k, "]"), "repeats the previous point");
-      }
-    }
+    SEMEDGE_RETURN_IF_ERROR(ValidateContour(contours.Index(j), kf.contours[j], submap.calibration, limits));
   }
   return absl::OkStatus();
 }
@@ -197,36 +190,35 @@ absl::Status ValidationLimits::Validate() const {
 
 absl::Status Validate(const Submap& submap, const ValidationLimits& limits) {
   if (submap.format_version != kFormatVersion) {
-    return Invalid("format_version",
+    return Invalid(FieldPath("format_version"),
                    absl::StrCat(submap.format_version, " is not supported (supported: ", kFormatVersion, ")"));
   }
-  SEMEDGE_RETURN_IF_ERROR(CheckId("submap_id", submap.submap_id, limits.max_id_length));
-  SEMEDGE_RETURN_IF_ERROR(CheckId("vehicle_id", submap.vehicle_id, limits.max_id_length));
-  SEMEDGE_RETURN_IF_ERROR(CheckId("session_id", submap.session_id, limits.max_id_length));
+  SEMEDGE_RETURN_IF_ERROR(CheckId(FieldPath("submap_id"), submap.submap_id, limits.max_id_length));
+  SEMEDGE_RETURN_IF_ERROR(CheckId(FieldPath("vehicle_id"), submap.vehicle_id, limits.max_id_length));
+  SEMEDGE_RETURN_IF_ERROR(CheckId(FieldPath("session_id"), submap.session_id, limits.max_id_length));
   SEMEDGE_RETURN_IF_ERROR(ValidateCalibration(submap.calibration));
 
   const AnchorPose& anchor = submap.anchor;
-  SEMEDGE_RETURN_IF_ERROR(
-      CheckRange("anchor.latitude_deg", anchor.latitude_deg, -geo::kMaxLatitudeDeg, geo::kMaxLatitudeDeg));
-  SEMEDGE_RETURN_IF_ERROR(CheckRange("anchor.longitude_deg", anchor.longitude_deg, -180.0, 180.0));
-  SEMEDGE_RETURN_IF_ERROR(CheckRange("anchor.altitude_m", anchor.altitude_m, -1000.0, 10000.0));
-  SEMEDGE_RETURN_IF_ERROR(CheckQuaternion("anchor.enu_from_anchor", anchor.enu_from_anchor));
+  const FieldPath anchor_path("anchor");
+  SEMEDGE_RETURN_IF_ERROR(CheckRange(anchor_path.Field("latitude_deg"), anchor.latitude_deg, -geo::kMaxLatitudeDeg,
+                                     geo::kMaxLatitudeDeg));
+  SEMEDGE_RETURN_IF_ERROR(CheckRange(anchor_path.Field("longitude_deg"), anchor.longitude_deg, -180.0, 180.0));
+  SEMEDGE_RETURN_IF_ERROR(CheckRange(anchor_path.Field("altitude_m"), anchor.altitude_m, -1000.0, 10000.0));
+  SEMEDGE_RETURN_IF_ERROR(CheckQuaternion(anchor_path.Field("enu_from_anchor"), anchor.enu_from_anchor));
 
-  SEMEDGE_RETURN_IF_ERROR(
-      CheckCount("keyframes", submap.keyframes.size(), 1, limits.max_keyframes, "keyframe"));
-  SEMEDGE_RETURN_IF_ERROR(
-      CheckCount("landmarks", submap.landmarks.size(), 0, limits.max_landmarks, "landmark"));
-  int64_t previous_stamp_ns = 0;
+  const FieldPath keyframes("keyframes");
+  const FieldPath landmarks("landmarks");
+  SEMEDGE_RETURN_IF_ERROR(CheckCount(keyframes, submap.keyframes.size(), 1, limits.max_keyframes, "keyframe"));
+  SEMEDGE_RETURN_IF_ERROR(CheckCount(landmarks, submap.landmarks.size(), 0, limits.max_landmarks, "landmark"));
   for (size_t i = 0; i < submap.keyframes.size(); ++i) {
-    SEMEDGE_RETURN_IF_ERROR(ValidateKeyframe(submap, i, limits, previous_stamp_ns));
-    previous_stamp_ns = submap.keyframes[i].stamp_ns;
+    SEMEDGE_RETURN_IF_ERROR(ValidateKeyframe(keyframes.Index(i), submap, i, limits));
   }
   for (size_t i = 0; i < submap.landmarks.size(); ++i) {
     const Eigen::Vector3d& position = submap.landmarks[i].position_in_anchor;
     if (!position.allFinite() || position.norm() > limits.max_distance_from_anchor_m) {
-      return Invalid(absl::StrCat("landmarks[", i, "].position_in_anchor"),
-                     absl::StrCat(position.norm(), " m from the anchor, at most ",
-                                  limits.max_distance_from_anchor_m));
+      const FieldPath landmark = landmarks.Index(i);
+      return Invalid(landmark.Field("position_in_anchor"),
+                     absl::StrCat(position.norm(), " m from the anchor, at most ", limits.max_distance_from_anchor_m));
     }
   }
   return absl::OkStatus();

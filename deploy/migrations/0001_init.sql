@@ -11,6 +11,7 @@ CREATE TABLE submaps (
   sequence        integer NOT NULL CHECK (sequence >= 0),
   format_version  integer NOT NULL,
   content_sha256  text NOT NULL CHECK (content_sha256 ~ '^[0-9a-f]{64}$'),
+  -- Already zstd-compressed: stored out of line without a second compression.
   blob            bytea NOT NULL,
   blob_bytes      integer NOT NULL,
   keyframe_count  integer NOT NULL,
@@ -24,6 +25,7 @@ CREATE TABLE submaps (
   captured_at     timestamptz NOT NULL,
   received_at     timestamptz NOT NULL DEFAULT now()
 );
+ALTER TABLE submaps ALTER COLUMN blob SET STORAGE EXTERNAL;
 CREATE INDEX submaps_footprint_gist ON submaps USING gist (footprint);
 CREATE INDEX submaps_session ON submaps (session_id, sequence);
 CREATE INDEX submaps_vehicle ON submaps (vehicle_id);

@@ -166,6 +166,7 @@ absl::StatusOr<std::unique_ptr<IngestServer>> IngestServer::Start(const Options&
   if (server->server_ == nullptr || server->port_ == 0) {
     return absl::UnavailableError(absl::StrCat("cannot listen on ", options.listen_address));
   }
+  server->server_->GetHealthCheckService()->SetServingStatus(kServiceName, true);
   server->server_->GetHealthCheckService()->SetServingStatus(true);
   server->watcher_ = std::thread([s = server.get()] { s->WatchDatabase(); });
   logger->info("ingest_listening address={} port={}", options.listen_address, server->port_);
