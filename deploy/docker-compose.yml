@@ -48,6 +48,15 @@ services:
       timeout: 5s
       retries: 10
       start_period: 30s
+    # Ingest lets in-flight uploads finish for up to 30 s (--shutdown_grace_s) after SIGTERM.
+    stop_grace_period: 35s
+    read_only: true
+    tmpfs:
+      - /tmp
+    cap_drop:
+      - ALL
+    security_opt:
+      - no-new-privileges:true
     restart: unless-stopped
 
 volumes:

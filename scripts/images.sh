@@ -267,12 +267,19 @@ base_for() {
 }
 
 build_image() {
-  local name="$1" context="$2" base="$3" t0=$SECONDS
+  local name="$1" context="$2" base="$3" t0=$SECONDS old_id new_id
+  old_id="$(docker image inspect -f '{{.Id}}' "semedge-$name:$TAG" 2>/dev/null || true)"
   log "$name: docker build (FROM $base)"
   if ! docker build "${BUILD_NET_ARGS[@]}" --build-arg "BASE_IMAGE=$base" \
     -t "semedge-$name:$TAG" "$context" >"$WORK/$name-build.log" 2>&1; then
     tail -n 40 "$WORK/$name-build.log" >&2
     die "$name: docker build failed"
+  fi
+  new_id="$(docker image inspect -f '{{.Id}}' "semedge-$name:$TAG")"
+  # The image this tag replaced is kept only while something still uses or names it.
+  if [ -n "$old_id" ] && [ "$old_id" != "$new_id" ] &&
+    [ -z "$(docker image inspect -f '{{join .RepoTags ""}}' "$old_id" 2>/dev/null)" ]; then
+    docker rmi "$old_id" >/dev/null 2>&1 || true
   fi
   log "$name: built semedge-$name:$TAG in $((SECONDS - t0)) s"
 }
