@@ -10,7 +10,7 @@ PACKAGES=(
   # contract and transport
   protobuf-compiler libprotobuf-dev protobuf-compiler-grpc libgrpc++-dev libabsl-dev libssl-dev
   # maths, vision, optimisation
-  libeigen3-dev libceres-dev libopencv-core-dev libopencv-imgproc-dev libopencv-calib3d-dev
+  libeigen3-dev libboost-dev libceres-dev libopencv-core-dev libopencv-imgproc-dev libopencv-calib3d-dev
   libopencv-imgcodecs-dev libgeographiclib-dev
   # storage
   libpq-dev postgresql-15 postgresql-15-postgis-3 postgresql-client-15
