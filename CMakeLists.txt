@@ -24,6 +24,17 @@ find_package(PostgreSQL REQUIRED)
 find_package(OpenSSL REQUIRED)
 find_package(PkgConfig REQUIRED)
 find_package(Eigen3 3.4 CONFIG REQUIRED)
+find_package(Ceres REQUIRED)
+# Debian ships OpenCV's CMake config only with the all-modules package; the modules used
+# here are found directly.
+find_path(OPENCV_INCLUDE_DIR opencv2/core.hpp PATH_SUFFIXES opencv4 REQUIRED)
+add_library(semedge_opencv INTERFACE)
+target_include_directories(semedge_opencv INTERFACE ${OPENCV_INCLUDE_DIR})
+foreach(module core imgproc imgcodecs calib3d)
+  find_library(OPENCV_${module}_LIBRARY opencv_${module} REQUIRED)
+  target_link_libraries(semedge_opencv INTERFACE ${OPENCV_${module}_LIBRARY})
+endforeach()
+add_library(OpenCV::opencv ALIAS semedge_opencv)
 pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)
 pkg_check_modules(GEOGRAPHICLIB REQUIRED IMPORTED_TARGET geographiclib)
 

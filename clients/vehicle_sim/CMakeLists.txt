@@ -1,1 +1,6 @@
 add_subdirectory(world)
+foreach(part drive sensors contours frontend app)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${part}/CMakeLists.txt)
+    add_subdirectory(${part})
+  endif()
+endforeach()

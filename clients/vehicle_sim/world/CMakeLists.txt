@@ -32,6 +32,9 @@ semedge_add_library(
     Threads::Threads
 )
 
+# Boost 1.74 headers that Boost.Geometry includes announce their own deprecation.
+target_compile_definitions(semedge_sim_world PRIVATE BOOST_ALLOW_DEPRECATED_HEADERS)
+
 # The shared OSM extracts live beside the repository; tests also honour
 # SEMEDGE_SHARED_DIR at run time.
 set(SEMEDGE_SHARED_DIR "${PROJECT_SOURCE_DIR}/../shared" CACHE PATH "Shared data directory")
