@@ -25,6 +25,7 @@ find_package(OpenSSL REQUIRED)
 find_package(PkgConfig REQUIRED)
 find_package(Eigen3 3.4 CONFIG REQUIRED)
 find_package(Ceres REQUIRED)
+find_package(nlohmann_json 3 CONFIG REQUIRED)
 # Debian ships OpenCV's CMake config only with the all-modules package; the modules used
 # here are found directly.
 find_path(OPENCV_INCLUDE_DIR opencv2/core.hpp PATH_SUFFIXES opencv4 REQUIRED)

@@ -15,7 +15,7 @@ PACKAGES=(
   # storage
   libpq-dev postgresql-15 postgresql-15-postgis-3 postgresql-client-15
   # utilities
-  libspdlog-dev libfmt-dev libgtest-dev libgmock-dev libzstd-dev zstd libcpp-httplib-dev
+  nlohmann-json3-dev libspdlog-dev libfmt-dev libgtest-dev libgmock-dev libzstd-dev zstd libcpp-httplib-dev
   libosmium2-dev libprotozero-dev zlib1g-dev libbz2-dev libexpat1-dev
   # images built without a registry
   debootstrap

@@ -1,0 +1,119 @@
+// semedge-vehicle-sim: a simulated fleet. Records deterministic drives (submaps plus ground
+// truth) and replays them into an ingest service as concurrent vehicles.
+//
+//   semedge-vehicle-sim record --world builtin --sessions 4 --seed 1 --out DIR
+//   semedge-vehicle-sim record --osm FILE.osm.pbf --bbox 9.51,47.13,9.53,47.15 --sessions 4 --out DIR
+//   semedge-vehicle-sim replay DIR --target 127.0.0.1:50051 --vehicles 4 --token_secret_file F [--rate R]
+
+#include <cstdio>
+#include <iostream>
+
+#include "absl/flags/flag.h"
+#include "absl/flags/parse.h"
+#include "absl/flags/usage.h"
+#include "clients/vehicle_sim/app/recorder.h"
+#include "clients/vehicle_sim/app/replay.h"
+#include "clients/vehicle_sim/app/world_spec.h"
+#include "common/auth/token.h"
+
+ABSL_FLAG(std::string, world, "builtin", "record: 'builtin' (a generated town) or 'osm' (with --osm)");
+ABSL_FLAG(std::string, osm, "", "record: an OpenStreetMap .osm.pbf file to drive in");
+ABSL_FLAG(std::string, bbox, "", "record: lon0,lat0,lon1,lat1 of the OSM area");
+ABSL_FLAG(int, sessions, 4, "record: number of drives");
+ABSL_FLAG(uint64_t, seed, 1, "record: seed of the world and the drives");
+ABSL_FLAG(double, km_per_session, 2.0, "record: route length per drive, km");
+ABSL_FLAG(double, gps_sigma, 1.5, "record: per-axis sigma of the GPS bias, metres");
+ABSL_FLAG(int, fleet, 0, "record: vehicles the drives are dealt to (0: one per drive)");
+ABSL_FLAG(int, threads, 2, "record: drives recorded in parallel");
+ABSL_FLAG(std::string, out, "", "record: output directory");
+ABSL_FLAG(std::string, target, "127.0.0.1:50051", "replay: ingest service host:port");
+ABSL_FLAG(int, vehicles, 4, "replay: vehicles uploading at once");
+ABSL_FLAG(double, rate, 0.0, "replay: most submaps per second per vehicle (0: unlimited)");
+ABSL_FLAG(std::string, token_secret_file, "", "replay: secret the vehicle tokens are issued from");
+
+namespace semedge::vehicle_sim {
+namespace {
+
+int Record() {
+  WorldSpec spec;
+  spec.seed = absl::GetFlag(FLAGS_seed);
+  if (!absl::GetFlag(FLAGS_osm).empty() || absl::GetFlag(FLAGS_world) == "osm") {
+    spec.kind = "osm";
+    spec.osm_path = absl::GetFlag(FLAGS_osm);
+    if (spec.osm_path.empty()) {
+      std::cerr << "record: --world osm needs --osm FILE\n";
+      return 2;
+    }
+  } else if (absl::GetFlag(FLAGS_world) != "builtin") {
+    std::cerr << "record: --world must be builtin or osm\n";
+    return 2;
+  }
+  if (!absl::GetFlag(FLAGS_bbox).empty()) {
+    if (absl::Status parsed = spec.ParseBbox(absl::GetFlag(FLAGS_bbox)); !parsed.ok()) {
+      std::cerr << "record: " << parsed.message() << "\n";
+      return 2;
+    }
+  }
+  if (absl::GetFlag(FLAGS_out).empty()) {
+    std::cerr << "record: --out DIR is required\n";
+    return 2;
+  }
+  std::fprintf(stderr, "record: building the %s world...\n", spec.kind.c_str());
+  absl::StatusOr<World> world = BuildWorld(spec);
+  if (!world.ok()) {
+    std::cerr << "record: " << world.status().message() << "\n";
+    return 1;
+  }
+  Recorder::Options options;
+  options.sessions = absl::GetFlag(FLAGS_sessions);
+  options.seed = absl::GetFlag(FLAGS_seed);
+  options.km_per_session = absl::GetFlag(FLAGS_km_per_session);
+  options.gps.sigma_bias_m = absl::GetFlag(FLAGS_gps_sigma);
+  options.fleet_size = absl::GetFlag(FLAGS_fleet);
+  options.threads = absl::GetFlag(FLAGS_threads);
+  absl::StatusOr<RecordSummary> summary = Recorder(options).Record(spec, *world, absl::GetFlag(FLAGS_out));
+  if (!summary.ok()) {
+    std::cerr << "record: " << summary.status().message() << "\n";
+    return 1;
+  }
+  std::cout << summary->BriefReport() << "\nwritten: " << absl::GetFlag(FLAGS_out) << "\n";
+  return 0;
+}
+
+int Replay(const std::string& dir) {
+  absl::StatusOr<std::vector<RecordedSubmap>> submaps = ListRecordedSubmaps(dir);
+  if (!submaps.ok()) {
+    std::cerr << "replay: " << submaps.status().message() << "\n";
+    return 2;
+  }
+  FleetReplayer::Options options;
+  options.target = absl::GetFlag(FLAGS_target);
+  options.vehicles = absl::GetFlag(FLAGS_vehicles);
+  options.rate = absl::GetFlag(FLAGS_rate);
+  absl::StatusOr<std::string> secret = auth::ReadSecretFile(absl::GetFlag(FLAGS_token_secret_file));
+  if (!secret.ok()) {
+    std::cerr << "replay: --token_secret_file: " << secret.status().message() << "\n";
+    return 2;
+  }
+  options.token_secret = *secret;
+  absl::StatusOr<ReplaySummary> summary = FleetReplayer(options).Replay(*submaps);
+  if (!summary.ok()) {
+    std::cerr << "replay: " << summary.status().message() << "\n";
+    return 2;
+  }
+  std::cout << summary->BriefReport() << "\n";
+  return summary->rejected == 0 ? 0 : 1;
+}
+
+}  // namespace
+}  // namespace semedge::vehicle_sim
+
+int main(int argc, char** argv) {
+  absl::SetProgramUsageMessage(
+      "semedge-vehicle-sim record|replay: records simulated drives, replays them into semedge-ingest");
+  std::vector<char*> args = absl::ParseCommandLine(argc, argv);
+  if (args.size() >= 2 && std::string(args[1]) == "record") return semedge::vehicle_sim::Record();
+  if (args.size() == 3 && std::string(args[1]) == "replay") return semedge::vehicle_sim::Replay(args[2]);
+  std::cerr << "usage: semedge-vehicle-sim record --out DIR [...] | replay DIR --target HOST:PORT [...]\n";
+  return 2;
+}

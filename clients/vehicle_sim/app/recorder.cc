@@ -1,0 +1,539 @@
+#include "clients/vehicle_sim/app/recorder.h"
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <mutex>
+#include <numeric>
+#include <thread>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "clients/vehicle_sim/world/geojson.h"
+#include "common/geo/local_frame.h"
+#include "common/submap/codec.h"
+#include "common/submap/validate.h"
+
+namespace semedge::vehicle_sim {
+namespace {
+
+namespace fs = std::filesystem;
+
+// What the vehicle has at one keyframe, and the truth behind it.
+struct KeyframeRecord {
+  FrameTruth truth;
+  submap::Odometry odometry;  // since the previous keyframe
+  Eigen::Vector3d gps_in_world = Eigen::Vector3d::Zero();
+  std::vector<submap::Contour> contours;
+  std::vector<LandmarkSighting> sightings;
+};
+
+struct SessionResult {
+  std::string session_id;
+  std::string vehicle_id;
+  double length_m = 0.0;
+  std::vector<std::string> submap_ids;
+  int keyframes = 0;
+  std::string truth_csv;
+  RecordSummary parts;  // bytes, stage times and the largest errors of this session
+  double error_sum_m = 0.0;
+  int error_count = 0;
+  std::vector<double> errors_100m_m;
+  std::vector<double> drifts;
+};
+
+using Clock = std::chrono::steady_clock;
+double SecondsSince(Clock::time_point start) { return std::chrono::duration<double>(Clock::now() - start).count(); }
+
+// Largest position error after aligning the first pose, over the whole trajectory.
+double EndPointErrorAfterAligningFirst(const std::vector<geo::Rigid3d>& estimated,
+                                       const std::vector<geo::Rigid3d>& truth) {
+  const geo::Rigid3d first_estimated_inverse = estimated.front().Inverse();
+  const geo::Rigid3d first_truth_inverse = truth.front().Inverse();
+  return ((first_estimated_inverse * estimated.back()).translation -
+          (first_truth_inverse * truth.back()).translation)
+      .norm();
+}
+
+// Bitwise majority of the noisy descriptors of one landmark: what a tracker keeps as the
+// landmark's descriptor.
+submap::Descriptor MajorityDescriptor(const std::vector<const submap::Descriptor*>& descriptors) {
+  submap::Descriptor result{};
+  for (int byte = 0; byte < submap::kDescriptorBytes; ++byte) {
+    for (int bit = 0; bit < 8; ++bit) {
+      int votes = 0;
+      for (const submap::Descriptor* d : descriptors) votes += ((*d)[byte] >> bit) & 1;
+      if (2 * votes > static_cast<int>(descriptors.size())) result[byte] |= static_cast<uint8_t>(1 << bit);
+    }
+  }
+  return result;
+}
+
+void AddPartSizes(const v1::Submap& message, uint64_t compressed_bytes, RecordSummary* parts) {
+  double contours = 0, observations = 0, gps_odometry = 0, landmarks = 0;
+  for (const v1::Keyframe& kf : message.keyframes()) {
+    for (const v1::Contour& c : kf.contours()) contours += c.ByteSizeLong() + 2;
+    observations += kf.observations().ByteSizeLong() + 2;
+    gps_odometry += kf.gps().ByteSizeLong() + kf.odometry().ByteSizeLong() + 4;
+  }
+  for (const v1::Landmark& lm : message.landmarks()) landmarks += lm.ByteSizeLong() + 2;
+  const double total = static_cast<double>(message.ByteSizeLong());
+  const double scale = compressed_bytes / std::max(total, 1.0);
+  parts->bytes_contours += static_cast<uint64_t>(contours * scale);
+  parts->bytes_observations += static_cast<uint64_t>(observations * scale);
+  parts->bytes_gps_odometry += static_cast<uint64_t>(gps_odometry * scale);
+  parts->bytes_landmarks += static_cast<uint64_t>(landmarks * scale);
+  parts->bytes_poses += static_cast<uint64_t>(std::max(0.0, total - contours - observations - gps_odometry - landmarks) * scale);
+}
+
+class SessionRecorder {
+ public:
+  SessionRecorder(const Recorder::Options& options, const World& world, const std::string& dir)
+      : options_(options), world_(world), dir_(dir) {}
+
+  absl::StatusOr<SessionResult> Record(int index) const {
+    SessionResult result;
+    const uint64_t session_seed = options_.seed * 1'000'003 + static_cast<uint64_t>(index);
+    std::mt19937_64 rng(session_seed);
+    result.session_id = absl::StrCat("s", options_.seed, "-", index);
+    const int fleet = options_.fleet_size > 0 ? options_.fleet_size : options_.sessions;
+    result.vehicle_id = absl::StrCat("sim-", options_.seed, "-", index % fleet);
+
+    DriveSimulator::Options drive_options = options_.drive;
+    drive_options.length_m = options_.km_per_session * 1000.0;
+    // Sessions happen at different times: a day apart.
+    drive_options.start_stamp_ns += int64_t{index} * 86'400 * 1'000'000'000;
+    Clock::time_point stage_start = Clock::now();
+    absl::StatusOr<Drive> drive = DriveSimulator(drive_options).Simulate(world_, rng);
+    if (!drive.ok()) return drive.status();
+    result.parts.drive_seconds += SecondsSince(stage_start);
+    result.length_m = drive->length_m;
+
+    GpsModel gps(options_.gps, rng());
+    OdometryModel odometry(options_.odometry, rng());
+    absl::StatusOr<LabelRenderer> renderer = LabelRenderer::Create(world_, options_.calibration, options_.renderer);
+    if (!renderer.ok()) return renderer.status();
+    absl::StatusOr<LandmarkObserver> observer =
+        LandmarkObserver::Create(world_, options_.calibration, options_.landmarks);
+    if (!observer.ok()) return observer.status();
+    absl::StatusOr<ContourExtractor> extractor = ContourExtractor::Create(options_.contours);
+    if (!extractor.ok()) return extractor.status();
+    const geo::Rigid3d vehicle_from_camera = options_.calibration.camera_from_vehicle.Inverse();
+
+    // Keyframes: chosen by the odometry the vehicle measures.
+    std::vector<KeyframeRecord> keyframes;
+    submap::Odometry since_keyframe;
+    for (size_t i = 0; i < drive->frames.size(); ++i) {
+      const FrameTruth& frame = drive->frames[i];
+      if (i > 0) {
+        const FrameTruth& previous = drive->frames[i - 1];
+        const double dt_s = (frame.stamp_ns - previous.stamp_ns) * 1e-9;
+        const double distance_m = (frame.enu_from_vehicle.translation - previous.enu_from_vehicle.translation).norm();
+        const Eigen::Vector3d x0 = previous.enu_from_vehicle.rotation * Eigen::Vector3d::UnitX();
+        const Eigen::Vector3d x1 = frame.enu_from_vehicle.rotation * Eigen::Vector3d::UnitX();
+        const double yaw_change = std::remainder(std::atan2(x1.y(), x1.x()) - std::atan2(x0.y(), x0.x()), 2 * M_PI);
+        const submap::Odometry step = odometry.Measure(distance_m, yaw_change, dt_s);
+        since_keyframe.distance_m += step.distance_m;
+        since_keyframe.yaw_change_rad += step.yaw_change_rad;
+      }
+      const bool first = keyframes.empty();
+      if (!first && since_keyframe.distance_m < options_.keyframe_spacing_m &&
+          std::abs(since_keyframe.yaw_change_rad) < options_.keyframe_turn_rad) {
+        continue;
+      }
+      KeyframeRecord record;
+      record.truth = frame;
+      record.odometry = first ? submap::Odometry() : since_keyframe;
+      since_keyframe = submap::Odometry();
+      record.gps_in_world = gps.Measure(frame.enu_from_vehicle.translation, frame.stamp_ns);
+      const geo::Rigid3d enu_from_camera = frame.enu_from_vehicle * vehicle_from_camera;
+      stage_start = Clock::now();
+      const LabelImage labels = renderer->Render(enu_from_camera, frame.other_cars, rng);
+      result.parts.render_seconds += SecondsSince(stage_start);
+      stage_start = Clock::now();
+      absl::StatusOr<ContourSet> contours = extractor->Extract(labels.labels);
+      if (!contours.ok()) return contours.status();
+      record.contours = std::move(contours->contours);
+      result.parts.contour_seconds += SecondsSince(stage_start);
+      stage_start = Clock::now();
+      record.sightings = observer->Observe(enu_from_camera, frame.other_cars, rng).sightings;
+      result.parts.landmark_seconds += SecondsSince(stage_start);
+      keyframes.push_back(std::move(record));
+    }
+    result.keyframes = static_cast<int>(keyframes.size());
+
+    // Submaps of about submap_length_m by odometry.
+    std::vector<std::pair<size_t, size_t>> ranges;
+    double length_m = 0.0;
+    size_t begin = 0;
+    for (size_t i = 1; i < keyframes.size(); ++i) {
+      length_m += keyframes[i].odometry.distance_m;
+      if (length_m >= options_.submap_length_m) {
+        ranges.emplace_back(begin, i + 1);
+        begin = i + 1;
+        length_m = 0.0;
+      }
+    }
+    if (begin + 2 < keyframes.size()) ranges.emplace_back(begin, keyframes.size());
+
+    const fs::path vehicle_dir = fs::path(dir_) / "submaps" / result.vehicle_id;
+    fs::create_directories(vehicle_dir);
+    result.truth_csv = "submap_id,keyframe_index,stamp_ns,x_m,y_m,z_m,qw,qx,qy,qz\n";
+    for (size_t s = 0; s < ranges.size(); ++s) {
+      absl::Status status = RecordSubmap(keyframes, ranges[s].first, ranges[s].second, static_cast<uint32_t>(s),
+                                         vehicle_dir, &result);
+      if (!status.ok()) return status;
+    }
+    return result;
+  }
+
+ private:
+  absl::Status RecordSubmap(const std::vector<KeyframeRecord>& all,
+                            size_t begin,
+                            size_t end,
+                            uint32_t sequence,
+                            const fs::path& vehicle_dir,
+                            SessionResult* result) const {
+    const EnuFrame& world_frame = world_.frame();
+    auto to_wgs84 = [&](const Eigen::Vector3d& point_in_world) {
+      const GeodeticPoint p = world_frame.ToGeodetic(point_in_world);
+      return geo::Wgs84{p.latitude_deg, p.longitude_deg, p.altitude_m};
+    };
+    // The vehicle's working frame: ENU at its first GPS fix of the submap.
+    const geo::LocalFrame local(to_wgs84(all[begin].gps_in_world));
+
+    std::vector<KeyframeInput> inputs;
+    geo::Rigid3d dead_reckoning;
+    {
+      // Initial heading from the GPS track over the first tens of metres.
+      const size_t ahead = std::min(end - 1, begin + 20);
+      const Eigen::Vector3d d =
+          local.ToEnu(to_wgs84(all[ahead].gps_in_world)) - local.ToEnu(to_wgs84(all[begin].gps_in_world));
+      const double yaw = ahead > begin ? std::atan2(d.y(), d.x()) : 0.0;
+      dead_reckoning = geo::Rigid3d(Eigen::Quaterniond(Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ())),
+                                    Eigen::Vector3d::Zero());
+    }
+    for (size_t i = begin; i < end; ++i) {
+      const KeyframeRecord& record = all[i];
+      KeyframeInput input;
+      input.stamp_ns = record.truth.stamp_ns;
+      input.odometry = i == begin ? submap::Odometry() : record.odometry;
+      if (i > begin) {
+        const double half_yaw = 0.5 * input.odometry.yaw_change_rad;
+        const geo::Rigid3d step(
+            Eigen::Quaterniond(Eigen::AngleAxisd(input.odometry.yaw_change_rad, Eigen::Vector3d::UnitZ())),
+            Eigen::Vector3d(std::cos(half_yaw), std::sin(half_yaw), 0.0) * input.odometry.distance_m);
+        dead_reckoning = dead_reckoning * step;
+      }
+      input.enu_from_vehicle = dead_reckoning;
+      input.gps = EnuGpsFix{local.ToEnu(to_wgs84(record.gps_in_world)), gps_sigma_};
+      for (const LandmarkSighting& sighting : record.sightings) {
+        input.observations.push_back({TrackId(sighting.landmark.value), sighting.keypoint_px});
+      }
+      inputs.push_back(std::move(input));
+    }
+    Clock::time_point stage_start = Clock::now();
+    absl::StatusOr<SubmapEstimate> estimate = SubmapEstimator::Estimate(options_.calibration, inputs, options_.estimator);
+    if (!estimate.ok()) return estimate.status();
+    result->parts.frontend_seconds += SecondsSince(stage_start);
+    if (!estimate->summary.success) {
+      return absl::InternalError(absl::StrCat("submap ", result->session_id, ":", sequence,
+                                              ": frontend failed: ", estimate->summary.reason));
+    }
+
+    submap::Submap submap;
+    submap.vehicle_id = result->vehicle_id;
+    submap.session_id = result->session_id;
+    submap.sequence = sequence;
+    submap.submap_id = absl::StrCat(result->session_id, ":", sequence);
+    submap.calibration = options_.calibration;
+    const geo::Rigid3d& local_from_anchor = estimate->enu_from_vehicle.front();
+    const geo::Wgs84 anchor = local.ToWgs84(local_from_anchor.translation);
+    submap.anchor.latitude_deg = anchor.latitude_deg;
+    submap.anchor.longitude_deg = anchor.longitude_deg;
+    submap.anchor.altitude_m = anchor.altitude_m;
+    submap.anchor.enu_from_anchor = local_from_anchor.rotation;
+    submap.anchor.stamp_ns = all[begin].truth.stamp_ns;
+    const geo::Rigid3d anchor_from_local = local_from_anchor.Inverse();
+
+    // Landmarks the estimator kept, in first-seen order, with their tracked descriptors.
+    std::map<int32_t, std::vector<const submap::Descriptor*>> descriptors;
+    for (size_t i = begin; i < end; ++i) {
+      for (const LandmarkSighting& sighting : all[i].sightings) {
+        descriptors[sighting.landmark.value].push_back(&sighting.descriptor);
+      }
+    }
+    std::map<int32_t, Eigen::Vector3d> landmark_in_local;
+    for (const EstimatedLandmark& landmark : estimate->landmarks) {
+      landmark_in_local[landmark.track_id.value] = landmark.point_in_enu;
+    }
+    std::map<int32_t, uint32_t> track_index;  // track id -> index in the submap
+    for (const std::vector<TrackObservation>& observations : estimate->inlier_observations) {
+      for (const TrackObservation& observation : observations) {
+        const int32_t track = observation.track_id.value;
+        if (track_index.count(track) != 0) continue;
+        const auto landmark = landmark_in_local.find(track);
+        if (landmark == landmark_in_local.end()) continue;
+        track_index[track] = static_cast<uint32_t>(submap.landmarks.size());
+        submap::Landmark lm;
+        lm.position_in_anchor = anchor_from_local * landmark->second;
+        lm.descriptor = MajorityDescriptor(descriptors[track]);
+        submap.landmarks.push_back(lm);
+      }
+    }
+
+    for (size_t k = 0; k < estimate->enu_from_vehicle.size(); ++k) {
+      const KeyframeRecord& record = all[begin + k];
+      submap::Keyframe kf;
+      kf.stamp_ns = record.truth.stamp_ns;
+      kf.anchor_from_vehicle = anchor_from_local * estimate->enu_from_vehicle[k];
+      const geo::Wgs84 fix = to_wgs84(record.gps_in_world);
+      kf.gps = submap::GpsFix{fix.latitude_deg, fix.longitude_deg, fix.altitude_m, gps_sigma_};
+      kf.odometry = k == 0 ? submap::Odometry() : record.odometry;
+      for (const TrackObservation& observation : estimate->inlier_observations[k]) {
+        const auto index = track_index.find(observation.track_id.value);
+        if (index != track_index.end()) kf.observations.push_back({index->second, observation.keypoint_px});
+      }
+      std::sort(kf.observations.begin(), kf.observations.end(),
+                [](const submap::Observation& a, const submap::Observation& b) { return a.landmark_index < b.landmark_index; });
+      kf.observations.erase(std::unique(kf.observations.begin(), kf.observations.end(),
+                                        [](const submap::Observation& a, const submap::Observation& b) {
+                                          return a.landmark_index == b.landmark_index;
+                                        }),
+                            kf.observations.end());
+      kf.contours = record.contours;
+      submap.keyframes.push_back(std::move(kf));
+
+      // Truth, and the frontend's local error after aligning the first keyframe.
+      const geo::Rigid3d& truth = record.truth.enu_from_vehicle;
+      absl::StrAppendFormat(&result->truth_csv, "%s,%d,%d,%.4f,%.4f,%.4f,%.9f,%.9f,%.9f,%.9f\n", submap.submap_id, k,
+                            kf.stamp_ns, truth.translation.x(), truth.translation.y(), truth.translation.z(),
+                            truth.rotation.w(), truth.rotation.x(), truth.rotation.y(), truth.rotation.z());
+      const Eigen::Vector3d true_local = (all[begin].truth.enu_from_vehicle.Inverse() * truth).translation;
+      const double error_m = (submap.keyframes.back().anchor_from_vehicle.translation - true_local).norm();
+      result->error_sum_m += error_m;
+      ++result->error_count;
+      result->parts.max_local_error_m = std::max(result->parts.max_local_error_m, error_m);
+    }
+
+    // Accuracy over 100 m of driving, from every 5th keyframe.
+    std::vector<geo::Rigid3d> truth_poses;
+    std::vector<double> distance_m = {0.0};
+    for (size_t i = begin; i < end; ++i) {
+      truth_poses.push_back(all[i].truth.enu_from_vehicle);
+      if (i > begin) {
+        distance_m.push_back(distance_m.back() +
+                             (truth_poses.back().translation - truth_poses[truth_poses.size() - 2].translation).norm());
+      }
+    }
+    for (size_t i = 0, j = 0; i < truth_poses.size(); i += 5) {
+      while (j < truth_poses.size() && distance_m[j] - distance_m[i] < 100.0) ++j;
+      if (j == truth_poses.size()) break;
+      result->errors_100m_m.push_back(EndPointErrorAfterAligningFirst(
+          {submap.keyframes[i].anchor_from_vehicle, submap.keyframes[j].anchor_from_vehicle},
+          {truth_poses[i], truth_poses[j]}));
+    }
+    if (options_.measure_drift) {
+      std::vector<KeyframeInput> without_gps = inputs;
+      for (KeyframeInput& input : without_gps) input.gps.reset();
+      absl::StatusOr<SubmapEstimate> drifting =
+          SubmapEstimator::Estimate(options_.calibration, without_gps, options_.estimator);
+      if (drifting.ok() && drifting->summary.success && distance_m.back() > 0) {
+        result->drifts.push_back(EndPointErrorAfterAligningFirst(drifting->enu_from_vehicle, truth_poses) /
+                                 distance_m.back());
+      }
+    }
+
+    stage_start = Clock::now();
+    if (absl::Status valid = submap::Validate(submap); !valid.ok()) {
+      return absl::InternalError(absl::StrCat("recorded submap ", submap.submap_id, " is invalid: ", valid.message()));
+    }
+    absl::StatusOr<v1::Submap> message = submap::ToProto(submap);
+    if (!message.ok()) return message.status();
+    absl::StatusOr<std::string> blob = submap::EncodeCompressed(submap);
+    if (!blob.ok()) return blob.status();
+    result->parts.encode_seconds += SecondsSince(stage_start);
+    AddPartSizes(*message, blob->size(), &result->parts);
+    result->parts.bytes += blob->size();
+    const fs::path path = vehicle_dir / absl::StrFormat("%s-%04d.submap", result->session_id, sequence);
+    std::ofstream file(path, std::ios::binary);
+    file.write(blob->data(), static_cast<std::streamsize>(blob->size()));
+    if (!file) return absl::InternalError(absl::StrCat(path.string(), ": cannot write"));
+    result->submap_ids.push_back(submap.submap_id);
+    return absl::OkStatus();
+  }
+
+  const Recorder::Options& options_;
+  const World& world_;
+  const std::string dir_;
+  const Eigen::Vector3d gps_sigma_ = GpsModel(options_.gps, 0).ReportedSigma();
+};
+
+}  // namespace
+
+double RecordSummary::keyframes_per_core_second() const {
+  const double cpu_seconds =
+      drive_seconds + render_seconds + contour_seconds + landmark_seconds + frontend_seconds + encode_seconds;
+  return cpu_seconds > 0 ? keyframes / cpu_seconds : 0.0;
+}
+
+std::string RecordSummary::BriefReport() const {
+  auto per_km = [this](uint64_t part) { return km > 0 ? part / km / 1e3 : 0.0; };
+  const double per_keyframe_ms = keyframes > 0 ? 1e3 / keyframes : 0.0;
+  std::string report = absl::StrFormat(
+      "%d sessions, %d submaps, %d keyframes, %.2f km in %.1f s (%.0f keyframes/s per core)\n"
+      "  per keyframe: drive %.2f ms, render %.2f ms, contours %.2f ms, landmarks %.2f ms, frontend %.2f ms, "
+      "encode %.2f ms\n"
+      "  %.1f KB/km: poses %.1f, gps+odometry %.1f, contours %.1f, observations %.1f, landmarks %.1f\n"
+      "  frontend position error after aligning the anchor: mean %.3f m, max %.3f m; over 100 m: mean %.3f m, "
+      "p95 %.3f m (%d pairs)",
+      sessions, submaps, keyframes, km, seconds, keyframes_per_core_second(), drive_seconds * per_keyframe_ms,
+      render_seconds * per_keyframe_ms, contour_seconds * per_keyframe_ms, landmark_seconds * per_keyframe_ms,
+      frontend_seconds * per_keyframe_ms, encode_seconds * per_keyframe_ms, bytes_per_km() / 1e3,
+      per_km(bytes_poses), per_km(bytes_gps_odometry), per_km(bytes_contours), per_km(bytes_observations),
+      per_km(bytes_landmarks), mean_local_error_m, max_local_error_m, mean_error_100m_m, p95_error_100m_m,
+      num_100m_pairs);
+  if (mean_drift_without_gps > 0) {
+    absl::StrAppendFormat(&report, "\n  drift without GPS: mean %.2f %%, max %.2f %% of the submap length",
+                          100 * mean_drift_without_gps, 100 * max_drift_without_gps);
+  }
+  return report;
+}
+
+submap::CameraCalibration Recorder::DefaultCalibration() {
+  submap::CameraCalibration calibration;
+  calibration.width_px = 1280;
+  calibration.height_px = 720;
+  calibration.fx_px = 640.0 / std::tan(35.0 * M_PI / 180.0);
+  calibration.fy_px = calibration.fx_px;
+  calibration.cx_px = 640.0;
+  calibration.cy_px = 360.0;
+  calibration.camera_height_m = 1.4;
+  // Camera axes from vehicle axes (x right = -y, y down = -z, z forward = x), pitched down.
+  Eigen::Matrix3d camera_from_vehicle_axes;
+  camera_from_vehicle_axes << 0, -1, 0, 0, 0, -1, 1, 0, 0;
+  const Eigen::Matrix3d pitch = Eigen::AngleAxisd(3.0 * M_PI / 180.0, Eigen::Vector3d::UnitX()).toRotationMatrix();
+  const Eigen::Matrix3d rotation = pitch * camera_from_vehicle_axes;
+  const Eigen::Vector3d camera_in_vehicle(1.5, 0.0, 1.4);
+  calibration.camera_from_vehicle = geo::Rigid3d(Eigen::Quaterniond(rotation), -(rotation * camera_in_vehicle));
+  return calibration;
+}
+
+absl::Status Recorder::Options::Validate() const {
+  if (sessions < 1) return absl::InvalidArgumentError("sessions: need at least 1");
+  if (!(km_per_session > 0.05)) return absl::InvalidArgumentError("km_per_session: need more than 0.05");
+  if (!(submap_length_m >= 50.0)) return absl::InvalidArgumentError("submap_length_m: need at least 50");
+  if (!(keyframe_spacing_m > 0.1)) return absl::InvalidArgumentError("keyframe_spacing_m: need more than 0.1");
+  if (threads < 1) return absl::InvalidArgumentError("threads: need at least 1");
+  if (absl::Status s = drive.Validate(); !s.ok()) return s;
+  if (absl::Status s = gps.Validate(); !s.ok()) return s;
+  return odometry.Validate();
+}
+
+absl::StatusOr<RecordSummary> Recorder::Record(const WorldSpec& spec, const World& world, const std::string& dir) const {
+  if (absl::Status valid = options_.Validate(); !valid.ok()) return valid;
+  const auto start = std::chrono::steady_clock::now();
+  fs::create_directories(fs::path(dir) / "truth");
+  if (absl::Status written = WriteGeoJson(world, (fs::path(dir) / "truth" / "world.geojson").string()); !written.ok()) {
+    return written;
+  }
+
+  const SessionRecorder session_recorder(options_, world, dir);
+  std::vector<absl::StatusOr<SessionResult>> results(options_.sessions, absl::UnknownError("not recorded"));
+  std::atomic<int> next{0};
+  std::atomic<int> done{0};
+  std::mutex progress_mutex;
+  const bool progress = options_.progress && isatty(STDERR_FILENO);
+  auto worker = [&]() {
+    for (int index = next++; index < options_.sessions; index = next++) {
+      results[index] = session_recorder.Record(index);
+      const int finished = ++done;
+      if (progress) {
+        std::lock_guard<std::mutex> lock(progress_mutex);
+        std::fprintf(stderr, "\rrecording: %d/%d sessions%s", finished, options_.sessions,
+                     finished == options_.sessions ? "\n" : "");
+      }
+    }
+  };
+  std::vector<std::thread> threads;
+  for (int t = 0; t < std::min(options_.threads, options_.sessions); ++t) threads.emplace_back(worker);
+  for (std::thread& thread : threads) thread.join();
+
+  RecordSummary summary;
+  nlohmann::json sessions = nlohmann::json::array();
+  double error_sum = 0.0;
+  int error_count = 0;
+  std::vector<double> errors_100m;
+  std::vector<double> drifts;
+  for (auto& result : results) {
+    if (!result.ok()) return result.status();
+    std::ofstream truth(fs::path(dir) / "truth" / (result->session_id + ".csv"));
+    truth << result->truth_csv;
+    sessions.push_back({{"session_id", result->session_id},
+                        {"vehicle_id", result->vehicle_id},
+                        {"length_m", result->length_m},
+                        {"keyframes", result->keyframes},
+                        {"submaps", result->submap_ids}});
+    ++summary.sessions;
+    summary.submaps += static_cast<int>(result->submap_ids.size());
+    summary.keyframes += result->keyframes;
+    summary.km += result->length_m / 1000.0;
+    summary.bytes += result->parts.bytes;
+    summary.bytes_poses += result->parts.bytes_poses;
+    summary.bytes_gps_odometry += result->parts.bytes_gps_odometry;
+    summary.bytes_contours += result->parts.bytes_contours;
+    summary.bytes_observations += result->parts.bytes_observations;
+    summary.bytes_landmarks += result->parts.bytes_landmarks;
+    summary.drive_seconds += result->parts.drive_seconds;
+    summary.render_seconds += result->parts.render_seconds;
+    summary.contour_seconds += result->parts.contour_seconds;
+    summary.landmark_seconds += result->parts.landmark_seconds;
+    summary.frontend_seconds += result->parts.frontend_seconds;
+    summary.encode_seconds += result->parts.encode_seconds;
+    summary.max_local_error_m = std::max(summary.max_local_error_m, result->parts.max_local_error_m);
+    error_sum += result->error_sum_m;
+    error_count += result->error_count;
+    errors_100m.insert(errors_100m.end(), result->errors_100m_m.begin(), result->errors_100m_m.end());
+    drifts.insert(drifts.end(), result->drifts.begin(), result->drifts.end());
+  }
+  summary.mean_local_error_m = error_count > 0 ? error_sum / error_count : 0.0;
+  summary.num_100m_pairs = static_cast<int>(errors_100m.size());
+  if (!errors_100m.empty()) {
+    std::sort(errors_100m.begin(), errors_100m.end());
+    summary.mean_error_100m_m =
+        std::accumulate(errors_100m.begin(), errors_100m.end(), 0.0) / static_cast<double>(errors_100m.size());
+    summary.p95_error_100m_m = errors_100m[static_cast<size_t>(0.95 * (errors_100m.size() - 1))];
+  }
+  if (!drifts.empty()) {
+    summary.mean_drift_without_gps =
+        std::accumulate(drifts.begin(), drifts.end(), 0.0) / static_cast<double>(drifts.size());
+    summary.max_drift_without_gps = *std::max_element(drifts.begin(), drifts.end());
+  }
+  summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+
+  const nlohmann::json manifest = {
+      {"format", 1},
+      {"world", spec.ToJson()},
+      {"scenario",
+       {{"sessions", options_.sessions},
+        {"seed", options_.seed},
+        {"km_per_session", options_.km_per_session},
+        {"gps_sigma_bias_m", options_.gps.sigma_bias_m},
+        {"gps_sigma_white_m", options_.gps.sigma_white_m},
+        {"km_driven", summary.km},
+        {"keyframes", summary.keyframes},
+        {"bytes", summary.bytes}}},
+      {"sessions", sessions}};
+  std::ofstream file(fs::path(dir) / "manifest.json");
+  file << manifest.dump(2) << "\n";
+  if (!file) return absl::InternalError(absl::StrCat(dir, "/manifest.json: cannot write"));
+  return summary;
+}
+
+}  // namespace semedge::vehicle_sim

@@ -1,0 +1,120 @@
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <string>
+
+#include "absl/status/statusor.h"
+#include "clients/vehicle_sim/app/world_spec.h"
+#include "clients/vehicle_sim/contours/contour_extractor.h"
+#include "clients/vehicle_sim/drive/drive_simulator.h"
+#include "clients/vehicle_sim/drive/sensor_models.h"
+#include "clients/vehicle_sim/frontend/submap_estimator.h"
+#include "clients/vehicle_sim/sensors/label_renderer.h"
+#include "clients/vehicle_sim/sensors/landmark_observer.h"
+#include "clients/vehicle_sim/world/world.h"
+#include "common/submap/submap.h"
+
+namespace semedge::vehicle_sim {
+
+// Records simulated drives: for each session a drive through the world, the camera, GPS and
+// odometry along it, the vehicle frontend (paper III.A, IV.A: contours, landmark tracks,
+// keyframes, per-submap pose graph and bundle adjustment), and compressed submaps, written
+// with the ground truth to a recording directory:
+//
+//   DIR/manifest.json                 scenario, world, sessions and their submaps
+//   DIR/submaps/<vehicle>/<id>.submap compressed submaps, as uploaded
+//   DIR/truth/world.geojson           ground-truth edges (RFC 7946)
+//   DIR/truth/<session>.csv           true keyframe poses in the world's ENU frame
+//
+// Deterministic per seed: the same options give byte-identical submaps.
+//
+//   Recorder recorder(Recorder::Options());
+//   absl::StatusOr<RecordSummary> summary = recorder.Record(spec, world, "/tmp/rec");
+struct RecordSummary {
+  int sessions = 0;
+  int submaps = 0;
+  int keyframes = 0;
+  double km = 0.0;
+  uint64_t bytes = 0;
+  // Serialized (uncompressed) bytes by part, scaled to the compressed total.
+  uint64_t bytes_poses = 0;
+  uint64_t bytes_gps_odometry = 0;
+  uint64_t bytes_contours = 0;
+  uint64_t bytes_observations = 0;
+  uint64_t bytes_landmarks = 0;
+  double seconds = 0.0;
+  // Seconds spent per stage, summed over the sessions (each session runs on one thread).
+  double drive_seconds = 0.0;
+  double render_seconds = 0.0;
+  double contour_seconds = 0.0;
+  double landmark_seconds = 0.0;
+  double frontend_seconds = 0.0;
+  double encode_seconds = 0.0;
+  // Keyframe position error of the frontend against ground truth after aligning each
+  // submap's anchor (submap-local accuracy), metres.
+  double mean_local_error_m = 0.0;
+  double max_local_error_m = 0.0;
+  // Error of the position 100 m further along the drive, relative to an aligned keyframe
+  // (every 5th keyframe as the start), metres.
+  int num_100m_pairs = 0;
+  double mean_error_100m_m = 0.0;
+  double p95_error_100m_m = 0.0;
+  // With Options::measure_drift: the frontend run again without GPS; the end-point error
+  // after aligning the anchor, as a fraction of the submap's length (mean over submaps).
+  double mean_drift_without_gps = 0.0;
+  double max_drift_without_gps = 0.0;
+
+  // CPU-seconds of the stages per keyframe, inverted: keyframes per second per core.
+  double keyframes_per_core_second() const;
+
+  double bytes_per_km() const { return km > 0 ? bytes / km : 0.0; }
+  std::string BriefReport() const;
+};
+
+class Recorder {
+ public:
+  struct Options {
+    int sessions = 4;
+    uint64_t seed = 1;
+    // Route length of each session, km.
+    double km_per_session = 2.0;
+    // Length of one submap, metres.
+    double submap_length_m = 300.0;
+    // A keyframe every this many metres...
+    double keyframe_spacing_m = 1.5;
+    // ... or after this much turning, radians.
+    double keyframe_turn_rad = 0.1;
+    // Sessions recorded in parallel.
+    int threads = 2;
+    // Vehicles of the fleet; sessions are dealt to them in turn.
+    int fleet_size = 0;  // 0: one vehicle per session
+    submap::CameraCalibration calibration = DefaultCalibration();
+    DriveSimulator::Options drive;
+    GpsModel::Options gps;
+    OdometryModel::Options odometry;
+    LabelRenderer::Options renderer;
+    LandmarkObserver::Options landmarks;
+    ContourExtractor::Options contours;
+    SubmapEstimator::Options estimator;
+    // Progress on stderr where it is a terminal.
+    bool progress = true;
+    // Also run the frontend without GPS to measure its drift (for benchmarks).
+    bool measure_drift = false;
+
+    absl::Status Validate() const;
+  };
+
+  // A forward camera 1.4 m high, 1280x720, 70 degrees horizontal field of view, pitched
+  // down by 3 degrees.
+  static submap::CameraCalibration DefaultCalibration();
+
+  explicit Recorder(Options options) : options_(std::move(options)) {}
+
+  absl::StatusOr<RecordSummary> Record(const WorldSpec& spec, const World& world, const std::string& dir) const;
+
+ private:
+  Options options_;
+};
+
+}  // namespace semedge::vehicle_sim

@@ -1,0 +1,9 @@
+semedge_add_test(NAME replay_test
+  SRCS replay_test.cc
+  LINK
+    semedge::sim_app
+    semedge::ingest_grpc
+    semedge::db_testing
+    semedge::util
+  TIMEOUT 300
+)
