@@ -7,3 +7,12 @@ semedge_add_test(NAME replay_test
     semedge::util
   TIMEOUT 300
 )
+semedge_add_test(NAME recorder_test
+  SRCS recorder_test.cc
+  LINK
+    semedge::sim_app
+    semedge::ingest_grpc
+    semedge::db_testing
+    semedge::util
+  TIMEOUT 600
+)

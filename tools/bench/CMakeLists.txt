@@ -9,3 +9,14 @@ semedge_add_executable(NAME semedge-bench-ingest
     absl::flags
     absl::flags_parse
 )
+
+if(TARGET semedge_sim_app)
+  semedge_add_executable(NAME semedge-bench-sim
+    SRCS sim_bench.cc
+    LINK
+      semedge::sim_app
+      absl::flags
+      absl::flags_parse
+  )
+  target_compile_definitions(semedge-bench-sim PRIVATE SEMEDGE_SHARED_DIR_DEFAULT="${SEMEDGE_SHARED_DIR}")
+endif()

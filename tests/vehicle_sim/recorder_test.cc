@@ -1,0 +1,199 @@
+// Recorded drives in the built-in town: files, determinism, validity, frontend accuracy,
+// and the recording replayed into a real ingest service over loopback gRPC and PostGIS.
+
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include <gtest/gtest.h>
+
+#include "absl/strings/str_cat.h"
+#include "clients/vehicle_sim/app/recorder.h"
+#include "clients/vehicle_sim/app/replay.h"
+#include "clients/vehicle_sim/app/world_spec.h"
+#include "common/db/test_database.h"
+#include "common/submap/codec.h"
+#include "common/submap/validate.h"
+#include "common/util/logging.h"
+#include "services/ingest/ingest_service.h"
+
+namespace semedge::vehicle_sim {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string ReadFile(const fs::path& path) {
+  std::ifstream file(path, std::ios::binary);
+  std::stringstream content;
+  content << file.rdbuf();
+  return content.str();
+}
+
+// One world and one recording shared by the tests (recording is the slow part).
+class RecorderTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    spec_ = new WorldSpec();
+    spec_->seed = 5;
+    absl::StatusOr<World> world = BuildWorld(*spec_);
+    ASSERT_TRUE(world.ok()) << world.status();
+    world_ = new World(std::move(*world));
+    root_ = new fs::path(fs::temp_directory_path() / absl::StrCat("semedge-recorder-", getpid()));
+    fs::remove_all(*root_);
+    summary_ = new absl::StatusOr<RecordSummary>(Recorder(Options()).Record(*spec_, *world_, (*root_ / "a").string()));
+  }
+  static void TearDownTestSuite() {
+    fs::remove_all(*root_);
+    delete summary_;
+    delete root_;
+    delete world_;
+    delete spec_;
+  }
+
+  static Recorder::Options Options() {
+    Recorder::Options options;
+    options.sessions = 2;
+    options.seed = 11;
+    options.km_per_session = 0.5;
+    options.submap_length_m = 200.0;
+    options.fleet_size = 2;
+    options.threads = 2;
+    options.progress = false;
+    return options;
+  }
+
+  static std::vector<fs::path> SubmapFiles(const fs::path& dir) {
+    std::vector<fs::path> files;
+    for (const auto& entry : fs::recursive_directory_iterator(dir / "submaps")) {
+      if (entry.path().extension() == ".submap") files.push_back(entry.path());
+    }
+    std::sort(files.begin(), files.end());
+    return files;
+  }
+
+  static WorldSpec* spec_;
+  static World* world_;
+  static fs::path* root_;
+  static absl::StatusOr<RecordSummary>* summary_;
+};
+
+WorldSpec* RecorderTest::spec_ = nullptr;
+World* RecorderTest::world_ = nullptr;
+fs::path* RecorderTest::root_ = nullptr;
+absl::StatusOr<RecordSummary>* RecorderTest::summary_ = nullptr;
+
+TEST_F(RecorderTest, WritesSubmapsTruthAndManifest) {
+  ASSERT_TRUE(summary_->ok()) << summary_->status();
+  const RecordSummary& summary = **summary_;
+  EXPECT_EQ(summary.sessions, 2);
+  EXPECT_NEAR(summary.km, 1.0, 0.1);
+  // A keyframe every 1.5 m of odometry (or 0.1 rad of turning).
+  EXPECT_GT(summary.keyframes, 500);
+  EXPECT_LT(summary.keyframes, 800);
+  const fs::path dir = *root_ / "a";
+  const std::vector<fs::path> files = SubmapFiles(dir);
+  EXPECT_EQ(static_cast<int>(files.size()), summary.submaps);
+  EXPECT_GE(summary.submaps, 4);
+  EXPECT_TRUE(fs::exists(dir / "manifest.json"));
+  EXPECT_TRUE(fs::exists(dir / "truth" / "world.geojson"));
+
+  int keyframes = 0;
+  uint64_t bytes = 0;
+  for (const fs::path& file : files) {
+    const std::string blob = ReadFile(file);
+    bytes += blob.size();
+    absl::StatusOr<submap::Submap> submap = submap::DecodeCompressed(blob);
+    ASSERT_TRUE(submap.ok()) << file << ": " << submap.status();
+    EXPECT_TRUE(submap::Validate(*submap).ok()) << file;
+    EXPECT_EQ(submap->vehicle_id, file.parent_path().filename().string());
+    keyframes += static_cast<int>(submap->keyframes.size());
+    int contours = 0;
+    for (const submap::Keyframe& kf : submap->keyframes) {
+      contours += static_cast<int>(kf.contours.size());
+      ASSERT_TRUE(kf.gps.has_value());
+    }
+    EXPECT_GT(contours, static_cast<int>(submap->keyframes.size())) << "a road seen with few contours";
+    EXPECT_GT(submap->landmarks.size(), 20u) << file;
+  }
+  EXPECT_EQ(keyframes, summary.keyframes);
+  EXPECT_EQ(bytes, summary.bytes);
+
+  // Truth: one row per keyframe per session plus a header.
+  int truth_rows = 0;
+  for (const auto& entry : fs::directory_iterator(dir / "truth")) {
+    if (entry.path().extension() != ".csv") continue;
+    std::ifstream csv(entry.path());
+    std::string line;
+    while (std::getline(csv, line)) ++truth_rows;
+    --truth_rows;
+  }
+  EXPECT_EQ(truth_rows, summary.keyframes);
+}
+
+TEST_F(RecorderTest, FrontendIsLocallyAccurate) {
+  ASSERT_TRUE(summary_->ok()) << summary_->status();
+  const RecordSummary& summary = **summary_;
+  SCOPED_TRACE(summary.BriefReport());
+  EXPECT_GT(summary.num_100m_pairs, 20);
+  EXPECT_LT(summary.mean_error_100m_m, 0.10);
+  EXPECT_LT(summary.mean_local_error_m, 0.30);
+}
+
+TEST_F(RecorderTest, SameSeedGivesTheSameBytes) {
+  ASSERT_TRUE(summary_->ok());
+  Recorder::Options options = Options();
+  options.threads = 1;  // the schedule must not matter
+  absl::StatusOr<RecordSummary> again = Recorder(options).Record(*spec_, *world_, (*root_ / "b").string());
+  ASSERT_TRUE(again.ok()) << again.status();
+  const std::vector<fs::path> a = SubmapFiles(*root_ / "a");
+  const std::vector<fs::path> b = SubmapFiles(*root_ / "b");
+  ASSERT_EQ(a.size(), b.size());
+  for (size_t i = 0; i < a.size(); ++i) {
+    EXPECT_EQ(fs::relative(a[i], *root_ / "a"), fs::relative(b[i], *root_ / "b"));
+    EXPECT_TRUE(ReadFile(a[i]) == ReadFile(b[i])) << a[i];
+  }
+  EXPECT_EQ(ReadFile(*root_ / "a" / "manifest.json"), ReadFile(*root_ / "b" / "manifest.json"));
+}
+
+TEST_F(RecorderTest, ReplayStoresEverySubmap) {
+  ASSERT_TRUE(summary_->ok());
+  using db::testing::TestDatabase;
+  ASSERT_TRUE(TestDatabase::Get().Reset().ok());
+  constexpr char kSecret[] = "recorder-test-secret-0123";
+  const auth::TokenAuthority authority(kSecret);
+  db::ConnectionPool pool(TestDatabase::Get().conninfo(), 4);
+  ingest::IngestCore core(ingest::IngestCore::Options(), &pool, util::NullLogger());
+  ingest::IngestServer::Options server_options;
+  server_options.listen_address = "127.0.0.1:0";
+  auto server = ingest::IngestServer::Start(server_options, &core, &pool, &authority, util::NullLogger());
+  ASSERT_TRUE(server.ok()) << server.status();
+
+  absl::StatusOr<std::vector<RecordedSubmap>> submaps = ListRecordedSubmaps((*root_ / "a").string());
+  ASSERT_TRUE(submaps.ok()) << submaps.status();
+  FleetReplayer::Options options;
+  options.target = absl::StrCat("127.0.0.1:", (*server)->port());
+  options.vehicles = 2;
+  options.token_secret = kSecret;
+  options.progress = false;
+  absl::StatusOr<ReplaySummary> replay = FleetReplayer(options).Replay(*submaps);
+  (*server)->Shutdown();
+  ASSERT_TRUE(replay.ok()) << replay.status();
+  EXPECT_EQ(replay->uploaded, (*summary_)->submaps) << replay->BriefReport();
+  EXPECT_EQ(replay->rejected, 0) << replay->BriefReport();
+  EXPECT_NEAR(replay->km, (*summary_)->km, 0.1);
+
+  auto conn = TestDatabase::Get().Connect();
+  ASSERT_TRUE(conn.ok());
+  auto count = conn->Exec("SELECT count(*), count(DISTINCT vehicle_id) FROM submaps");
+  ASSERT_TRUE(count.ok()) << count.status();
+  EXPECT_EQ(count->GetInt64(0, 0), (*summary_)->submaps);
+  EXPECT_EQ(count->GetInt64(0, 1), 2);
+  auto jobs = conn->Exec("SELECT count(*) FROM jobs WHERE kind = 'merge'");
+  ASSERT_TRUE(jobs.ok()) << jobs.status();
+  EXPECT_GT(jobs->GetInt64(0, 0), 0);
+}
+
+}  // namespace
+}  // namespace semedge::vehicle_sim
