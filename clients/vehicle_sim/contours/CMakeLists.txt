@@ -20,6 +20,7 @@ semedge_add_test(
   SRCS
     contour_extractor_test.cc
     douglas_peucker_test.cc
+    rendered_marking_test.cc
   LINK
     semedge::sim_contours
 )
