@@ -99,12 +99,16 @@ std::vector<Knob> Knobs() {
       {"keyframes_3m", "keyframe_spacing_m = 3 (default 1.5)", [](Recorder::Options* o) { o->keyframe_spacing_m = 3.0; }},
       {"landmarks_30m", "landmarks.max_range_m = 30 (default 60)",
        [](Recorder::Options* o) { o->landmarks.max_range_m = 30.0; }},
-      {"combined_low", "keyframes every 3 m, simplify 1.5 px, min area 200 px, landmarks to 30 m",
+      {"landmarks_8_obs", "min_landmark_observations = 8 (default 3): short tracks not uploaded",
+       [](Recorder::Options* o) { o->min_landmark_observations = 8; }},
+      {"contours_20m", "contour_range_m = 20 (default 30)", [](Recorder::Options* o) { o->contour_range_m = 20; }},
+      {"combined_low", "keyframes every 4 m, simplify 1.5 px, min area 200 px, contours to 20 m, landmarks of 8+",
        [](Recorder::Options* o) {
-         o->keyframe_spacing_m = 3.0;
+         o->keyframe_spacing_m = 4.0;
          o->contours.simplify_epsilon_px = 1.5;
          o->contours.min_area_px = 200;
-         o->landmarks.max_range_m = 30.0;
+         o->contour_range_m = 20;
+         o->min_landmark_observations = 8;
        }},
   };
 }

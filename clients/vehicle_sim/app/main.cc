@@ -24,6 +24,9 @@ ABSL_FLAG(uint64_t, seed, 1, "record: seed of the world and the drives");
 ABSL_FLAG(double, km_per_session, 2.0, "record: route length per drive, km");
 ABSL_FLAG(double, gps_sigma, 1.5, "record: per-axis sigma of the GPS bias, metres");
 ABSL_FLAG(int, fleet, 0, "record: vehicles the drives are dealt to (0: one per drive)");
+ABSL_FLAG(double, keyframe_spacing_m, -1, "record: a keyframe every this many metres (default: the recorder's)");
+ABSL_FLAG(double, contour_range_m, -1, "record: contours of ground up to this far ahead, m (0: all; default: the recorder's)");
+ABSL_FLAG(double, contour_epsilon_px, -1, "record: Douglas-Peucker tolerance of contours, px (default: the recorder's)");
 ABSL_FLAG(int, threads, 2, "record: drives recorded in parallel");
 ABSL_FLAG(std::string, out, "", "record: output directory");
 ABSL_FLAG(std::string, target, "127.0.0.1:50051", "replay: ingest service host:port");
@@ -71,6 +74,11 @@ int Record() {
   options.gps.sigma_bias_m = absl::GetFlag(FLAGS_gps_sigma);
   options.fleet_size = absl::GetFlag(FLAGS_fleet);
   options.threads = absl::GetFlag(FLAGS_threads);
+  if (absl::GetFlag(FLAGS_keyframe_spacing_m) >= 0) options.keyframe_spacing_m = absl::GetFlag(FLAGS_keyframe_spacing_m);
+  if (absl::GetFlag(FLAGS_contour_range_m) >= 0) options.contour_range_m = absl::GetFlag(FLAGS_contour_range_m);
+  if (absl::GetFlag(FLAGS_contour_epsilon_px) >= 0) {
+    options.contours.simplify_epsilon_px = absl::GetFlag(FLAGS_contour_epsilon_px);
+  }
   absl::StatusOr<RecordSummary> summary = Recorder(options).Record(spec, *world, absl::GetFlag(FLAGS_out));
   if (!summary.ok()) {
     std::cerr << "record: " << summary.status().message() << "\n";

@@ -46,6 +46,11 @@ struct SessionResult {
   int error_count = 0;
   std::vector<double> errors_100m_m;
   std::vector<double> drifts;
+  // Odometry calibration: estimated and true (true distance = scale * measured).
+  double odometry_scale = 1.0;
+  double yaw_rate_bias_radps = 0.0;
+  double true_odometry_scale = 1.0;
+  double true_yaw_rate_bias_radps = 0.0;
 };
 
 using Clock = std::chrono::steady_clock;
@@ -76,6 +81,12 @@ submap::Descriptor MajorityDescriptor(const std::vector<const submap::Descriptor
 }
 
 void AddPartSizes(const v1::Submap& message, uint64_t compressed_bytes, RecordSummary* parts) {
+  parts->num_landmarks += message.landmarks_size();
+  for (const v1::Keyframe& kf : message.keyframes()) {
+    parts->num_observations += kf.observations().landmark_delta_size();
+    parts->num_contours += kf.contours_size();
+    for (const v1::Contour& c : kf.contours()) parts->num_contour_points += c.uv_delta_quarter_px_size() / 2;
+  }
   double contours = 0, observations = 0, gps_odometry = 0, landmarks = 0;
   for (const v1::Keyframe& kf : message.keyframes()) {
     for (const v1::Contour& c : kf.contours()) contours += c.ByteSizeLong() + 2;
@@ -94,6 +105,16 @@ void AddPartSizes(const v1::Submap& message, uint64_t compressed_bytes, RecordSu
 
 class SessionRecorder {
  public:
+  // The image row of flat ground at contour_range_m straight ahead (0 when unlimited).
+  int ContourFirstRow() const {
+    if (!(options_.contour_range_m > 0)) return 0;
+    const Eigen::Vector3d ahead_in_camera =
+        options_.calibration.camera_from_vehicle * Eigen::Vector3d(options_.contour_range_m, 0.0, 0.0);
+    if (ahead_in_camera.z() <= 0) return 0;
+    const double v = options_.calibration.fy_px * ahead_in_camera.y() / ahead_in_camera.z() + options_.calibration.cy_px;
+    return std::clamp(static_cast<int>(std::floor(v)), 0, options_.calibration.height_px - 1);
+  }
+
   SessionRecorder(const Recorder::Options& options, const World& world, const std::string& dir)
       : options_(options), world_(world), dir_(dir) {}
 
@@ -122,7 +143,9 @@ class SessionRecorder {
     absl::StatusOr<LandmarkObserver> observer =
         LandmarkObserver::Create(world_, options_.calibration, options_.landmarks);
     if (!observer.ok()) return observer.status();
-    absl::StatusOr<ContourExtractor> extractor = ContourExtractor::Create(options_.contours);
+    ContourExtractor::Options contour_options = options_.contours;
+    contour_options.first_row_px = std::max(contour_options.first_row_px, ContourFirstRow());
+    absl::StatusOr<ContourExtractor> extractor = ContourExtractor::Create(contour_options);
     if (!extractor.ok()) return extractor.status();
     const geo::Rigid3d vehicle_from_camera = options_.calibration.camera_from_vehicle.Inverse();
 
@@ -167,6 +190,13 @@ class SessionRecorder {
       keyframes.push_back(std::move(record));
     }
     result.keyframes = static_cast<int>(keyframes.size());
+    if (options_.calibrate_odometry) {
+      stage_start = Clock::now();
+      if (absl::Status calibrated = CalibrateOdometry(&keyframes, &result); !calibrated.ok()) return calibrated;
+      result.parts.frontend_seconds += SecondsSince(stage_start);
+    }
+    result.true_odometry_scale = 1.0 / odometry.scale();
+    result.true_yaw_rate_bias_radps = odometry.yaw_rate_bias_radps();
 
     // Submaps of about submap_length_m by odometry.
     std::vector<std::pair<size_t, size_t>> ranges;
@@ -194,31 +224,24 @@ class SessionRecorder {
   }
 
  private:
-  absl::Status RecordSubmap(const std::vector<KeyframeRecord>& all,
-                            size_t begin,
-                            size_t end,
-                            uint32_t sequence,
-                            const fs::path& vehicle_dir,
-                            SessionResult* result) const {
-    const EnuFrame& world_frame = world_.frame();
-    auto to_wgs84 = [&](const Eigen::Vector3d& point_in_world) {
-      const GeodeticPoint p = world_frame.ToGeodetic(point_in_world);
-      return geo::Wgs84{p.latitude_deg, p.longitude_deg, p.altitude_m};
-    };
-    // The vehicle's working frame: ENU at its first GPS fix of the submap.
-    const geo::LocalFrame local(to_wgs84(all[begin].gps_in_world));
+  geo::Wgs84 ToWgs84(const Eigen::Vector3d& point_in_world) const {
+    const GeodeticPoint p = world_.frame().ToGeodetic(point_in_world);
+    return geo::Wgs84{p.latitude_deg, p.longitude_deg, p.altitude_m};
+  }
 
+  // The frontend's input for keyframes [begin, end): GPS in the `local` frame, initial
+  // poses by dead reckoning from the heading of the GPS track.
+  std::vector<KeyframeInput> EstimatorInputs(const std::vector<KeyframeRecord>& all,
+                                             size_t begin,
+                                             size_t end,
+                                             const geo::LocalFrame& local,
+                                             bool with_observations) const {
     std::vector<KeyframeInput> inputs;
-    geo::Rigid3d dead_reckoning;
-    {
-      // Initial heading from the GPS track over the first tens of metres.
-      const size_t ahead = std::min(end - 1, begin + 20);
-      const Eigen::Vector3d d =
-          local.ToEnu(to_wgs84(all[ahead].gps_in_world)) - local.ToEnu(to_wgs84(all[begin].gps_in_world));
-      const double yaw = ahead > begin ? std::atan2(d.y(), d.x()) : 0.0;
-      dead_reckoning = geo::Rigid3d(Eigen::Quaterniond(Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ())),
-                                    Eigen::Vector3d::Zero());
-    }
+    const size_t ahead = std::min(end - 1, begin + 20);
+    const Eigen::Vector3d d = local.ToEnu(ToWgs84(all[ahead].gps_in_world)) - local.ToEnu(ToWgs84(all[begin].gps_in_world));
+    const double yaw = ahead > begin ? std::atan2(d.y(), d.x()) : 0.0;
+    geo::Rigid3d dead_reckoning(Eigen::Quaterniond(Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ())),
+                                local.ToEnu(ToWgs84(all[begin].gps_in_world)));
     for (size_t i = begin; i < end; ++i) {
       const KeyframeRecord& record = all[i];
       KeyframeInput input;
@@ -232,12 +255,52 @@ class SessionRecorder {
         dead_reckoning = dead_reckoning * step;
       }
       input.enu_from_vehicle = dead_reckoning;
-      input.gps = EnuGpsFix{local.ToEnu(to_wgs84(record.gps_in_world)), gps_sigma_};
-      for (const LandmarkSighting& sighting : record.sightings) {
-        input.observations.push_back({TrackId(sighting.landmark.value), sighting.keypoint_px});
+      input.gps = EnuGpsFix{local.ToEnu(ToWgs84(record.gps_in_world)), gps_sigma_};
+      if (with_observations) {
+        for (const LandmarkSighting& sighting : record.sightings) {
+          input.observations.push_back({TrackId(sighting.landmark.value), sighting.keypoint_px});
+        }
       }
       inputs.push_back(std::move(input));
     }
+    return inputs;
+  }
+
+  // Wheel-odometry calibration over the whole drive, as a vehicle keeps it: a pose graph of
+  // odometry and GPS over all keyframes gives the odometer scale and yaw-rate bias (GPS
+  // bias wanders too slowly to be told from them within one submap, not over kilometres),
+  // and the keyframes' odometry is corrected with them.
+  absl::Status CalibrateOdometry(std::vector<KeyframeRecord>* keyframes, SessionResult* result) const {
+    if (keyframes->size() < 3) return absl::OkStatus();
+    const geo::LocalFrame local(ToWgs84(keyframes->front().gps_in_world));
+    SubmapEstimator::Options options = options_.estimator;
+    options.estimate_odometry_calibration = true;
+    absl::StatusOr<SubmapEstimate> estimate = SubmapEstimator::Estimate(
+        options_.calibration, EstimatorInputs(*keyframes, 0, keyframes->size(), local, false), options);
+    if (!estimate.ok()) return estimate.status();
+    if (!estimate->summary.success) return absl::OkStatus();  // uncalibrated, as a new car is
+    result->odometry_scale = estimate->summary.odometry_scale;
+    result->yaw_rate_bias_radps = estimate->summary.yaw_rate_bias_radps;
+    for (size_t i = 1; i < keyframes->size(); ++i) {
+      submap::Odometry& odometry = (*keyframes)[i].odometry;
+      const double dt_s = ((*keyframes)[i].truth.stamp_ns - (*keyframes)[i - 1].truth.stamp_ns) * 1e-9;
+      odometry.distance_m *= result->odometry_scale;
+      odometry.yaw_change_rad -= result->yaw_rate_bias_radps * dt_s;
+    }
+    return absl::OkStatus();
+  }
+
+  absl::Status RecordSubmap(const std::vector<KeyframeRecord>& all,
+                            size_t begin,
+                            size_t end,
+                            uint32_t sequence,
+                            const fs::path& vehicle_dir,
+                            SessionResult* result) const {
+    auto to_wgs84 = [this](const Eigen::Vector3d& point_in_world) { return ToWgs84(point_in_world); };
+    // The vehicle's working frame: ENU at its first GPS fix of the submap.
+    const geo::LocalFrame local(to_wgs84(all[begin].gps_in_world));
+
+    const std::vector<KeyframeInput> inputs = EstimatorInputs(all, begin, end, local, /*with_observations=*/true);
     Clock::time_point stage_start = Clock::now();
     absl::StatusOr<SubmapEstimate> estimate = SubmapEstimator::Estimate(options_.calibration, inputs, options_.estimator);
     if (!estimate.ok()) return estimate.status();
@@ -269,8 +332,13 @@ class SessionRecorder {
         descriptors[sighting.landmark.value].push_back(&sighting.descriptor);
       }
     }
+    std::map<int32_t, int> inliers;
+    for (const std::vector<TrackObservation>& observations : estimate->inlier_observations) {
+      for (const TrackObservation& observation : observations) ++inliers[observation.track_id.value];
+    }
     std::map<int32_t, Eigen::Vector3d> landmark_in_local;
     for (const EstimatedLandmark& landmark : estimate->landmarks) {
+      if (inliers[landmark.track_id.value] < options_.min_landmark_observations) continue;
       landmark_in_local[landmark.track_id.value] = landmark.point_in_enu;
     }
     std::map<int32_t, uint32_t> track_index;  // track id -> index in the submap
@@ -391,14 +459,21 @@ std::string RecordSummary::BriefReport() const {
       "  per keyframe: drive %.2f ms, render %.2f ms, contours %.2f ms, landmarks %.2f ms, frontend %.2f ms, "
       "encode %.2f ms\n"
       "  %.1f KB/km: poses %.1f, gps+odometry %.1f, contours %.1f, observations %.1f, landmarks %.1f\n"
+      "  per keyframe: %.1f contours of %.1f points, %.1f observations; %.1f landmarks per submap\n"
       "  frontend position error after aligning the anchor: mean %.3f m, max %.3f m; over 100 m: mean %.3f m, "
       "p95 %.3f m (%d pairs)",
       sessions, submaps, keyframes, km, seconds, keyframes_per_core_second(), drive_seconds * per_keyframe_ms,
       render_seconds * per_keyframe_ms, contour_seconds * per_keyframe_ms, landmark_seconds * per_keyframe_ms,
       frontend_seconds * per_keyframe_ms, encode_seconds * per_keyframe_ms, bytes_per_km() / 1e3,
       per_km(bytes_poses), per_km(bytes_gps_odometry), per_km(bytes_contours), per_km(bytes_observations),
-      per_km(bytes_landmarks), mean_local_error_m, max_local_error_m, mean_error_100m_m, p95_error_100m_m,
+      per_km(bytes_landmarks), num_contours / std::max(1.0, 1.0 * keyframes),
+      num_contour_points / std::max(1.0, 1.0 * num_contours), num_observations / std::max(1.0, 1.0 * keyframes),
+      num_landmarks / std::max(1.0, 1.0 * submaps), mean_local_error_m, max_local_error_m, mean_error_100m_m, p95_error_100m_m,
       num_100m_pairs);
+  if (max_odometry_scale_error > 0) {
+    absl::StrAppendFormat(&report, "\n  odometry calibration error per drive: scale %.3f %%, yaw-rate bias %.5f rad/s",
+                          100 * max_odometry_scale_error, max_yaw_rate_bias_error_radps);
+  }
   if (mean_drift_without_gps > 0) {
     absl::StrAppendFormat(&report, "\n  drift without GPS: mean %.2f %%, max %.2f %% of the submap length",
                           100 * mean_drift_without_gps, 100 * max_drift_without_gps);
@@ -490,6 +565,10 @@ absl::StatusOr<RecordSummary> Recorder::Record(const WorldSpec& spec, const Worl
     summary.bytes_contours += result->parts.bytes_contours;
     summary.bytes_observations += result->parts.bytes_observations;
     summary.bytes_landmarks += result->parts.bytes_landmarks;
+    summary.num_contours += result->parts.num_contours;
+    summary.num_contour_points += result->parts.num_contour_points;
+    summary.num_landmarks += result->parts.num_landmarks;
+    summary.num_observations += result->parts.num_observations;
     summary.drive_seconds += result->parts.drive_seconds;
     summary.render_seconds += result->parts.render_seconds;
     summary.contour_seconds += result->parts.contour_seconds;
@@ -499,6 +578,13 @@ absl::StatusOr<RecordSummary> Recorder::Record(const WorldSpec& spec, const Worl
     summary.max_local_error_m = std::max(summary.max_local_error_m, result->parts.max_local_error_m);
     error_sum += result->error_sum_m;
     error_count += result->error_count;
+    if (options_.calibrate_odometry) {
+      summary.max_odometry_scale_error = std::max(summary.max_odometry_scale_error,
+                                                  std::abs(result->odometry_scale - result->true_odometry_scale));
+      summary.max_yaw_rate_bias_error_radps =
+          std::max(summary.max_yaw_rate_bias_error_radps,
+                   std::abs(result->yaw_rate_bias_radps - result->true_yaw_rate_bias_radps));
+    }
     errors_100m.insert(errors_100m.end(), result->errors_100m_m.begin(), result->errors_100m_m.end());
     drifts.insert(drifts.end(), result->drifts.begin(), result->drifts.end());
   }

@@ -43,6 +43,11 @@ struct RecordSummary {
   uint64_t bytes_contours = 0;
   uint64_t bytes_observations = 0;
   uint64_t bytes_landmarks = 0;
+  // What the submaps carry.
+  int64_t num_contours = 0;
+  int64_t num_contour_points = 0;
+  int64_t num_landmarks = 0;
+  int64_t num_observations = 0;
   double seconds = 0.0;
   // Seconds spent per stage, summed over the sessions (each session runs on one thread).
   double drive_seconds = 0.0;
@@ -64,6 +69,9 @@ struct RecordSummary {
   // after aligning the anchor, as a fraction of the submap's length (mean over submaps).
   double mean_drift_without_gps = 0.0;
   double max_drift_without_gps = 0.0;
+  // Largest error of the per-drive odometry calibration: scale (unitless), yaw-rate bias.
+  double max_odometry_scale_error = 0.0;
+  double max_yaw_rate_bias_error_radps = 0.0;
 
   // CPU-seconds of the stages per keyframe, inverted: keyframes per second per core.
   double keyframes_per_core_second() const;
@@ -85,6 +93,12 @@ class Recorder {
     double keyframe_spacing_m = 1.5;
     // ... or after this much turning, radians.
     double keyframe_turn_rad = 0.1;
+    // Landmarks the frontend kept with fewer inlier observations are not uploaded (nor
+    // their observations): short tracks cost bytes and seldom match across sessions.
+    int min_landmark_observations = 3;
+    // Contours are extracted below the image row where flat ground this far ahead appears, m
+    // (0: the whole image).
+    double contour_range_m = 30.0;
     // Sessions recorded in parallel.
     int threads = 2;
     // Vehicles of the fleet; sessions are dealt to them in turn.
@@ -99,6 +113,8 @@ class Recorder {
     SubmapEstimator::Options estimator;
     // Progress on stderr where it is a terminal.
     bool progress = true;
+    // Calibrate the wheel odometry over each whole drive before the per-submap frontend.
+    bool calibrate_odometry = true;
     // Also run the frontend without GPS to measure its drift (for benchmarks).
     bool measure_drift = false;
 

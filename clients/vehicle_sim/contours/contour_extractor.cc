@@ -223,6 +223,7 @@ absl::Status ContourExtractor::Options::Validate() const {
   if (!(simplify_epsilon_px >= 0.0) || !std::isfinite(simplify_epsilon_px)) {
     return absl::InvalidArgumentError(absl::StrFormat("simplify_epsilon_px: %g, need >= 0", simplify_epsilon_px));
   }
+  if (first_row_px < 0) return absl::InvalidArgumentError(absl::StrFormat("first_row_px: %d, need >= 0", first_row_px));
   if (!(min_open_length_px >= 0.0) || !std::isfinite(min_open_length_px)) {
     return absl::InvalidArgumentError(absl::StrFormat("min_open_length_px: %g, need >= 0", min_open_length_px));
   }
@@ -241,13 +242,24 @@ absl::StatusOr<ContourSet> ContourExtractor::Extract(const cv::Mat& labels) cons
                         labels.empty() ? -1 : labels.type()));
   }
   ContourSet set;
-  cv::Mat mask(labels.size(), CV_8UC1);
+  // Rows above first_row_px are not used: the contours run as if the image began there.
+  const int first_row = std::clamp(options_.first_row_px, 0, labels.rows - 1);
+  const cv::Mat used = labels.rowRange(first_row, labels.rows);
+  std::array<int, 256> histogram{};
+  for (int row = 0; row < used.rows; ++row) {
+    const uint8_t* line = used.ptr<uint8_t>(row);
+    for (int col = 0; col < used.cols; ++col) ++histogram[line[col]];
+  }
+  cv::Mat mask;
+  cv::Mat table(1, 256, CV_8UC1);
   for (const ClassSpec& spec : TransmittedClasses()) {
-    for (int row = 0; row < labels.rows; ++row) {
-      const uint8_t* in = labels.ptr<uint8_t>(row);
-      uint8_t* out = mask.ptr<uint8_t>(row);
-      for (int col = 0; col < labels.cols; ++col) out[col] = spec.member[in[col]] ? 255 : 0;
+    bool present = false;
+    for (int label = 0; label < 256; ++label) {
+      table.at<uint8_t>(0, label) = spec.member[label] ? 255 : 0;
+      present = present || (spec.member[label] && histogram[label] > 0);
     }
+    if (!present) continue;
+    cv::LUT(used, table, mask);
     std::vector<std::vector<cv::Point>> outer;
     cv::findContours(mask, outer, cv::RETR_EXTERNAL, cv::CHAIN_APPROX_NONE);
     for (size_t i = 0; i < outer.size(); ++i) {
@@ -266,7 +278,7 @@ absl::StatusOr<ContourSet> ContourExtractor::Extract(const cv::Mat& labels) cons
         ++set.num_small_segments;
         continue;
       }
-      const std::vector<OutlinePoint> outline = OutlineBuilder(labels, box.x - 1, box.y - 1).Build(edges);
+      const std::vector<OutlinePoint> outline = OutlineBuilder(used, box.x - 1, box.y - 1).Build(edges);
       const auto first_dropped =
           std::find_if(outline.begin(), outline.end(), [](const OutlinePoint& p) { return p.dropped; });
       if (first_dropped == outline.end()) {
@@ -277,6 +289,7 @@ absl::StatusOr<ContourSet> ContourExtractor::Extract(const cv::Mat& labels) cons
         contour.semantic_class = spec.semantic_class;
         contour.closed = true;
         contour.points_px = SimplifyRing(ring, options_.simplify_epsilon_px);
+        for (Point& p : contour.points_px) p.y() += first_row;
         set.contours.push_back(std::move(contour));
         ++set.num_closed;
         continue;
@@ -299,6 +312,7 @@ absl::StatusOr<ContourSet> ContourExtractor::Extract(const cv::Mat& labels) cons
         contour.start_cut = true;
         contour.end_cut = true;
         contour.points_px = std::move(simple);
+        for (Point& p : contour.points_px) p.y() += first_row;
         set.contours.push_back(std::move(contour));
         ++set.num_open;
       };

@@ -75,6 +75,10 @@ class ContourExtractor {
     double simplify_epsilon_px = 0.7;
     // Open pieces shorter than this (along the simplified polyline) are dropped, px.
     double min_open_length_px = 2.0;
+    // Rows above this one are not used, as if the image began there (the recorder sets it
+    // to the image row of the flat ground at its contour range: far ground is seen too
+    // obliquely to be worth its bytes). Points on that row count as border points.
+    int first_row_px = 0;
 
     absl::Status Validate() const;
   };

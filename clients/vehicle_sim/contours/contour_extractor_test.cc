@@ -140,6 +140,24 @@ TEST(ContourExtractor, BorderPointsAreDroppedAndTheContourOpensThere) {
   EXPECT_EQ(open.points_px.back(), Point(0.5, 80));
 }
 
+TEST(ContourExtractor, RowsAboveFirstRowAreNotUsed) {
+  cv::Mat labels = Blank();
+  Fill(&labels, 100, 40, 140, 90, kMarking);  // straddles row 60
+  Fill(&labels, 200, 10, 220, 50, kMarking);  // wholly above it
+  ContourExtractor::Options options;
+  options.first_row_px = 60;
+  const ContourSet set = Extract(labels, options);
+  const std::vector<submap::Contour> markings = OfClass(set, v1::SEMANTIC_CLASS_LANE_MARKING);
+  ASSERT_EQ(markings.size(), 1u) << set.BriefReport();
+  EXPECT_FALSE(markings[0].closed);
+  // Cut along row 60 as along the border; the rest keeps image coordinates.
+  ASSERT_EQ(markings[0].points_px.size(), 4u);
+  EXPECT_EQ(markings[0].points_px.front(), Point(100, 60.5));
+  EXPECT_EQ(markings[0].points_px[1], Point(100, 90));
+  EXPECT_EQ(markings[0].points_px[2], Point(140, 90));
+  EXPECT_EQ(markings[0].points_px.back(), Point(140, 60.5));
+}
+
 TEST(ContourExtractor, OccluderSplitsTheContourAndNoKeptPointTouchesIt) {
   cv::Mat labels = Blank();
   Fill(&labels, 0, 0, 320, 200, kDrivable);

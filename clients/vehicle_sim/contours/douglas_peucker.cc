@@ -101,6 +101,22 @@ std::vector<Eigen::Vector2d> SimplifyRing(const std::vector<Eigen::Vector2d>& ri
   for (size_t i = 0; i < n; ++i) {
     if (kept[i]) kept_indices.push_back(i);
   }
+  if (kept_indices.size() < 3) {
+    // A sliver within epsilon of one chord: a ring needs a third point, the one farthest
+    // from that chord.
+    size_t third = 1;
+    double third_distance = -1.0;
+    for (size_t i = 1; i < n; ++i) {
+      if (i == b) continue;
+      const double distance = PointToSegmentDistance(rotated[i], rotated[0], rotated[b]);
+      if (distance > third_distance) {
+        third_distance = distance;
+        third = i;
+      }
+    }
+    kept_indices.insert(std::upper_bound(kept_indices.begin(), kept_indices.end(), third), third);
+    return {rotated[kept_indices[0]], rotated[kept_indices[1]], rotated[kept_indices[2]]};
+  }
   // The split points were kept unconditionally; drop each whose removal keeps every
   // original point between its neighbours within epsilon of their chord.
   for (const size_t split : {b, size_t{0}}) {

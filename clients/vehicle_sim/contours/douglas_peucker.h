@@ -24,7 +24,8 @@ std::vector<Eigen::Vector2d> SimplifyPolyline(const std::vector<Eigen::Vector2d>
 // A closed ring (first point not repeated). The split points are the point farthest from
 // the centroid and the point farthest from that one, both extreme points of the shape;
 // either is dropped afterwards when it lies within epsilon of its neighbours' chord.
-// Rings of three points or fewer come back unchanged.
+// Rings of three points or fewer come back unchanged; longer ones keep at least three
+// points (a sliver keeps the point farthest from its chord).
 std::vector<Eigen::Vector2d> SimplifyRing(const std::vector<Eigen::Vector2d>& ring, double epsilon);
 
 }  // namespace semedge::vehicle_sim

@@ -101,5 +101,17 @@ TEST(SimplifyRing, CircleWithinEpsilon) {
   EXPECT_LE(simple.size(), 40u);
 }
 
+TEST(SimplifyRing, SliverKeepsThreePoints) {
+  // The crack outline of a one pixel high, 30 pixel long line.
+  std::vector<Point> ring;
+  for (int i = 0; i < 30; ++i) ring.emplace_back(29.5 - i, 0);
+  ring.emplace_back(0, 0.5);
+  for (int i = 0; i < 30; ++i) ring.emplace_back(0.5 + i, 1);
+  ring.emplace_back(30, 0.5);
+  const std::vector<Point> simple = SimplifyRing(ring, 0.7);
+  ASSERT_EQ(simple.size(), 3u);
+  EXPECT_LE(LargestDeviation(ring, simple, true), 0.7);
+}
+
 }  // namespace
 }  // namespace semedge::vehicle_sim

@@ -1,0 +1,288 @@
+#include "common/slam/cost_functors.h"
+
+#include <memory>
+#include <random>
+#include <vector>
+
+#include <ceres/numeric_diff_cost_function.h>
+#include <gtest/gtest.h>
+
+#include "common/geo/rigid3.h"
+#include "common/slam/pose_parameters.h"
+
+namespace semedge::slam {
+namespace {
+
+// Evaluates both cost functions at `parameters` and expects equal residuals and Jacobians
+// (relative to the Jacobian's scale).
+void ExpectSameJacobians(const ceres::CostFunction& analytic,
+                         const ceres::CostFunction& numeric,
+                         const std::vector<double*>& parameters,
+                         double tolerance = 1e-6) {
+  const int num_residuals = analytic.num_residuals();
+  ASSERT_EQ(num_residuals, numeric.num_residuals());
+  const std::vector<int32_t>& sizes = analytic.parameter_block_sizes();
+  ASSERT_EQ(sizes, numeric.parameter_block_sizes());
+  ASSERT_EQ(sizes.size(), parameters.size());
+  std::vector<std::vector<double>> analytic_jacobians(sizes.size());
+  std::vector<std::vector<double>> numeric_jacobians(sizes.size());
+  std::vector<double*> analytic_pointers;
+  std::vector<double*> numeric_pointers;
+  for (size_t i = 0; i < sizes.size(); ++i) {
+    analytic_jacobians[i].resize(num_residuals * sizes[i]);
+    numeric_jacobians[i].resize(num_residuals * sizes[i]);
+    analytic_pointers.push_back(analytic_jacobians[i].data());
+    numeric_pointers.push_back(numeric_jacobians[i].data());
+  }
+  std::vector<double> analytic_residuals(num_residuals);
+  std::vector<double> numeric_residuals(num_residuals);
+  ASSERT_TRUE(analytic.Evaluate(parameters.data(), analytic_residuals.data(),
+                                analytic_pointers.data()));
+  ASSERT_TRUE(
+      numeric.Evaluate(parameters.data(), numeric_residuals.data(), numeric_pointers.data()));
+  for (int r = 0; r < num_residuals; ++r) {
+    EXPECT_NEAR(analytic_residuals[r], numeric_residuals[r], 1e-12);
+  }
+  for (size_t i = 0; i < sizes.size(); ++i) {
+    const Eigen::Map<const Eigen::MatrixXd> a(analytic_jacobians[i].data(), num_residuals,
+                                              sizes[i]);
+    const Eigen::Map<const Eigen::MatrixXd> n(numeric_jacobians[i].data(), num_residuals,
+                                              sizes[i]);
+    EXPECT_LE((a - n).norm(), tolerance * std::max(1.0, a.norm()))
+        << "block " << i << "\nautodiff:\n" << a << "\nnumeric:\n" << n;
+  }
+}
+
+class RandomPoses {
+ public:
+  explicit RandomPoses(uint32_t seed) : random_(seed) {}
+
+  geo::Rigid3d Pose(double translation_scale_m) {
+    const Eigen::Quaterniond rotation(Eigen::Vector4d(Normal(), Normal(), Normal(), Normal()));
+    return geo::Rigid3d(rotation.normalized(), translation_scale_m * Vector3());
+  }
+  Eigen::Vector3d Vector3() { return Eigen::Vector3d(Normal(), Normal(), Normal()); }
+  double Uniform(double low, double high) {
+    return std::uniform_real_distribution<double>(low, high)(random_);
+  }
+  double Normal() { return std::normal_distribution<double>(0.0, 1.0)(random_); }
+
+ private:
+  std::mt19937 random_;
+};
+
+constexpr int kTrials = 20;
+
+TEST(ReprojectionCostFunctor, JacobiansMatchNumericDerivatives) {
+  RandomPoses random(1);
+  const PinholeIntrinsics intrinsics{810.0, 790.0, 641.0, 362.0};
+  for (int trial = 0; trial < kTrials; ++trial) {
+    geo::Rigid3d camera_from_vehicle(
+        Eigen::Quaterniond(Eigen::AngleAxisd(random.Uniform(-0.2, 0.2), Eigen::Vector3d::UnitY())) *
+            Eigen::Quaterniond(0.5, 0.5, -0.5, 0.5),
+        Eigen::Vector3d(0.1, 1.4, -1.5));
+    PoseParameters pose = PoseParameters::FromRigid(random.Pose(20.0));
+    const geo::Rigid3d world_from_camera = pose.ToRigid() * camera_from_vehicle.Inverse();
+    Eigen::Vector3d point_in_world =
+        world_from_camera * Eigen::Vector3d(random.Uniform(-5, 5), random.Uniform(-3, 3),
+                                            random.Uniform(3.0, 40.0));
+    const Eigen::Vector2d keypoint_px(random.Uniform(0, 1280), random.Uniform(0, 720));
+    const double sigma_px = 0.7;
+    std::unique_ptr<ceres::CostFunction> analytic(
+        ReprojectionCostFunctor::Create(intrinsics, camera_from_vehicle, keypoint_px, sigma_px));
+    ceres::NumericDiffCostFunction<ReprojectionCostFunctor, ceres::CENTRAL, 2, 4, 3, 3> numeric(
+        new ReprojectionCostFunctor(intrinsics, camera_from_vehicle, keypoint_px, sigma_px));
+    ExpectSameJacobians(*analytic, numeric,
+                        {pose.rotation(), pose.translation(), point_in_world.data()});
+  }
+}
+
+TEST(ReprojectionCostFunctor, ZeroAtTheTrueProjectionAndScaledBySigma) {
+  const PinholeIntrinsics intrinsics{800.0, 800.0, 640.0, 360.0};
+  // Camera looking along the vehicle's x axis.
+  const geo::Rigid3d camera_from_vehicle(Eigen::Quaterniond(0.5, 0.5, -0.5, 0.5),
+                                         Eigen::Vector3d(0.0, 1.4, 0.0));
+  PoseParameters pose;
+  Eigen::Vector3d point_in_world(10.0, 0.0, 1.4);  // straight ahead at camera height
+  const ReprojectionCostFunctor exact(intrinsics, camera_from_vehicle, {640.0, 360.0}, 0.5);
+  double residuals[2];
+  ASSERT_TRUE(exact(pose.rotation(), pose.translation(), point_in_world.data(), residuals));
+  EXPECT_NEAR(residuals[0], 0.0, 1e-9);
+  EXPECT_NEAR(residuals[1], 0.0, 1e-9);
+  const ReprojectionCostFunctor shifted(intrinsics, camera_from_vehicle, {641.0, 358.0}, 0.5);
+  ASSERT_TRUE(shifted(pose.rotation(), pose.translation(), point_in_world.data(), residuals));
+  EXPECT_NEAR(residuals[0], -2.0, 1e-9);
+  EXPECT_NEAR(residuals[1], 4.0, 1e-9);
+  // A point behind the camera is rejected.
+  Eigen::Vector3d behind(-10.0, 0.0, 1.4);
+  EXPECT_FALSE(exact(pose.rotation(), pose.translation(), behind.data(), residuals));
+}
+
+TEST(RelativePoseCostFunctor, JacobiansMatchNumericDerivatives) {
+  RandomPoses random(2);
+  for (int trial = 0; trial < kTrials; ++trial) {
+    PoseParameters world_from_a = PoseParameters::FromRigid(random.Pose(50.0));
+    PoseParameters world_from_b = PoseParameters::FromRigid(random.Pose(50.0));
+    const geo::Rigid3d measured_a_from_b = random.Pose(5.0);
+    Eigen::Matrix<double, 6, 6> sqrt_information = Eigen::Matrix<double, 6, 6>::Identity() * 3.0;
+    sqrt_information(0, 4) = 0.5;
+    sqrt_information(5, 1) = -0.25;
+    std::unique_ptr<ceres::CostFunction> analytic(
+        RelativePoseCostFunctor::Create(measured_a_from_b, sqrt_information));
+    ceres::NumericDiffCostFunction<RelativePoseCostFunctor, ceres::CENTRAL, 6, 4, 3, 4, 3> numeric(
+        new RelativePoseCostFunctor(measured_a_from_b, sqrt_information));
+    ExpectSameJacobians(*analytic, numeric,
+                        {world_from_a.rotation(), world_from_a.translation(),
+                         world_from_b.rotation(), world_from_b.translation()});
+  }
+}
+
+TEST(RelativePoseCostFunctor, ZeroAtTheMeasurement) {
+  RandomPoses random(3);
+  const geo::Rigid3d world_from_a_pose = random.Pose(50.0);
+  const geo::Rigid3d a_from_b = random.Pose(5.0);
+  PoseParameters world_from_a = PoseParameters::FromRigid(world_from_a_pose);
+  PoseParameters world_from_b = PoseParameters::FromRigid(world_from_a_pose * a_from_b);
+  const RelativePoseCostFunctor functor(a_from_b, Eigen::Matrix<double, 6, 6>::Identity());
+  double residuals[6];
+  ASSERT_TRUE(functor(world_from_a.rotation(), world_from_a.translation(),
+                      world_from_b.rotation(), world_from_b.translation(), residuals));
+  for (double residual : residuals) EXPECT_NEAR(residual, 0.0, 1e-9);
+}
+
+TEST(WheelOdometryCostFunctor, JacobiansMatchNumericDerivatives) {
+  RandomPoses random(4);
+  const WheelOdometrySigmas sigmas{0.02, 0.003, 0.03, 0.05, 0.01};
+  for (int trial = 0; trial < kTrials; ++trial) {
+    PoseParameters world_from_a = PoseParameters::FromRigid(random.Pose(50.0));
+    PoseParameters world_from_b = PoseParameters::FromRigid(random.Pose(50.0));
+    // Also at a straight-line measurement, where the arc model takes its series branch.
+    const WheelOdometryMeasurement measurement{
+        random.Uniform(0.5, 3.0), trial % 4 == 0 ? 0.0 : random.Uniform(-0.3, 0.3), 0.15};
+    double calibration[2] = {random.Uniform(0.97, 1.03), random.Uniform(-0.01, 0.01)};
+    std::unique_ptr<ceres::CostFunction> analytic(
+        WheelOdometryCostFunctor::Create(measurement, sigmas));
+    ceres::NumericDiffCostFunction<WheelOdometryCostFunctor, ceres::CENTRAL, 6, 4, 3, 4, 3, 2>
+        numeric(new WheelOdometryCostFunctor(measurement, sigmas));
+    ExpectSameJacobians(*analytic, numeric,
+                        {world_from_a.rotation(), world_from_a.translation(),
+                         world_from_b.rotation(), world_from_b.translation(), calibration});
+  }
+}
+
+TEST(WheelOdometryCostFunctor, ZeroOnAnArcAndAccountsForCalibration) {
+  // Drive 2 m along a left arc turning 0.2 rad, with the odometer 2 % short and a yaw-rate
+  // bias of 0.01 rad/s over 0.5 s.
+  const double true_distance_m = 2.0;
+  const double true_yaw_rad = 0.2;
+  const double radius_m = true_distance_m / true_yaw_rad;
+  const geo::Rigid3d world_from_a(
+      Eigen::Quaterniond(Eigen::AngleAxisd(0.7, Eigen::Vector3d::UnitZ())), {10.0, -4.0, 1.0});
+  const geo::Rigid3d a_from_b(
+      Eigen::Quaterniond(Eigen::AngleAxisd(true_yaw_rad, Eigen::Vector3d::UnitZ())),
+      {radius_m * std::sin(true_yaw_rad), radius_m * (1.0 - std::cos(true_yaw_rad)), 0.0});
+  PoseParameters a = PoseParameters::FromRigid(world_from_a);
+  PoseParameters b = PoseParameters::FromRigid(world_from_a * a_from_b);
+  const double scale = 1.0 / 0.98;
+  const double bias_radps = 0.01;
+  const WheelOdometryMeasurement measurement{true_distance_m / scale,
+                                             true_yaw_rad + bias_radps * 0.5, 0.5};
+  const WheelOdometryCostFunctor functor(measurement, WheelOdometrySigmas());
+  double calibration[2] = {scale, bias_radps};
+  double residuals[6];
+  ASSERT_TRUE(
+      functor(a.rotation(), a.translation(), b.rotation(), b.translation(), calibration,
+              residuals));
+  for (double residual : residuals) EXPECT_NEAR(residual, 0.0, 1e-9);
+  // An uncalibrated odometer sees the distance 4 cm short: 2 sigmas of 2 cm.
+  double identity[2] = {1.0, bias_radps};
+  ASSERT_TRUE(
+      functor(a.rotation(), a.translation(), b.rotation(), b.translation(), identity, residuals));
+  EXPECT_NEAR(residuals[0], 0.04 * std::sin(0.1) / 0.1 / 0.02, 1e-6);
+  EXPECT_NEAR(residuals[1], 0.0, 1e-9);
+}
+
+TEST(WheelOdometryCostFunctor, IsInvariantToScalingTrajectoryAndOdometerScaleTogether) {
+  // With a free odometer scale, the factor must not prefer a smaller world: scaling both
+  // poses' translations and the scale by the same factor leaves every residual unchanged.
+  RandomPoses random(7);
+  const WheelOdometrySigmas sigmas{0.02, 0.003, 0.03, 0.05, 0.01};
+  for (int trial = 0; trial < kTrials; ++trial) {
+    const geo::Rigid3d world_from_a = random.Pose(50.0);
+    const geo::Rigid3d world_from_b = world_from_a * random.Pose(1.0);
+    const WheelOdometryMeasurement measurement{random.Uniform(0.5, 3.0),
+                                               random.Uniform(-0.3, 0.3), 0.15};
+    const WheelOdometryCostFunctor functor(measurement, sigmas);
+    double residuals[6];
+    double scaled_residuals[6];
+    PoseParameters a = PoseParameters::FromRigid(world_from_a);
+    PoseParameters b = PoseParameters::FromRigid(world_from_b);
+    double calibration[2] = {1.01, 0.002};
+    ASSERT_TRUE(functor(a.rotation(), a.translation(), b.rotation(), b.translation(), calibration,
+                        residuals));
+    const double factor = 0.9;
+    for (double& coordinate : a.translation_m) coordinate *= factor;
+    for (double& coordinate : b.translation_m) coordinate *= factor;
+    calibration[0] *= factor;
+    ASSERT_TRUE(functor(a.rotation(), a.translation(), b.rotation(), b.translation(), calibration,
+                        scaled_residuals));
+    for (int i = 0; i < 6; ++i) EXPECT_NEAR(scaled_residuals[i], residuals[i], 1e-9) << i;
+  }
+}
+
+TEST(GpsPositionCostFunctor, JacobiansMatchNumericDerivatives) {
+  RandomPoses random(5);
+  for (int trial = 0; trial < kTrials; ++trial) {
+    PoseParameters pose = PoseParameters::FromRigid(random.Pose(100.0));
+    const Eigen::Vector3d measured = 100.0 * random.Vector3();
+    const Eigen::Vector3d sigma_m(1.5, 2.0, 3.5);
+    const Eigen::Vector3d antenna_in_vehicle = random.Vector3();
+    std::unique_ptr<ceres::CostFunction> analytic(
+        GpsPositionCostFunctor::Create(measured, sigma_m, antenna_in_vehicle));
+    ceres::NumericDiffCostFunction<GpsPositionCostFunctor, ceres::CENTRAL, 3, 4, 3> numeric(
+        new GpsPositionCostFunctor(measured, sigma_m, antenna_in_vehicle));
+    ExpectSameJacobians(*analytic, numeric, {pose.rotation(), pose.translation()});
+  }
+}
+
+TEST(GpsPositionCostFunctor, UsesTheLeverArm) {
+  const geo::Rigid3d world_from_vehicle(
+      Eigen::Quaterniond(Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitZ())), {5.0, 6.0, 0.0});
+  PoseParameters pose = PoseParameters::FromRigid(world_from_vehicle);
+  // An antenna 1 m ahead of the origin of a vehicle heading north is 1 m north of it.
+  const GpsPositionCostFunctor functor({5.0, 7.0, 1.0}, {0.5, 0.5, 2.0}, {1.0, 0.0, 1.0});
+  double residuals[3];
+  ASSERT_TRUE(functor(pose.rotation(), pose.translation(), residuals));
+  EXPECT_NEAR(residuals[0], 0.0, 1e-12);
+  EXPECT_NEAR(residuals[1], 0.0, 1e-12);
+  EXPECT_NEAR(residuals[2], 0.0, 1e-12);
+  const GpsPositionCostFunctor off({6.0, 7.0, 0.0}, {0.5, 0.5, 2.0}, {1.0, 0.0, 1.0});
+  ASSERT_TRUE(off(pose.rotation(), pose.translation(), residuals));
+  EXPECT_NEAR(residuals[0], -2.0, 1e-12);
+  EXPECT_NEAR(residuals[2], 0.5, 1e-12);
+}
+
+TEST(TiltPriorCostFunctor, JacobiansMatchNumericDerivativesAndMeasureTilt) {
+  RandomPoses random(6);
+  for (int trial = 0; trial < kTrials; ++trial) {
+    PoseParameters pose = PoseParameters::FromRigid(random.Pose(1.0));
+    std::unique_ptr<ceres::CostFunction> analytic(TiltPriorCostFunctor::Create(0.05));
+    ceres::NumericDiffCostFunction<TiltPriorCostFunctor, ceres::CENTRAL, 2, 4> numeric(
+        new TiltPriorCostFunctor(0.05));
+    ExpectSameJacobians(*analytic, numeric, {pose.rotation()});
+  }
+  // A heading change alone costs nothing; 0.01 rad of roll costs 0.2 sigmas.
+  PoseParameters level = PoseParameters::FromRigid(geo::Rigid3d(
+      Eigen::Quaterniond(Eigen::AngleAxisd(2.0, Eigen::Vector3d::UnitZ())), {1.0, 2.0, 3.0}));
+  const TiltPriorCostFunctor functor(0.05);
+  double residuals[2];
+  ASSERT_TRUE(functor(level.rotation(), residuals));
+  EXPECT_NEAR(Eigen::Vector2d(residuals[0], residuals[1]).norm(), 0.0, 1e-12);
+  PoseParameters rolled = PoseParameters::FromRigid(geo::Rigid3d(
+      Eigen::Quaterniond(Eigen::AngleAxisd(0.01, Eigen::Vector3d::UnitX())), {0.0, 0.0, 0.0}));
+  ASSERT_TRUE(functor(rolled.rotation(), residuals));
+  EXPECT_NEAR(Eigen::Vector2d(residuals[0], residuals[1]).norm(), 0.2, 1e-4);
+}
+
+}  // namespace
+}  // namespace semedge::slam
