@@ -1,0 +1,106 @@
+// semedge-eval: runs a scenario through the system and measures the map against the
+// simulated world's ground truth.
+//
+//   semedge-eval --world builtin --sessions 4 --seed 1 --out /tmp/eval
+//   semedge-eval --osm FILE.osm.pbf --bbox 9.51,47.13,9.53,47.15 --sessions 20 --inproc --out DIR
+
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+
+#include "absl/flags/flag.h"
+#include "absl/flags/parse.h"
+#include "absl/flags/usage.h"
+#include "tools/eval/scenario/report.h"
+#include "tools/eval/scenario/scenario.h"
+
+ABSL_FLAG(std::string, world, "builtin", "'builtin' (a generated town) or 'osm' (with --osm)");
+ABSL_FLAG(std::string, osm, "", "an OpenStreetMap .osm.pbf file to drive in");
+ABSL_FLAG(std::string, bbox, "", "lon0,lat0,lon1,lat1 of the OSM area");
+ABSL_FLAG(int, sessions, 4, "number of drives");
+ABSL_FLAG(uint64_t, seed, 1, "seed of the world and the drives");
+ABSL_FLAG(double, km_per_session, 2.0, "route length per drive, km");
+ABSL_FLAG(double, gps_sigma, 1.5, "per-axis sigma of the simulated GPS bias, m");
+ABSL_FLAG(bool, inproc, false, "run the core libraries in this process, without network and database");
+ABSL_FLAG(std::string, db_url, "", "use this database instead of a throwaway PostGIS");
+ABSL_FLAG(std::string, bin_dir, "", "where the service programs are (default: beside this program)");
+ABSL_FLAG(int, vehicles, 4, "vehicles uploading at once");
+ABSL_FLAG(int, threads, 2, "drives recorded in parallel");
+ABSL_FLAG(std::string, out, "", "output directory (report.json, report.md, pictures)");
+
+namespace semedge::eval {
+namespace {
+
+int Main(const char* argv0) {
+  ScenarioOptions options;
+  options.world.seed = absl::GetFlag(FLAGS_seed);
+  if (!absl::GetFlag(FLAGS_osm).empty() || absl::GetFlag(FLAGS_world) == "osm") {
+    options.world.kind = "osm";
+    options.world.osm_path = absl::GetFlag(FLAGS_osm);
+    if (options.world.osm_path.empty()) {
+      std::cerr << "semedge-eval: --world osm needs --osm FILE\n";
+      return 2;
+    }
+  } else if (absl::GetFlag(FLAGS_world) != "builtin") {
+    std::cerr << "semedge-eval: --world must be builtin or osm\n";
+    return 2;
+  }
+  if (!absl::GetFlag(FLAGS_bbox).empty()) {
+    if (absl::Status parsed = options.world.ParseBbox(absl::GetFlag(FLAGS_bbox)); !parsed.ok()) {
+      std::cerr << "semedge-eval: --bbox: " << parsed.message() << "\n";
+      return 2;
+    }
+  }
+  options.out_dir = absl::GetFlag(FLAGS_out);
+  if (options.out_dir.empty()) {
+    std::cerr << "semedge-eval: --out DIR is required\n";
+    return 2;
+  }
+  options.record.sessions = absl::GetFlag(FLAGS_sessions);
+  options.record.seed = absl::GetFlag(FLAGS_seed);
+  options.record.km_per_session = absl::GetFlag(FLAGS_km_per_session);
+  options.record.gps.sigma_bias_m = absl::GetFlag(FLAGS_gps_sigma);
+  options.record.threads = absl::GetFlag(FLAGS_threads);
+  options.inproc = absl::GetFlag(FLAGS_inproc);
+  options.db_url = absl::GetFlag(FLAGS_db_url);
+  options.vehicles = absl::GetFlag(FLAGS_vehicles);
+  options.bin_dir = absl::GetFlag(FLAGS_bin_dir);
+  if (options.bin_dir.empty()) {
+    options.bin_dir = std::filesystem::absolute(std::filesystem::path(argv0)).parent_path().string();
+  }
+  if (absl::Status valid = options.record.Validate(); !valid.ok()) {
+    std::cerr << "semedge-eval: " << valid.message() << "\n";
+    return 2;
+  }
+
+  std::fprintf(stderr, "eval: building the %s world\n", options.world.kind.c_str());
+  absl::StatusOr<vehicle_sim::World> world = vehicle_sim::BuildWorld(options.world);
+  if (!world.ok()) {
+    std::cerr << "semedge-eval: " << world.status().message() << "\n";
+    return 1;
+  }
+  std::filesystem::create_directories(options.out_dir);
+  absl::StatusOr<ScenarioResult> result = RunScenario(options, *world);
+  if (!result.ok()) {
+    std::cerr << "semedge-eval: " << result.status() << "\n";
+    return 1;
+  }
+  absl::StatusOr<Report> report = WriteReport(options, *result, *world);
+  if (!report.ok()) {
+    std::cerr << "semedge-eval: report: " << report.status() << "\n";
+    return 1;
+  }
+  std::cout << report->summary_table << "\nreport: " << options.out_dir << "/report.json, " << options.out_dir
+            << "/report.md\n";
+  for (const std::string& picture : report->pictures) std::cout << "picture: " << picture << "\n";
+  return 0;
+}
+
+}  // namespace
+}  // namespace semedge::eval
+
+int main(int argc, char** argv) {
+  absl::SetProgramUsageMessage("semedge-eval: runs a scenario through semedge and measures it against ground truth");
+  absl::ParseCommandLine(argc, argv);
+  return semedge::eval::Main(argv[0]);
+}

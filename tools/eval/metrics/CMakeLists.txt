@@ -1,0 +1,32 @@
+semedge_add_library(NAME eval_metrics
+  SRCS
+    accuracy_json.cc
+    coverage.cc
+    edge.cc
+    edge_accuracy.cc
+    edge_sampler.cc
+    gps_bound.cc
+    segment_index.cc
+    tile_alignment.cc
+    trajectory.cc
+  PUBLIC_LINK
+    Eigen3::Eigen
+    absl::status
+    absl::statusor
+    absl::str_format
+    absl::strings
+    nlohmann_json::nlohmann_json
+)
+semedge_add_test(NAME eval_metrics_test
+  SRCS
+    accuracy_json_test.cc
+    coverage_test.cc
+    edge_accuracy_test.cc
+    edge_sampler_test.cc
+    gps_bound_test.cc
+    segment_index_test.cc
+    tile_alignment_test.cc
+    trajectory_test.cc
+  LINK
+    semedge::eval_metrics
+)

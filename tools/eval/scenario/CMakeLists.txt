@@ -1,0 +1,24 @@
+semedge_add_library(NAME eval_scenario
+  SRCS
+    plot.cc
+    report.cc
+    scenario.cc
+    service_process.cc
+  PUBLIC_LINK
+    semedge::eval_metrics
+    semedge::sim_app
+    semedge::sim_world
+    nlohmann_json::nlohmann_json
+    OpenCV::opencv
+    Eigen3::Eigen
+    absl::status
+    absl::statusor
+  PRIVATE_LINK
+    semedge::db
+    semedge::submap
+    semedge::geo
+    semedge::uploader
+    semedge::util
+    absl::strings
+    absl::str_format
+)

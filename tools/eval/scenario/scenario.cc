@@ -1,0 +1,278 @@
+#include "tools/eval/scenario/scenario.h"
+
+#include <sys/resource.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <thread>
+
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
+#include "clients/uploader/uploader.h"
+#include "common/auth/token.h"
+#include "common/db/connection.h"
+#include "common/db/embedded_postgis.h"
+#include "common/db/migrations.h"
+#include "common/geo/local_frame.h"
+#include "common/submap/codec.h"
+#include "common/submap/validate.h"
+#include "common/util/hex.h"
+#include "tools/eval/scenario/service_process.h"
+
+namespace semedge::eval {
+namespace {
+
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+
+class StageTimer {
+ public:
+  explicit StageTimer(ScenarioResult* result) : result_(result) {}
+  void Done(const std::string& stage) {
+    const Clock::time_point now = Clock::now();
+    result_->runtime_s.emplace_back(stage, std::chrono::duration<double>(now - last_).count());
+    result_->stages_run.push_back(stage);
+    last_ = now;
+  }
+
+ private:
+  ScenarioResult* result_;
+  Clock::time_point last_ = Clock::now();
+};
+
+void Say(const ScenarioOptions& options, const std::string& line) {
+  if (options.progress) std::fprintf(stderr, "eval: %s\n", line.c_str());
+}
+
+absl::StatusOr<std::string> ReadFile(const std::string& path) {
+  std::ifstream file(path, std::ios::binary);
+  if (!file) return absl::NotFoundError(absl::StrCat(path, ": cannot open"));
+  std::stringstream content;
+  content << file.rdbuf();
+  return content.str();
+}
+
+// True keyframe poses of a recording, keyed by (submap id, keyframe index).
+absl::StatusOr<std::map<std::pair<std::string, int>, KeyframePose>> ReadTruth(const std::string& dir) {
+  std::map<std::pair<std::string, int>, KeyframePose> truth;
+  for (const auto& entry : fs::directory_iterator(fs::path(dir) / "truth")) {
+    if (entry.path().extension() != ".csv") continue;
+    std::ifstream csv(entry.path());
+    std::string line;
+    std::getline(csv, line);  // header
+    while (std::getline(csv, line)) {
+      const std::vector<std::string> f = absl::StrSplit(line, ',');
+      if (f.size() != 10) return absl::DataLossError(absl::StrCat(entry.path().string(), ": bad row '", line, "'"));
+      KeyframePose pose;
+      pose.submap_id = f[0];
+      double v[7];
+      if (!absl::SimpleAtoi(f[1], &pose.keyframe_index) || !absl::SimpleAtoi(f[2], &pose.stamp_ns)) {
+        return absl::DataLossError(absl::StrCat(entry.path().string(), ": bad row '", line, "'"));
+      }
+      for (int i = 0; i < 7; ++i) {
+        if (!absl::SimpleAtod(f[3 + i], &v[i])) {
+          return absl::DataLossError(absl::StrCat(entry.path().string(), ": bad number in '", line, "'"));
+        }
+      }
+      pose.position = Eigen::Vector3d(v[0], v[1], v[2]);
+      pose.rotation = Eigen::Quaterniond(v[3], v[4], v[5], v[6]);
+      truth[{pose.submap_id, pose.keyframe_index}] = pose;
+    }
+  }
+  return truth;
+}
+
+// The keyframes of a submap in the world frame: anchor (WGS84 and ENU orientation there)
+// composed with each keyframe's relative pose.
+std::vector<KeyframePose> KeyframesInWorld(const submap::Submap& submap, const vehicle_sim::World& world) {
+  const geo::LocalFrame anchor_frame(
+      geo::Wgs84{submap.anchor.latitude_deg, submap.anchor.longitude_deg, submap.anchor.altitude_m});
+  std::vector<KeyframePose> poses;
+  for (size_t k = 0; k < submap.keyframes.size(); ++k) {
+    const submap::Keyframe& kf = submap.keyframes[k];
+    const Eigen::Vector3d in_anchor_enu = submap.anchor.enu_from_anchor * kf.anchor_from_vehicle.translation;
+    const geo::Wgs84 wgs84 = anchor_frame.ToWgs84(in_anchor_enu);
+    KeyframePose pose;
+    pose.submap_id = submap.submap_id;
+    pose.keyframe_index = static_cast<int>(k);
+    pose.stamp_ns = kf.stamp_ns;
+    pose.position = world.frame().ToEnu(wgs84.latitude_deg, wgs84.longitude_deg, wgs84.altitude_m);
+    pose.rotation = submap.anchor.enu_from_anchor * kf.anchor_from_vehicle.rotation;
+    poses.push_back(pose);
+  }
+  return poses;
+}
+
+double SelfPeakRssMib() {
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  return usage.ru_maxrss / 1024.0;  // kB on Linux
+}
+
+absl::StatusOr<std::vector<std::string>> StoredBlobs(db::Connection& conn) {
+  absl::StatusOr<db::Result> rows = conn.Exec("SELECT encode(blob, 'hex') FROM submaps ORDER BY submap_id");
+  if (!rows.ok()) return rows.status();
+  std::vector<std::string> blobs;
+  for (int r = 0; r < rows->rows(); ++r) {
+    std::optional<std::string> blob = util::FromHex(rows->Get(r, 0));
+    if (!blob) return absl::DataLossError("submaps.blob: not hex");
+    blobs.push_back(std::move(*blob));
+  }
+  return blobs;
+}
+
+}  // namespace
+
+absl::StatusOr<ScenarioResult> RunScenario(const ScenarioOptions& options, const vehicle_sim::World& world) {
+  if (options.out_dir.empty()) return absl::InvalidArgumentError("out_dir: empty");
+  ScenarioResult result;
+  result.mode = options.inproc ? "inproc" : "services";
+  const Clock::time_point start = Clock::now();
+  StageTimer timer(&result);
+  const fs::path out(options.out_dir);
+  const fs::path recording = out / "recording";
+  fs::remove_all(recording);
+  fs::create_directories(out / "logs");
+
+  // Record.
+  Say(options, absl::StrCat("recording ", options.record.sessions, " sessions of ", options.record.km_per_session,
+                            " km (seed ", options.record.seed, ")"));
+  vehicle_sim::Recorder::Options record_options = options.record;
+  record_options.progress = options.progress;
+  absl::StatusOr<vehicle_sim::RecordSummary> recorded =
+      vehicle_sim::Recorder(record_options).Record(options.world, world, recording.string());
+  if (!recorded.ok()) return recorded.status();
+  result.record = *recorded;
+  timer.Done("record");
+
+  std::vector<std::string> blobs;
+  std::unique_ptr<db::EmbeddedPostgis> embedded;
+  std::unique_ptr<ServiceProcess> ingest;
+  if (options.inproc) {
+    absl::StatusOr<std::vector<vehicle_sim::RecordedSubmap>> files = vehicle_sim::ListRecordedSubmaps(recording.string());
+    if (!files.ok()) return files.status();
+    for (const vehicle_sim::RecordedSubmap& file : *files) {
+      absl::StatusOr<std::string> blob = ReadFile(file.path);
+      if (!blob.ok()) return blob.status();
+      blobs.push_back(std::move(*blob));
+    }
+    timer.Done("ingest");
+  } else {
+    std::string db_url = options.db_url;
+    if (db_url.empty()) {
+      Say(options, "starting a throwaway PostGIS");
+      absl::StatusOr<std::unique_ptr<db::EmbeddedPostgis>> pg = db::EmbeddedPostgis::Start({});
+      if (!pg.ok()) return pg.status();
+      embedded = std::move(*pg);
+      db_url = embedded->url();
+    }
+    const std::string secret = absl::StrCat("eval-secret-", getpid(), "-", options.record.seed, "-0123456789");
+    const fs::path secret_file = out / "logs" / "token_secret.txt";
+    {
+      std::ofstream file(secret_file);
+      file << secret << "\n";
+    }
+    fs::permissions(secret_file, fs::perms::owner_read | fs::perms::owner_write);
+    absl::StatusOr<int> port = PickFreePort();
+    if (!port.ok()) return port.status();
+    const std::string target = absl::StrCat("127.0.0.1:", *port);
+    Say(options, absl::StrCat("starting semedge-ingest on ", target));
+    absl::StatusOr<std::unique_ptr<ServiceProcess>> started = ServiceProcess::Start(
+        "ingest", (fs::path(options.bin_dir) / "semedge-ingest").string(),
+        {absl::StrCat("--listen=", target), absl::StrCat("--db_url=", db_url),
+         absl::StrCat("--token_secret_file=", secret_file.string())},
+        (out / "logs" / "ingest.log").string());
+    if (!started.ok()) return started.status();
+    ingest = std::move(*started);
+    // Serving once its health says so.
+    const Clock::time_point deadline = Clock::now() + std::chrono::seconds(60);
+    auto channel = grpc::CreateChannel(target, grpc::InsecureChannelCredentials());
+    while (!uploader::CheckHealth(channel, "", std::chrono::milliseconds(500)).ok()) {
+      if (!ingest->Running()) {
+        return absl::UnavailableError(absl::StrCat("semedge-ingest exited at start:\n", ingest->LogTail()));
+      }
+      if (Clock::now() > deadline) {
+        return absl::DeadlineExceededError(absl::StrCat("semedge-ingest not serving after 60 s:\n", ingest->LogTail()));
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+    timer.Done("start_services");
+
+    absl::StatusOr<std::vector<vehicle_sim::RecordedSubmap>> files = vehicle_sim::ListRecordedSubmaps(recording.string());
+    if (!files.ok()) return files.status();
+    Say(options, absl::StrCat("replaying ", files->size(), " submaps as ", options.vehicles, " vehicles"));
+    vehicle_sim::FleetReplayer::Options replay_options;
+    replay_options.target = target;
+    replay_options.vehicles = options.vehicles;
+    replay_options.token_secret = secret;
+    replay_options.progress = options.progress;
+    absl::StatusOr<vehicle_sim::ReplaySummary> replayed = vehicle_sim::FleetReplayer(replay_options).Replay(*files);
+    if (!replayed.ok()) return replayed.status();
+    result.replay = *replayed;
+    if (replayed->rejected > 0) {
+      return absl::InternalError(absl::StrCat("the ingest service rejected recorded submaps: ", replayed->BriefReport()));
+    }
+    timer.Done("ingest");
+
+    absl::StatusOr<db::Connection> conn = db::Connection::Open(db_url);
+    if (!conn.ok()) return conn.status();
+    absl::StatusOr<db::Result> jobs = conn->Exec("SELECT kind || ':' || state, count(*) FROM jobs GROUP BY 1 ORDER BY 1");
+    if (!jobs.ok()) return jobs.status();
+    for (int r = 0; r < jobs->rows(); ++r) result.jobs_by_kind_and_state[std::string(jobs->Get(r, 0))] = jobs->GetInt64(r, 1);
+    absl::StatusOr<std::vector<std::string>> stored = StoredBlobs(*conn);
+    if (!stored.ok()) return stored.status();
+    blobs = std::move(*stored);
+    timer.Done("read_back");
+  }
+  result.stages_missing["merge"] = "no merge worker yet: keyframes keep their frontend poses";
+  result.stages_missing["reconstruct"] = "no reconstruct worker yet: no map edges to evaluate";
+  result.stages_missing["serve"] = "no tile server yet";
+
+  // What was stored, against the truth.
+  absl::StatusOr<std::map<std::pair<std::string, int>, KeyframePose>> truth = ReadTruth(recording.string());
+  if (!truth.ok()) return truth.status();
+  for (const std::string& blob : blobs) {
+    absl::StatusOr<submap::Submap> submap = submap::DecodeCompressed(blob);
+    if (!submap.ok()) return submap.status();
+    if (absl::Status valid = submap::Validate(*submap); !valid.ok()) return valid;
+    ++result.submaps_stored;
+    result.bytes_stored += blob.size();
+    for (const KeyframePose& pose : KeyframesInWorld(*submap, world)) {
+      const auto true_pose = truth->find({pose.submap_id, pose.keyframe_index});
+      if (true_pose == truth->end()) {
+        return absl::DataLossError(absl::StrCat("no truth for ", pose.submap_id, " keyframe ", pose.keyframe_index));
+      }
+      result.frontend.push_back(pose);
+      result.truth.push_back(true_pose->second);
+      result.keyframes_by_session[submap->session_id].push_back(pose.position);
+    }
+  }
+  std::vector<size_t> order(result.frontend.size());
+  for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::sort(order.begin(), order.end(),
+            [&](size_t a, size_t b) { return result.frontend[a].stamp_ns < result.frontend[b].stamp_ns; });
+  std::vector<KeyframePose> frontend, truth_sorted;
+  for (size_t i : order) {
+    frontend.push_back(result.frontend[i]);
+    truth_sorted.push_back(result.truth[i]);
+  }
+  result.frontend = std::move(frontend);
+  result.truth = std::move(truth_sorted);
+  timer.Done("evaluate_inputs");
+
+  if (ingest) {
+    result.peak_rss_mib["ingest"] = ingest->PeakRssMib();
+    if (absl::Status stopped = ingest->Stop(); !stopped.ok()) return stopped;
+  }
+  result.peak_rss_mib["eval"] = SelfPeakRssMib();
+  result.total_s = std::chrono::duration<double>(Clock::now() - start).count();
+  return result;
+}
+
+}  // namespace semedge::eval

@@ -1,0 +1,82 @@
+// One evaluation scenario run through the system: a world, recorded drives, their upload,
+// and what the backend made of them, with the ground truth beside it.
+//
+// Modes:
+//   services  a throwaway PostGIS (or --db_url) and the services as child processes on
+//             loopback; the vehicles replay their recordings over gRPC and the results are
+//             read back from the database.
+//   inproc    the same core libraries without network and database.
+// Stages the backend does not have yet are listed as missing, never faked.
+//
+//   ScenarioOptions options;
+//   options.out_dir = "/tmp/eval";
+//   absl::StatusOr<ScenarioResult> result = RunScenario(options, world);
+
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+#include "absl/status/statusor.h"
+#include "clients/vehicle_sim/app/recorder.h"
+#include "clients/vehicle_sim/app/replay.h"
+#include "clients/vehicle_sim/app/world_spec.h"
+#include "clients/vehicle_sim/world/world.h"
+
+namespace semedge::eval {
+
+struct ScenarioOptions {
+  vehicle_sim::WorldSpec world;
+  vehicle_sim::Recorder::Options record;
+  bool inproc = false;
+  // An existing database; empty: a throwaway PostGIS cluster.
+  std::string db_url;
+  // Where the service programs are (semedge-ingest, ...).
+  std::string bin_dir = "build/bin";
+  // Vehicles uploading at once.
+  int vehicles = 4;
+  std::string out_dir;
+  bool progress = true;
+};
+
+// A keyframe pose in the world's ENU frame.
+struct KeyframePose {
+  std::string submap_id;
+  int keyframe_index = 0;
+  int64_t stamp_ns = 0;
+  Eigen::Vector3d position = Eigen::Vector3d::Zero();
+  Eigen::Quaterniond rotation = Eigen::Quaterniond::Identity();
+};
+
+struct ScenarioResult {
+  std::string mode;
+  vehicle_sim::RecordSummary record;
+  std::optional<vehicle_sim::ReplaySummary> replay;
+  // Stages that ran, and those the backend does not have yet (with the reason).
+  std::vector<std::string> stages_run;
+  std::map<std::string, std::string> stages_missing;
+  // Seconds per stage in the order run.
+  std::vector<std::pair<std::string, double>> runtime_s;
+  double total_s = 0.0;
+  std::map<std::string, double> peak_rss_mib;
+  // Submaps as stored (services) or as decoded (inproc).
+  int submaps_stored = 0;
+  uint64_t bytes_stored = 0;
+  std::map<std::string, int64_t> jobs_by_kind_and_state;
+  // Per stored keyframe: the frontend's pose (anchor plus relative pose, in the world
+  // frame) and the truth, in the same order, sorted by time.
+  std::vector<KeyframePose> frontend;
+  std::vector<KeyframePose> truth;
+  // Camera centres of the keyframes, world frame, by session (for coverage).
+  std::map<std::string, std::vector<Eigen::Vector3d>> keyframes_by_session;
+};
+
+absl::StatusOr<ScenarioResult> RunScenario(const ScenarioOptions& options, const vehicle_sim::World& world);
+
+}  // namespace semedge::eval
