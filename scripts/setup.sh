@@ -17,6 +17,8 @@ PACKAGES=(
   # utilities
   nlohmann-json3-dev libspdlog-dev libfmt-dev libgtest-dev libgmock-dev libzstd-dev zstd libcpp-httplib-dev
   libosmium2-dev libprotozero-dev zlib1g-dev libbz2-dev libexpat1-dev
+  # the evo cross-check of trajectory errors (PyPI, in a venv)
+  python3-venv
   # images built without a registry
   debootstrap
   # tools used by the tests

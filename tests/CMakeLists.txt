@@ -2,6 +2,9 @@ add_subdirectory(ingest)
 if(TARGET semedge_sim_app)
   add_subdirectory(vehicle_sim)
 endif()
+if(TARGET semedge_eval_scenario)
+  add_subdirectory(eval)
+endif()
 
 # The compose stack built from offline images; skipped (exit 77) without a Docker engine.
 add_test(NAME tests/compose/smoke_test

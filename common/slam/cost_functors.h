@@ -273,6 +273,93 @@ class GpsPositionCostFunctor {
   Eigen::Vector3d antenna_in_vehicle_;
 };
 
+// GPS fix whose error is a slowly varying receiver bias, estimated as its own state (see
+// GaussMarkovBiasCostFunctor), plus white noise: the antenna moved by the bias is at the
+// measured position. Parameters: world_from_vehicle rotation (4), translation (3),
+// bias_in_world (3; measured = true + bias + noise). Residual (3): (antenna + bias -
+// measured) / white sigma per world axis.
+class BiasedGpsPositionCostFunctor {
+ public:
+  BiasedGpsPositionCostFunctor(const Eigen::Vector3d& antenna_in_world,
+                               const Eigen::Vector3d& white_sigma_m,
+                               const Eigen::Vector3d& antenna_in_vehicle)
+      : antenna_in_world_(antenna_in_world),
+        inverse_sigma_(white_sigma_m.cwiseInverse()),
+        antenna_in_vehicle_(antenna_in_vehicle) {}
+
+  static ceres::CostFunction* Create(const Eigen::Vector3d& antenna_in_world,
+                                     const Eigen::Vector3d& white_sigma_m,
+                                     const Eigen::Vector3d& antenna_in_vehicle) {
+    return new ceres::AutoDiffCostFunction<BiasedGpsPositionCostFunctor, 3, 4, 3, 3>(
+        new BiasedGpsPositionCostFunctor(antenna_in_world, white_sigma_m, antenna_in_vehicle));
+  }
+
+  template <typename T>
+  bool operator()(const T* world_from_vehicle_rotation,
+                  const T* world_from_vehicle_translation,
+                  const T* bias_in_world,
+                  T* residuals) const {
+    const Eigen::Map<const Eigen::Quaternion<T>> world_from_vehicle_q(world_from_vehicle_rotation);
+    const Eigen::Map<const Eigen::Matrix<T, 3, 1>> world_from_vehicle_t(
+        world_from_vehicle_translation);
+    const Eigen::Map<const Eigen::Matrix<T, 3, 1>> bias(bias_in_world);
+    const Eigen::Matrix<T, 3, 1> predicted_in_world =
+        world_from_vehicle_q * antenna_in_vehicle_.cast<T>() + world_from_vehicle_t + bias;
+    Eigen::Map<Eigen::Matrix<T, 3, 1>> whitened(residuals);
+    whitened =
+        (predicted_in_world - antenna_in_world_.cast<T>()).cwiseProduct(inverse_sigma_.cast<T>());
+    return true;
+  }
+
+ private:
+  Eigen::Vector3d antenna_in_world_;
+  Eigen::Vector3d inverse_sigma_;
+  Eigen::Vector3d antenna_in_vehicle_;
+};
+
+// First-order Gauss-Markov process of a 3D bias (e.g. of GPS) between epochs a and b,
+// duration_s apart, per axis: b_b = phi * b_a + w with phi = exp(-duration / correlation
+// time) and w ~ N(0, sigma^2 (1 - phi^2)), which keeps the stationary standard deviation
+// sigma (the discrete first-order Gauss-Markov process of Brown and Hwang, Introduction to
+// Random Signals and Applied Kalman Filtering). Together with a prior N(0, sigma^2) on the first epoch it is the exact
+// joint distribution of the bias at all epochs. Parameters: bias_a (3), bias_b (3).
+// Residual (3): (b_b - phi * b_a) / (sigma sqrt(1 - phi^2)) per axis.
+class GaussMarkovBiasCostFunctor {
+ public:
+  // duration_s and correlation_time_s must be positive and stationary_sigma positive.
+  GaussMarkovBiasCostFunctor(double duration_s,
+                             double correlation_time_s,
+                             const Eigen::Vector3d& stationary_sigma)
+      : phi_(std::exp(-duration_s / correlation_time_s)),
+        inverse_sigma_(stationary_sigma.cwiseInverse() /
+                       DrivingNoiseFactor(duration_s, correlation_time_s)) {}
+
+  // sqrt(1 - phi^2): the standard deviation of w relative to sigma (computed without
+  // cancellation for short steps).
+  static double DrivingNoiseFactor(double duration_s, double correlation_time_s) {
+    return std::sqrt(-std::expm1(-2.0 * duration_s / correlation_time_s));
+  }
+
+  static ceres::CostFunction* Create(double duration_s,
+                                     double correlation_time_s,
+                                     const Eigen::Vector3d& stationary_sigma) {
+    return new ceres::AutoDiffCostFunction<GaussMarkovBiasCostFunctor, 3, 3, 3>(
+        new GaussMarkovBiasCostFunctor(duration_s, correlation_time_s, stationary_sigma));
+  }
+
+  template <typename T>
+  bool operator()(const T* bias_a, const T* bias_b, T* residuals) const {
+    for (int axis = 0; axis < 3; ++axis) {
+      residuals[axis] = (bias_b[axis] - T(phi_) * bias_a[axis]) * T(inverse_sigma_[axis]);
+    }
+    return true;
+  }
+
+ private:
+  double phi_;
+  Eigen::Vector3d inverse_sigma_;
+};
+
 // Weak prior that the vehicle stands about level (world z up). Neither GPS on a straight
 // road nor a monocular camera observes the roll of a whole submap; this keeps it
 // determined. Parameters: world_from_vehicle rotation (4). Residual (2): the world x and y

@@ -1,5 +1,6 @@
 #include "common/slam/cost_functors.h"
 
+#include <cmath>
 #include <memory>
 #include <random>
 #include <vector>
@@ -260,6 +261,79 @@ TEST(GpsPositionCostFunctor, UsesTheLeverArm) {
   ASSERT_TRUE(off(pose.rotation(), pose.translation(), residuals));
   EXPECT_NEAR(residuals[0], -2.0, 1e-12);
   EXPECT_NEAR(residuals[2], 0.5, 1e-12);
+}
+
+TEST(BiasedGpsPositionCostFunctor, JacobiansMatchNumericDerivatives) {
+  RandomPoses random(8);
+  for (int trial = 0; trial < kTrials; ++trial) {
+    PoseParameters pose = PoseParameters::FromRigid(random.Pose(100.0));
+    const Eigen::Vector3d measured = 100.0 * random.Vector3();
+    const Eigen::Vector3d white_sigma_m(0.3, 0.4, 0.6);
+    const Eigen::Vector3d antenna_in_vehicle = random.Vector3();
+    Eigen::Vector3d bias_m = 2.0 * random.Vector3();
+    std::unique_ptr<ceres::CostFunction> analytic(
+        BiasedGpsPositionCostFunctor::Create(measured, white_sigma_m, antenna_in_vehicle));
+    ceres::NumericDiffCostFunction<BiasedGpsPositionCostFunctor, ceres::CENTRAL, 3, 4, 3, 3>
+        numeric(new BiasedGpsPositionCostFunctor(measured, white_sigma_m, antenna_in_vehicle));
+    ExpectSameJacobians(*analytic, numeric, {pose.rotation(), pose.translation(), bias_m.data()});
+  }
+}
+
+TEST(BiasedGpsPositionCostFunctor, AddsTheBiasToTheAntenna) {
+  const geo::Rigid3d world_from_vehicle(
+      Eigen::Quaterniond(Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitZ())), {5.0, 6.0, 0.0});
+  PoseParameters pose = PoseParameters::FromRigid(world_from_vehicle);
+  // The antenna is at (5, 7, 1); a fix 2 m east and 1 m down of it is explained by that bias.
+  const BiasedGpsPositionCostFunctor functor({7.0, 7.0, 0.0}, {0.5, 0.5, 1.0}, {1.0, 0.0, 1.0});
+  Eigen::Vector3d bias_m(2.0, 0.0, -1.0);
+  double residuals[3];
+  ASSERT_TRUE(functor(pose.rotation(), pose.translation(), bias_m.data(), residuals));
+  for (double residual : residuals) EXPECT_NEAR(residual, 0.0, 1e-12);
+  // Without the bias, the residual is the offset in white sigmas.
+  bias_m.setZero();
+  ASSERT_TRUE(functor(pose.rotation(), pose.translation(), bias_m.data(), residuals));
+  EXPECT_NEAR(residuals[0], -4.0, 1e-12);
+  EXPECT_NEAR(residuals[1], 0.0, 1e-12);
+  EXPECT_NEAR(residuals[2], 1.0, 1e-12);
+}
+
+TEST(GaussMarkovBiasCostFunctor, JacobiansMatchNumericDerivatives) {
+  RandomPoses random(9);
+  for (int trial = 0; trial < kTrials; ++trial) {
+    const double duration_s = random.Uniform(0.05, 30.0);
+    const double correlation_time_s = random.Uniform(10.0, 100.0);
+    const Eigen::Vector3d sigma_m(1.5, random.Uniform(0.5, 2.0), 3.0);
+    Eigen::Vector3d bias_a = 2.0 * random.Vector3();
+    Eigen::Vector3d bias_b = 2.0 * random.Vector3();
+    std::unique_ptr<ceres::CostFunction> analytic(
+        GaussMarkovBiasCostFunctor::Create(duration_s, correlation_time_s, sigma_m));
+    ceres::NumericDiffCostFunction<GaussMarkovBiasCostFunctor, ceres::CENTRAL, 3, 3, 3> numeric(
+        new GaussMarkovBiasCostFunctor(duration_s, correlation_time_s, sigma_m));
+    ExpectSameJacobians(*analytic, numeric, {bias_a.data(), bias_b.data()});
+  }
+}
+
+TEST(GaussMarkovBiasCostFunctor, WhitensTheDrivingNoise) {
+  // Over one correlation time the bias keeps exp(-1) of its value; the driving noise has a
+  // standard deviation of sigma * sqrt(1 - exp(-2)).
+  const Eigen::Vector3d sigma_m(1.5, 1.5, 3.0);
+  const GaussMarkovBiasCostFunctor functor(60.0, 60.0, sigma_m);
+  Eigen::Vector3d bias_a(1.0, -2.0, 4.0);
+  Eigen::Vector3d bias_b = std::exp(-1.0) * bias_a;
+  double residuals[3];
+  ASSERT_TRUE(functor(bias_a.data(), bias_b.data(), residuals));
+  for (double residual : residuals) EXPECT_NEAR(residual, 0.0, 1e-12);
+  const double driving_sigma = std::sqrt(1.0 - std::exp(-2.0));
+  EXPECT_NEAR(GaussMarkovBiasCostFunctor::DrivingNoiseFactor(60.0, 60.0), driving_sigma, 1e-15);
+  bias_b += Eigen::Vector3d(1.5, 0.0, 1.5) * driving_sigma;
+  ASSERT_TRUE(functor(bias_a.data(), bias_b.data(), residuals));
+  EXPECT_NEAR(residuals[0], 1.0, 1e-12);
+  EXPECT_NEAR(residuals[1], 0.0, 1e-12);
+  EXPECT_NEAR(residuals[2], 0.5, 1e-12);
+  // A short step is nearly a random walk: 1 - phi^2 = 2 dt / tau to first order, computed
+  // without cancellation.
+  EXPECT_NEAR(GaussMarkovBiasCostFunctor::DrivingNoiseFactor(1e-9, 60.0),
+              std::sqrt(2e-9 / 60.0), 1e-9 * std::sqrt(2e-9 / 60.0));
 }
 
 TEST(TiltPriorCostFunctor, JacobiansMatchNumericDerivativesAndMeasureTilt) {

@@ -290,6 +290,13 @@ class SessionRecorder {
     return absl::OkStatus();
   }
 
+  // Per submap, the odometer is already calibrated over the drive.
+  SubmapEstimator::Options SubmapOptions() const {
+    SubmapEstimator::Options options = options_.estimator;
+    if (options_.calibrate_odometry) options.estimate_odometry_calibration = false;
+    return options;
+  }
+
   absl::Status RecordSubmap(const std::vector<KeyframeRecord>& all,
                             size_t begin,
                             size_t end,
@@ -302,7 +309,7 @@ class SessionRecorder {
 
     const std::vector<KeyframeInput> inputs = EstimatorInputs(all, begin, end, local, /*with_observations=*/true);
     Clock::time_point stage_start = Clock::now();
-    absl::StatusOr<SubmapEstimate> estimate = SubmapEstimator::Estimate(options_.calibration, inputs, options_.estimator);
+    absl::StatusOr<SubmapEstimate> estimate = SubmapEstimator::Estimate(options_.calibration, inputs, SubmapOptions());
     if (!estimate.ok()) return estimate.status();
     result->parts.frontend_seconds += SecondsSince(stage_start);
     if (!estimate->summary.success) {
@@ -411,7 +418,7 @@ class SessionRecorder {
       std::vector<KeyframeInput> without_gps = inputs;
       for (KeyframeInput& input : without_gps) input.gps.reset();
       absl::StatusOr<SubmapEstimate> drifting =
-          SubmapEstimator::Estimate(options_.calibration, without_gps, options_.estimator);
+          SubmapEstimator::Estimate(options_.calibration, without_gps, SubmapOptions());
       if (drifting.ok() && drifting->summary.success && distance_m.back() > 0) {
         result->drifts.push_back(EndPointErrorAfterAligningFirst(drifting->enu_from_vehicle, truth_poses) /
                                  distance_m.back());

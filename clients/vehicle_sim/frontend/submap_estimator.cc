@@ -48,8 +48,14 @@ struct State {
   std::vector<slam::PoseParameters> poses;
   // Odometer scale, yaw-rate bias (rad/s).
   std::array<double, 2> odometry_calibration = {1.0, 0.0};
+  // GPS bias per keyframe (empty without the bias model or without fixes), m.
+  std::vector<Eigen::Vector3d> gps_bias_in_enu;
   std::vector<Eigen::Vector3d> landmarks_in_enu;
 };
+
+double DurationS(const KeyframeInput& a, const KeyframeInput& b) {
+  return 1e-9 * static_cast<double>(b.stamp_ns - a.stamp_ns);
+}
 
 bool AllFinite(const geo::Rigid3d& pose) {
   return pose.rotation.coeffs().allFinite() && pose.translation.allFinite();
@@ -131,7 +137,8 @@ absl::Status ValidateInput(const submap::CameraCalibration& calibration,
   return absl::OkStatus();
 }
 
-// Odometry, GPS and level priors, the calibration prior and the gauge; shared by every stage.
+// Odometry, GPS (and its bias process) and level priors, the calibration prior and the
+// gauge; shared by every stage.
 void AddMotionFactors(const std::vector<KeyframeInput>& keyframes,
                       const SubmapEstimator::Options& options,
                       State* state,
@@ -157,8 +164,7 @@ void AddMotionFactors(const std::vector<KeyframeInput>& keyframes,
     slam::WheelOdometryMeasurement measurement;
     measurement.distance_m = odometry.distance_m;
     measurement.yaw_change_rad = odometry.yaw_change_rad;
-    measurement.duration_s = 1e-9 * static_cast<double>(keyframes[k].stamp_ns -
-                                                        keyframes[k - 1].stamp_ns);
+    measurement.duration_s = DurationS(keyframes[k - 1], keyframes[k]);
     slam::WheelOdometrySigmas sigmas;
     sigmas.distance_m =
         options.odometry_distance_sigma_m + options.odometry_distance_sigma_per_m * distance_m;
@@ -174,6 +180,29 @@ void AddMotionFactors(const std::vector<KeyframeInput>& keyframes,
                               b.translation(), calibration);
   }
 
+  // GPS bias: stationary prior on the first keyframe's, the Gauss-Markov process between
+  // consecutive keyframes (a keyframe without a fix only lengthens the chain, exactly as if
+  // its state were marginalized out).
+  const bool model_gps_bias = !state->gps_bias_in_enu.empty();
+  const Eigen::Vector3d axis_factors(1.0, 1.0, options.gps_bias_vertical_factor);
+  if (model_gps_bias) {
+    const Eigen::Vector3d bias_sigma_m = options.gps_bias_sigma_m * axis_factors;
+    for (Eigen::Vector3d& bias : state->gps_bias_in_enu) {
+      problem->AddParameterBlock(bias.data(), 3);
+    }
+    ceres::Matrix sqrt_information = ceres::Matrix::Zero(3, 3);
+    sqrt_information.diagonal() = bias_sigma_m.cwiseInverse();
+    problem->AddResidualBlock(new ceres::NormalPrior(sqrt_information, ceres::Vector::Zero(3)),
+                              nullptr, state->gps_bias_in_enu.front().data());
+    for (size_t k = 1; k < keyframes.size(); ++k) {
+      problem->AddResidualBlock(
+          slam::GaussMarkovBiasCostFunctor::Create(DurationS(keyframes[k - 1], keyframes[k]),
+                                                   options.gps_bias_correlation_s, bias_sigma_m),
+          nullptr, state->gps_bias_in_enu[k - 1].data(), state->gps_bias_in_enu[k].data());
+    }
+  }
+  const Eigen::Vector3d white_sigma_m = options.gps_white_sigma_m * axis_factors;
+
   // One loss object serves all GPS residuals; the problem deletes it once.
   ceres::LossFunction* gps_loss = new ceres::HuberLoss(options.gps_loss_scale_sigmas);
   int num_gps_fixes = 0;
@@ -183,9 +212,17 @@ void AddMotionFactors(const std::vector<KeyframeInput>& keyframes,
     if (!keyframes[k].gps.has_value()) continue;
     const EnuGpsFix& fix = *keyframes[k].gps;
     slam::PoseParameters& pose = state->poses[k];
-    problem->AddResidualBlock(slam::GpsPositionCostFunctor::Create(
-                                  fix.antenna_in_enu, fix.sigma_m, options.gps_antenna_in_vehicle),
-                              gps_loss, pose.rotation(), pose.translation());
+    if (model_gps_bias) {
+      problem->AddResidualBlock(
+          slam::BiasedGpsPositionCostFunctor::Create(fix.antenna_in_enu, white_sigma_m,
+                                                     options.gps_antenna_in_vehicle),
+          gps_loss, pose.rotation(), pose.translation(), state->gps_bias_in_enu[k].data());
+    } else {
+      problem->AddResidualBlock(
+          slam::GpsPositionCostFunctor::Create(fix.antenna_in_enu, fix.sigma_m,
+                                               options.gps_antenna_in_vehicle),
+          gps_loss, pose.rotation(), pose.translation());
+    }
     gps_min = gps_min.cwiseMin(fix.antenna_in_enu);
     gps_max = gps_max.cwiseMax(fix.antenna_in_enu);
     ++num_gps_fixes;
@@ -302,6 +339,12 @@ absl::Status SubmapEstimator::Options::Validate() const {
       gps_antenna_in_vehicle.allFinite()
           ? absl::OkStatus()
           : absl::InvalidArgumentError("gps_antenna_in_vehicle: must be finite"),
+      gps_bias_model ? positive("gps_bias_sigma_m", gps_bias_sigma_m) : absl::OkStatus(),
+      gps_bias_model ? positive("gps_bias_vertical_factor", gps_bias_vertical_factor)
+                     : absl::OkStatus(),
+      gps_bias_model ? positive("gps_bias_correlation_s", gps_bias_correlation_s)
+                     : absl::OkStatus(),
+      gps_bias_model ? positive("gps_white_sigma_m", gps_white_sigma_m) : absl::OkStatus(),
       positive("gps_loss_scale_sigmas", gps_loss_scale_sigmas),
       at_least("min_gps_fixes", min_gps_fixes, 1),
       non_negative("min_gps_extent_m", min_gps_extent_m),
@@ -366,6 +409,10 @@ absl::StatusOr<SubmapEstimate> SubmapEstimator::Estimate(
     summary.num_gps_fixes += keyframe.gps.has_value() ? 1 : 0;
     summary.num_observations_input += static_cast<int>(keyframe.observations.size());
   }
+  if (options.gps_bias_model && summary.num_gps_fixes > 0) {
+    // Started at its prior mean; the pose graph moves it to the fixes' offsets.
+    state.gps_bias_in_enu.assign(keyframes.size(), Eigen::Vector3d::Zero());
+  }
   const auto finish = [&](bool success) {
     summary.success = success;
     summary.odometry_scale = state.odometry_calibration[0];
@@ -374,6 +421,7 @@ absl::StatusOr<SubmapEstimate> SubmapEstimator::Estimate(
     for (const slam::PoseParameters& pose : state.poses) {
       estimate.enu_from_vehicle.push_back(pose.ToRigid());
     }
+    estimate.gps_bias_in_enu = state.gps_bias_in_enu;
     summary.total_seconds = SecondsSince(start);
     return std::move(estimate);
   };
@@ -495,6 +543,9 @@ absl::StatusOr<SubmapEstimate> SubmapEstimator::Estimate(
     for (slam::PoseParameters& pose : state.poses) {
       ordering->AddElementToGroup(pose.rotation(), 1);
       ordering->AddElementToGroup(pose.translation(), 1);
+    }
+    for (Eigen::Vector3d& bias : state.gps_bias_in_enu) {
+      ordering->AddElementToGroup(bias.data(), 1);
     }
     ordering->AddElementToGroup(state.odometry_calibration.data(), 1);
     solver_options.linear_solver_ordering = ordering;

@@ -35,7 +35,10 @@ using TrackId = TypedId<struct TrackTag>;
 struct EnuGpsFix {
   // Antenna position, m.
   Eigen::Vector3d antenna_in_enu = Eigen::Vector3d::Zero();
-  // Standard deviation per ENU axis, m.
+  // Total standard deviation per ENU axis as the receiver reports it, m. Used only by the
+  // independent-fix model (SubmapEstimator::Options::gps_bias_model = false): a receiver's
+  // figure lumps bias and white noise together, so the bias model takes both from its
+  // options instead and ignores this (it must still be positive).
   Eigen::Vector3d sigma_m = Eigen::Vector3d::Constant(1.5);
 };
 
@@ -122,6 +125,11 @@ struct SubmapEstimatorSummary {
 struct SubmapEstimate {
   // Optimized pose per input keyframe.
   std::vector<geo::Rigid3d> enu_from_vehicle;
+  // With the GPS bias model and at least one fix, the estimated GPS bias per input keyframe
+  // (fix = antenna + bias + white noise), m; else empty. Only its changes within the submap
+  // are well observed: its mean trades against the submap's position, held only by the
+  // bias prior.
+  std::vector<Eigen::Vector3d> gps_bias_in_enu;
   // Sorted by track id.
   std::vector<EstimatedLandmark> landmarks;
   // Per keyframe, the observations of `landmarks` that survived outlier removal, in input
@@ -173,7 +181,24 @@ class SubmapEstimator {
 
     // GPS antenna position in the vehicle frame, m.
     Eigen::Vector3d gps_antenna_in_vehicle = Eigen::Vector3d::Zero();
-    // Huber scale of the GPS residuals, in standard deviations.
+    // GPS error model. With the bias model, fix = antenna + bias + white noise, the bias a
+    // state per keyframe that follows a first-order Gauss-Markov process per ENU axis (as
+    // consumer receivers and the simulator's GpsModel,
+    // clients/vehicle_sim/drive/sensor_models.h); EnuGpsFix::sigma_m is ignored. Without it,
+    // fixes are independent with EnuGpsFix::sigma_m: hundreds of them then pull the
+    // trajectory's shape and scale along with a bias that drifts within the submap.
+    bool gps_bias_model = true;
+    // Stationary standard deviation of the bias per horizontal axis, m.
+    double gps_bias_sigma_m = 1.5;
+    // Vertical bias and white noise relative to the horizontal ones (unitless; as
+    // GpsModel::Options::vertical_factor).
+    double gps_bias_vertical_factor = 2.0;
+    // Correlation time of the bias, s.
+    double gps_bias_correlation_s = 60.0;
+    // White noise per fix and horizontal axis, m.
+    double gps_white_sigma_m = 0.3;
+    // Huber scale of the GPS residuals (of the white noise with the bias model), in standard
+    // deviations.
     double gps_loss_scale_sigmas = 3.0;
     // With fewer GPS fixes or a smaller spread of them, m, the first pose's rotation (and
     // without any fix, also its position) is held at the initial guess.

@@ -65,6 +65,8 @@ struct Scene {
   submap::CameraCalibration calibration;
   std::vector<KeyframeInput> keyframes;
   std::vector<geo::Rigid3d> true_enu_from_vehicle;
+  // Per keyframe, the bias of its GPS fix, m.
+  std::vector<Eigen::Vector3d> true_gps_bias_in_enu;
   std::map<TrackId, Eigen::Vector3d> true_landmarks_in_enu;
   // (keyframe, track) of the observations moved to be outliers.
   std::set<std::pair<int, int32_t>> outliers;
@@ -189,6 +191,7 @@ Scene MakeScene(const SceneOptions& options) {
         enu_from_vehicle.translation + gps_bias_m + options.gps_white_sigma_m * white;
     fix.sigma_m = bias_sigma_m;
     keyframe.gps = fix;
+    scene.true_gps_bias_in_enu.push_back(gps_bias_m);
 
     const geo::Rigid3d camera_from_enu =
         scene.calibration.camera_from_vehicle * enu_from_vehicle.Inverse();
@@ -704,6 +707,134 @@ TEST(SubmapEstimator, EstimatesAtLeastOneHundredKeyframesPerSecond) {
 #ifdef NDEBUG
   EXPECT_GE(keyframes_per_second, 100.0);
 #endif
+}
+
+// Before/after table over seeds 1-8 (run with --gtest_also_run_disabled_tests).
+TEST(SubmapEstimator, DISABLED_SweepSeeds) {
+  struct Scenario {
+    const char* name;
+    std::function<void(SceneOptions*, SubmapEstimator::Options*)> setup;
+  };
+  const std::vector<Scenario> scenarios = {
+      {"straight", [](auto*, auto*) {}},
+      {"curved", [](auto* s, auto*) { s->curvature_per_m = 1.0 / 150.0; }},
+      {"calibrated_straight",
+       [](auto* s, auto* o) {
+         s->odometry_scale = 1.0;
+         s->yaw_rate_bias_radps = 0.0;
+         o->estimate_odometry_calibration = false;
+       }},
+      {"calibrated_curved",
+       [](auto* s, auto* o) {
+         s->curvature_per_m = 1.0 / 150.0;
+         s->odometry_scale = 1.0;
+         s->yaw_rate_bias_radps = 0.0;
+         o->estimate_odometry_calibration = false;
+       }},
+      {"calibrated_sparse_curved",
+       [](auto* s, auto* o) {
+         s->curvature_per_m = 1.0 / 150.0;
+         s->odometry_scale = 1.0;
+         s->yaw_rate_bias_radps = 0.0;
+         s->landmark_spacing_m = 6.0;
+         s->keypoint_noise_px = 1.0;
+         o->keypoint_sigma_px = 1.0;
+         o->estimate_odometry_calibration = false;
+       }},
+      {"miscalibrated_curved",
+       [](auto* s, auto* o) {
+         s->curvature_per_m = 1.0 / 150.0;
+         s->odometry_scale = 1.001;
+         s->yaw_rate_bias_radps = 0.0002;
+         o->estimate_odometry_calibration = false;
+       }},
+      {"calibrated_no_camera_curved",
+       [](auto* s, auto* o) {
+         s->curvature_per_m = 1.0 / 150.0;
+         s->odometry_scale = 1.0;
+         s->yaw_rate_bias_radps = 0.0;
+         s->max_range_m = 0.5;
+         o->estimate_odometry_calibration = false;
+       }},
+      {"constant_bias_curved",
+       [](auto* s, auto*) {
+         s->curvature_per_m = 1.0 / 150.0;
+         s->gps_bias_correlation_s = std::numeric_limits<double>::infinity();
+       }},
+      {"outliers_curved",
+       [](auto* s, auto*) {
+         s->curvature_per_m = 1.0 / 150.0;
+         s->outlier_fraction = 0.05;
+       }},
+  };
+  for (const Scenario& scenario : scenarios) {
+    for (const bool bias_model : {false, true}) {
+      for (uint32_t seed = 1; seed <= 8; ++seed) {
+        SceneOptions scene_options;
+        scene_options.seed = seed;
+        SubmapEstimator::Options options = TestOptions();
+        options.gps_bias_model = bias_model;
+        scenario.setup(&scene_options, &options);
+        const Scene scene = MakeScene(scene_options);
+        const absl::StatusOr<SubmapEstimate> estimate =
+            SubmapEstimator::Estimate(scene.calibration, scene.keyframes, options);
+        ASSERT_TRUE(estimate.ok());
+        const RelativePoseErrors optimized = RelativePoseErrorsOver100M(
+            estimate->enu_from_vehicle, scene.true_enu_from_vehicle, scene_options.spacing_m);
+        const LandmarkErrors landmarks =
+            LandmarkErrorsNearTheDrive(scene, *estimate, optimized.scale);
+        Eigen::Vector3d bias_change_error = Eigen::Vector3d::Zero();
+        if (!estimate->gps_bias_in_enu.empty()) {
+          bias_change_error =
+              (estimate->gps_bias_in_enu.back() - estimate->gps_bias_in_enu.front()) -
+              (scene.true_gps_bias_in_enu.back() - scene.true_gps_bias_in_enu.front());
+        }
+        std::printf(
+            "%-22s bias=%d seed=%u max=%.3f free=%.3f scale=%+.3f%% gps=%+.3f%% "
+            "odo=%.5f yaw=%.5f lm=%.3f/%.3f rms=%.3f bias_change_err=%.2f,%.2f,%.2f "
+            "s=%.3f ok=%d\n",
+            scenario.name, bias_model, seed, optimized.max_m, optimized.scale_free_max_m,
+            100.0 * (optimized.scale - 1.0), 100.0 * (GpsTrackScale(scene) - 1.0),
+            estimate->summary.odometry_scale, estimate->summary.yaw_rate_bias_radps,
+            landmarks.median_m, landmarks.p90_m, estimate->summary.final_rms_reprojection_error_px,
+            bias_change_error.x(), bias_change_error.y(), bias_change_error.z(),
+            estimate->summary.total_seconds, estimate->summary.success);
+      }
+    }
+  }
+}
+
+TEST(SubmapEstimator, DISABLED_SweepSessions) {
+  for (const double curvature_per_m : {1.0 / 150.0, 1.0 / 60.0}) {
+    for (const bool bias_model : {false, true}) {
+      for (uint32_t seed = 1; seed <= 8; ++seed) {
+        SceneOptions scene_options;
+        scene_options.seed = seed;
+        scene_options.num_keyframes = 1334;
+        scene_options.curvature_per_m = curvature_per_m;
+        scene_options.curvature_period_m = 400.0;
+        scene_options.max_range_m = 5.0;
+        Scene scene = MakeScene(scene_options);
+        for (KeyframeInput& keyframe : scene.keyframes) keyframe.observations.clear();
+        SubmapEstimator::Options options = TestOptions();
+        options.gps_bias_model = bias_model;
+        const absl::StatusOr<SubmapEstimate> estimate =
+            SubmapEstimator::Estimate(scene.calibration, scene.keyframes, options);
+        ASSERT_TRUE(estimate.ok());
+        const RelativePoseErrors optimized = RelativePoseErrorsOver100M(
+            estimate->enu_from_vehicle, scene.true_enu_from_vehicle, scene_options.spacing_m);
+        std::printf(
+            "session curv=%.4f bias=%d seed=%u scale_err=%+.3f%% yaw_err=%+.5f max=%.3f "
+            "free=%.3f gps=%+.3f%% s=%.3f it=%d ok=%d\n",
+            curvature_per_m, bias_model, seed,
+            100.0 * (estimate->summary.odometry_scale / scene_options.odometry_scale - 1.0),
+            estimate->summary.yaw_rate_bias_radps - scene_options.yaw_rate_bias_radps,
+            optimized.max_m, optimized.scale_free_max_m, 100.0 * (GpsTrackScale(scene) - 1.0),
+            estimate->summary.total_seconds, estimate->summary.pose_graph_iterations,
+            estimate->summary.success);
+      }
+    }
+  }
 }
 
 }  // namespace

@@ -192,8 +192,10 @@ absl::StatusOr<ScenarioResult> RunScenario(const ScenarioOptions& options, const
     ingest = std::move(*started);
     // Serving once its health says so.
     const Clock::time_point deadline = Clock::now() + std::chrono::seconds(60);
-    auto channel = grpc::CreateChannel(target, grpc::InsecureChannelCredentials());
-    while (!uploader::CheckHealth(channel, "", std::chrono::milliseconds(500)).ok()) {
+    // A fresh channel per attempt: a channel that failed to connect backs off for seconds.
+    while (!uploader::CheckHealth(grpc::CreateChannel(target, grpc::InsecureChannelCredentials()), "",
+                                  std::chrono::milliseconds(500))
+                .ok()) {
       if (!ingest->Running()) {
         return absl::UnavailableError(absl::StrCat("semedge-ingest exited at start:\n", ingest->LogTail()));
       }

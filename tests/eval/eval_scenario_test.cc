@@ -1,0 +1,118 @@
+// A small scenario through the real services (throwaway PostGIS, semedge-ingest as a child
+// process, vehicles over loopback gRPC) and in process: the reports have every key, the two
+// modes see the same data, and the figures are what the simulation allows.
+
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "absl/strings/str_cat.h"
+#include "tools/eval/scenario/report.h"
+#include "tools/eval/scenario/scenario.h"
+
+namespace semedge::eval {
+namespace {
+
+namespace fs = std::filesystem;
+
+class EvalScenarioTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    absl::StatusOr<vehicle_sim::World> world = vehicle_sim::BuildWorld(Options("").world);
+    ASSERT_TRUE(world.ok()) << world.status();
+    world_ = new vehicle_sim::World(std::move(*world));
+    root_ = new fs::path(fs::temp_directory_path() / absl::StrCat("semedge-eval-test-", getpid()));
+  }
+  static void TearDownTestSuite() {
+    fs::remove_all(*root_);
+    delete root_;
+    delete world_;
+  }
+
+  static ScenarioOptions Options(const std::string& out) {
+    ScenarioOptions options;
+    options.world.seed = 2;
+    options.record.sessions = 2;
+    options.record.seed = 4;
+    options.record.km_per_session = 0.4;
+    options.record.threads = 2;
+    options.bin_dir = SEMEDGE_BIN_DIR;
+    options.vehicles = 2;
+    options.out_dir = out;
+    options.progress = false;
+    return options;
+  }
+
+  static nlohmann::json Run(bool inproc) {
+    ScenarioOptions options = Options((*root_ / (inproc ? "inproc" : "services")).string());
+    options.inproc = inproc;
+    fs::create_directories(options.out_dir);
+    absl::StatusOr<ScenarioResult> result = RunScenario(options, *world_);
+    EXPECT_TRUE(result.ok()) << result.status();
+    if (!result.ok()) return nullptr;
+    absl::StatusOr<Report> report = WriteReport(options, *result, *world_);
+    EXPECT_TRUE(report.ok()) << report.status();
+    if (!report.ok()) return nullptr;
+    std::ifstream file(fs::path(options.out_dir) / "report.json");
+    return nlohmann::json::parse(file);
+  }
+
+  static vehicle_sim::World* world_;
+  static fs::path* root_;
+};
+
+vehicle_sim::World* EvalScenarioTest::world_ = nullptr;
+fs::path* EvalScenarioTest::root_ = nullptr;
+
+TEST_F(EvalScenarioTest, ServicesAndInprocReportTheSameData) {
+  const nlohmann::json services = Run(false);
+  const nlohmann::json inproc = Run(true);
+  ASSERT_TRUE(services.is_object());
+  ASSERT_TRUE(inproc.is_object());
+  for (const char* key : {"mode", "scenario", "accuracy", "gps_bound_m", "trajectory", "bandwidth", "runtime_s",
+                          "peak_rss_mib"}) {
+    EXPECT_TRUE(services.contains(key)) << key;
+    EXPECT_TRUE(inproc.contains(key)) << key;
+  }
+  EXPECT_EQ(services["mode"], "services");
+  EXPECT_EQ(inproc["mode"], "inproc");
+  for (const char* key : {"world", "bbox", "sessions", "seed", "gps_sigma_m", "km_driven", "keyframes"}) {
+    EXPECT_TRUE(services["scenario"].contains(key)) << key;
+  }
+  EXPECT_NEAR(services["scenario"]["km_driven"].get<double>(), 0.8, 0.1);
+  EXPECT_EQ(services["scenario"]["keyframes"], inproc["scenario"]["keyframes"]);
+  EXPECT_GT(services["scenario"]["keyframes"].get<int>(), 300);
+
+  // What the database holds is what was recorded: the same trajectory error to the bit.
+  EXPECT_EQ(services["trajectory"]["ate_frontend_m"], inproc["trajectory"]["ate_frontend_m"]);
+  EXPECT_EQ(services["bandwidth"]["bytes_per_km"], inproc["bandwidth"]["bytes_per_km"]);
+  // Before merge the keyframes are where GPS put them: metres off, not tens.
+  const double ate = services["trajectory"]["ate_frontend_m"].get<double>();
+  EXPECT_GT(ate, 0.1);
+  EXPECT_LT(ate, 8.0);
+  // Two sessions: the bound lies between sqrt(2/pi) * 1.5 / sqrt(2) and the one-session value.
+  const double bound = services["gps_bound_m"].get<double>();
+  EXPECT_GE(bound, std::sqrt(2 / M_PI) * 1.5 / std::sqrt(2.0) - 1e-9);
+  EXPECT_LE(bound, std::sqrt(2 / M_PI) * 1.5 + 1e-9);
+
+  EXPECT_GT(services["peak_rss_mib"]["ingest"].get<double>(), 1.0);
+  EXPECT_FALSE(inproc["peak_rss_mib"].contains("ingest"));
+  EXPECT_TRUE(services["runtime_s"].contains("total"));
+  EXPECT_TRUE(services["runtime_s"].contains("ingest"));
+  // Stages the backend lacks are reported as missing, their figures null.
+  EXPECT_TRUE(services["accuracy"]["absolute"].is_null());
+  EXPECT_TRUE(services["stages"]["missing"].contains("merge"));
+
+  for (const char* file : {"report.md", "map.png", "keyframe_error_histogram.png", "trajectories/truth.tum",
+                           "trajectories/frontend.tum"}) {
+    EXPECT_TRUE(fs::exists(*root_ / "services" / file)) << file;
+    EXPECT_GT(fs::file_size(*root_ / "services" / file), 100u) << file;
+  }
+}
+
+}  // namespace
+}  // namespace semedge::eval
