@@ -4,6 +4,9 @@
 //   semedge-eval --world builtin --sessions 4 --seed 1 --out /tmp/eval
 //   semedge-eval --osm FILE.osm.pbf --bbox 9.51,47.13,9.53,47.15 --sessions 20 --inproc --out DIR
 
+#include <pthread.h>
+#include <signal.h>
+
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
@@ -26,6 +29,7 @@ ABSL_FLAG(std::string, db_url, "", "use this database instead of a throwaway Pos
 ABSL_FLAG(std::string, bin_dir, "", "where the service programs are (default: beside this program)");
 ABSL_FLAG(int, vehicles, 4, "vehicles uploading at once");
 ABSL_FLAG(int, threads, 2, "drives recorded in parallel");
+ABSL_FLAG(bool, serve, false, "keep the services up after the report until interrupted (services mode)");
 ABSL_FLAG(std::string, out, "", "output directory (report.json, report.md, pictures)");
 
 namespace semedge::eval {
@@ -65,6 +69,7 @@ int Main(const char* argv0) {
   options.db_url = absl::GetFlag(FLAGS_db_url);
   options.vehicles = absl::GetFlag(FLAGS_vehicles);
   options.bin_dir = absl::GetFlag(FLAGS_bin_dir);
+  options.keep_serving = absl::GetFlag(FLAGS_serve) && !options.inproc;
   if (options.bin_dir.empty()) {
     options.bin_dir = std::filesystem::absolute(std::filesystem::path(argv0)).parent_path().string();
   }
@@ -93,6 +98,27 @@ int Main(const char* argv0) {
   std::cout << report->summary_table << "\nreport: " << options.out_dir << "/report.json, " << options.out_dir
             << "/report.md\n";
   for (const std::string& picture : report->pictures) std::cout << "picture: " << picture << "\n";
+  if (result->stack) {
+    std::cout << "\nserving until interrupted (Ctrl-C):\n"
+              << "  ingest (gRPC):  " << result->stack->ingest_target << "\n"
+              << "  database:       " << result->stack->db_url << "\n"
+              << "  vehicle tokens: signed with " << result->stack->token_secret_file << "\n"
+              << "  (no map viewer yet: the tile server is not built)\n"
+              << std::flush;
+    sigset_t signals;
+    sigemptyset(&signals);
+    sigaddset(&signals, SIGINT);
+    sigaddset(&signals, SIGTERM);
+    pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+    int received = 0;
+    while (result->stack->ingest->Running()) {
+      timespec wait{1, 0};
+      received = sigtimedwait(&signals, nullptr, &wait);
+      if (received > 0) break;
+    }
+    std::cout << "stopping\n";
+    result->stack.reset();
+  }
   return 0;
 }
 

@@ -319,8 +319,16 @@ TEST(EdgeAccuracyRelative, UnalignedTilesAreStillScored) {
   EXPECT_NEAR(relative->accuracy.all().precision[0], 0.5, 1e-12);
 }
 
-// Sanity of speed: about 50 km of random polylines, reconstructed with a 3 cm offset and a
-// little noise. Prints the time; asserts only the metrics.
+// Sanity of speed: about 50 km of random polylines (100 m each), reconstructed with a 3 cm
+// offset and a little noise. Prints the time (about 1 s absolute and 2 s relative on one
+// core, optimized); asserts only the metrics. Unoptimized builds (Debug, sanitizers) run
+// tens of times slower through Eigen, so they evaluate a tenth of it.
+#ifdef NDEBUG
+constexpr int kRandomEdges = 500;
+#else
+constexpr int kRandomEdges = 50;
+#endif
+
 TEST(EdgeAccuracy, FiftyKilometresOfRandomEdges) {
   std::mt19937 rng(42);
   std::uniform_real_distribution<double> position(0.0, 3000.0);
@@ -330,7 +338,7 @@ TEST(EdgeAccuracy, FiftyKilometresOfRandomEdges) {
   const char* const kClasses[] = {"lane_marking", "curb", "drivable_area"};
   std::vector<Edge> gt;
   std::vector<Edge> rec;
-  for (int i = 0; i < 500; ++i) {
+  for (int i = 0; i < kRandomEdges; ++i) {
     Edge edge{kClasses[i % 3], false, {}, 1};
     Eigen::Vector3d point(position(rng), position(rng), 0.0);
     double yaw = heading(rng);
@@ -350,12 +358,13 @@ TEST(EdgeAccuracy, FiftyKilometresOfRandomEdges) {
   const EdgeAccuracy accuracy = Evaluate(gt, rec);
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  std::printf("50 km absolute: %.2f s, %lld + %lld samples\n%s",
+  std::printf("%d km absolute: %.2f s, %lld + %lld samples\n%s",
+              kRandomEdges / 10,
               seconds,
               static_cast<long long>(accuracy.all().num_gt_samples),
               static_cast<long long>(accuracy.all().num_rec_samples),
               accuracy.BriefReport().c_str());
-  EXPECT_NEAR(accuracy.all().gt_length_m, 50'000.0, 1.0);
+  EXPECT_NEAR(accuracy.all().gt_length_m, 100.0 * kRandomEdges, 1.0);
   EXPECT_GT(accuracy.all().precision[1], 0.98);
   EXPECT_GT(accuracy.all().recall[1], 0.98);
   EXPECT_LT(accuracy.all().mean_m, 0.05);
@@ -364,10 +373,14 @@ TEST(EdgeAccuracy, FiftyKilometresOfRandomEdges) {
   const absl::StatusOr<RelativeAccuracy> relative =
       EvaluateEdgesRelative(gt, rec, Coverage::Everywhere(), RelativeEvalOptions());
   ASSERT_TRUE(relative.ok());
-  std::printf("50 km relative: %.2f s, %zu tiles\n",
+  int iterations = 0;
+  for (const TileAlignmentReport& tile : relative->tiles) iterations += tile.alignment.iterations;
+  std::printf("%d km relative: %.2f s, %zu tiles, %d ICP iterations\n",
+              kRandomEdges / 10,
               std::chrono::duration<double>(std::chrono::steady_clock::now() - relative_start)
                   .count(),
-              relative->tiles.size());
+              relative->tiles.size(),
+              iterations);
   EXPECT_LT(relative->accuracy.all().mean_m, accuracy.all().mean_m);
 }
 

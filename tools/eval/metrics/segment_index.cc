@@ -84,12 +84,16 @@ SegmentIndex::Nearest SegmentIndex::FindNearest(const Eigen::Vector3d& point_m,
   const auto& cells = cells_[static_cast<size_t>(class_id)];
   if (cells.empty()) return nearest;
 
-  const Eigen::Vector2d p = point_m.head<2>();
+  // Plain scalars in the inner loop: it runs for every sample, and unoptimized (Debug) Eigen
+  // expressions would make it tens of times slower.
+  const double px = point_m.x();
+  const double py = point_m.y();
   double best_squared = max_distance_m * max_distance_m;
-  const int64_t ix0 = CellOf(p.x() - max_distance_m, cell_size_m_);
-  const int64_t ix1 = CellOf(p.x() + max_distance_m, cell_size_m_);
-  const int64_t iy0 = CellOf(p.y() - max_distance_m, cell_size_m_);
-  const int64_t iy1 = CellOf(p.y() + max_distance_m, cell_size_m_);
+  double best_t = 0.0;
+  const int64_t ix0 = CellOf(px - max_distance_m, cell_size_m_);
+  const int64_t ix1 = CellOf(px + max_distance_m, cell_size_m_);
+  const int64_t iy0 = CellOf(py - max_distance_m, cell_size_m_);
+  const int64_t iy1 = CellOf(py + max_distance_m, cell_size_m_);
   for (int64_t ix = ix0; ix <= ix1; ++ix) {
     for (int64_t iy = iy0; iy <= iy1; ++iy) {
       const auto it = cells.find(CellKey(ix, iy));
@@ -97,22 +101,32 @@ SegmentIndex::Nearest SegmentIndex::FindNearest(const Eigen::Vector3d& point_m,
       for (uint32_t e = it->second.begin; e < it->second.end; ++e) {
         const uint32_t s = entries_[e];
         const Segment& segment = segments_[s];
-        const Eigen::Vector2d a = segment.a_m.head<2>();
-        const Eigen::Vector2d d = segment.b_m.head<2>() - a;
-        const double t = std::clamp((p - a).dot(d) / d.squaredNorm(), 0.0, 1.0);
-        const double squared = (a + t * d - p).squaredNorm();
+        const double ax = segment.a_m.x();
+        const double ay = segment.a_m.y();
+        const double dx = segment.b_m.x() - ax;
+        const double dy = segment.b_m.y() - ay;
+        const double t =
+            std::clamp(((px - ax) * dx + (py - ay) * dy) / (dx * dx + dy * dy), 0.0, 1.0);
+        const double ex = ax + t * dx - px;
+        const double ey = ay + t * dy - py;
+        const double squared = ex * ex + ey * ey;
         if (squared <= best_squared && (!nearest.found || squared < best_squared ||
                                         static_cast<int64_t>(s) < nearest.segment)) {
           best_squared = squared;
+          best_t = t;
           nearest.found = true;
           nearest.segment = s;
-          nearest.foot_m = segment.a_m + t * (segment.b_m - segment.a_m);
-          nearest.normal = Eigen::Vector2d(-d.y(), d.x()).normalized();
         }
       }
     }
   }
-  if (nearest.found) nearest.horizontal_m = std::sqrt(best_squared);
+  if (nearest.found) {
+    const Segment& segment = segments_[static_cast<size_t>(nearest.segment)];
+    const Eigen::Vector2d d = segment.b_m.head<2>() - segment.a_m.head<2>();
+    nearest.horizontal_m = std::sqrt(best_squared);
+    nearest.foot_m = segment.a_m + best_t * (segment.b_m - segment.a_m);
+    nearest.normal = Eigen::Vector2d(-d.y(), d.x()).normalized();
+  }
   return nearest;
 }
 

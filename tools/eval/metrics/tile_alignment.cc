@@ -143,8 +143,10 @@ TileAligner::Summary TileAligner::Align(const std::vector<Eigen::Vector3d>& poin
   const auto correspond = [&](const Rigid2d& reference_from_input) {
     matches.clear();
     double sum_squared = 0.0;
+    const Eigen::Matrix2d rotation = reference_from_input.Rotation();
     for (size_t i : used) {
-      const Eigen::Vector3d point = reference_from_input * points_m[i];
+      Eigen::Vector3d point = points_m[i];
+      point.head<2>() = rotation * points_m[i].head<2>() + reference_from_input.translation_m;
       const SegmentIndex::Nearest nearest =
           reference_->FindNearest(point, class_ids[i], options_.gate_m);
       if (!nearest.found) continue;

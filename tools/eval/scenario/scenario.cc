@@ -154,6 +154,7 @@ absl::StatusOr<ScenarioResult> RunScenario(const ScenarioOptions& options, const
   std::vector<std::string> blobs;
   std::unique_ptr<db::EmbeddedPostgis> embedded;
   std::unique_ptr<ServiceProcess> ingest;
+  auto stack = std::make_shared<ServiceStack>();
   if (options.inproc) {
     absl::StatusOr<std::vector<vehicle_sim::RecordedSubmap>> files = vehicle_sim::ListRecordedSubmaps(recording.string());
     if (!files.ok()) return files.status();
@@ -190,6 +191,9 @@ absl::StatusOr<ScenarioResult> RunScenario(const ScenarioOptions& options, const
         (out / "logs" / "ingest.log").string());
     if (!started.ok()) return started.status();
     ingest = std::move(*started);
+    stack->db_url = db_url;
+    stack->ingest_target = target;
+    stack->token_secret_file = secret_file.string();
     // Serving once its health says so.
     const Clock::time_point deadline = Clock::now() + std::chrono::seconds(60);
     // A fresh channel per attempt: a channel that failed to connect backs off for seconds.
@@ -270,7 +274,13 @@ absl::StatusOr<ScenarioResult> RunScenario(const ScenarioOptions& options, const
 
   if (ingest) {
     result.peak_rss_mib["ingest"] = ingest->PeakRssMib();
-    if (absl::Status stopped = ingest->Stop(); !stopped.ok()) return stopped;
+    if (options.keep_serving) {
+      stack->database = std::move(embedded);
+      stack->ingest = std::move(ingest);
+      result.stack = stack;
+    } else if (absl::Status stopped = ingest->Stop(); !stopped.ok()) {
+      return stopped;
+    }
   }
   result.peak_rss_mib["eval"] = SelfPeakRssMib();
   result.total_s = std::chrono::duration<double>(Clock::now() - start).count();

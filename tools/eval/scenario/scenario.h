@@ -16,6 +16,7 @@
 
 #include <cstdint>
 #include <map>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -28,6 +29,8 @@
 #include "clients/vehicle_sim/app/replay.h"
 #include "clients/vehicle_sim/app/world_spec.h"
 #include "clients/vehicle_sim/world/world.h"
+#include "common/db/embedded_postgis.h"
+#include "tools/eval/scenario/service_process.h"
 
 namespace semedge::eval {
 
@@ -43,6 +46,18 @@ struct ScenarioOptions {
   int vehicles = 4;
   std::string out_dir;
   bool progress = true;
+  // Leave the services running when done (services mode): ScenarioResult::stack holds them.
+  bool keep_serving = false;
+};
+
+// The services of a services-mode run, kept up for browsing when asked; they stop when
+// this is destroyed.
+struct ServiceStack {
+  std::unique_ptr<db::EmbeddedPostgis> database;  // null with --db_url
+  std::unique_ptr<ServiceProcess> ingest;
+  std::string db_url;
+  std::string ingest_target;
+  std::string token_secret_file;
 };
 
 // A keyframe pose in the world's ENU frame.
@@ -75,6 +90,8 @@ struct ScenarioResult {
   std::vector<KeyframePose> truth;
   // Camera centres of the keyframes, world frame, by session (for coverage).
   std::map<std::string, std::vector<Eigen::Vector3d>> keyframes_by_session;
+  // With ScenarioOptions::keep_serving, the running services.
+  std::shared_ptr<ServiceStack> stack;
 };
 
 absl::StatusOr<ScenarioResult> RunScenario(const ScenarioOptions& options, const vehicle_sim::World& world);
