@@ -807,7 +807,7 @@ TEST(SubmapEstimator, DISABLED_SweepSeeds) {
 TEST(SubmapEstimator, DISABLED_SweepSessions) {
   for (const double curvature_per_m : {1.0 / 150.0, 1.0 / 60.0}) {
     for (const bool bias_model : {false, true}) {
-      for (uint32_t seed = 1; seed <= 8; ++seed) {
+      for (uint32_t seed = 1; seed <= 32; ++seed) {
         SceneOptions scene_options;
         scene_options.seed = seed;
         scene_options.num_keyframes = 1334;

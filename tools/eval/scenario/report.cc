@@ -10,6 +10,7 @@
 #include "absl/strings/str_join.h"
 #include "tools/eval/metrics/coverage.h"
 #include "tools/eval/metrics/edge.h"
+#include "tools/eval/metrics/edge_accuracy.h"
 #include "tools/eval/metrics/gps_bound.h"
 #include "tools/eval/metrics/trajectory.h"
 #include "tools/eval/scenario/plot.h"
@@ -86,7 +87,9 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
   absl::StatusOr<std::vector<int>> counts = GroundTruthSessionCounts(ground_truth, *seen, EdgeSampler::Options());
   if (!counts.ok()) return counts.status();
   absl::StatusOr<double> gps_bound = GpsBound(*counts, sigma_bias_m);
-  double gt_seen_length_m = counts->size() * EdgeSampler::Options().spacing_m;
+  absl::StatusOr<EdgeAccuracy> gt_only = EvaluateEdges(ground_truth, {}, *seen, EdgeEvalOptions());
+  if (!gt_only.ok()) return gt_only.status();
+  const double gt_seen_length_m = gt_only->all().gt_length_m;
 
   // Trajectories.
   const Trajectory truth = ToTrajectory(result.truth);
