@@ -92,23 +92,23 @@ struct Knob {
 std::vector<Knob> Knobs() {
   return {
       {"defaults", "as recorded by default", [](Recorder::Options*) {}},
-      {"simplify_1.5px", "contours.simplify_epsilon_px = 1.5 (default 0.7)",
+      {"simplify_1.5px", "contours.simplify_epsilon_px = 1.5 (default 1.0)",
        [](Recorder::Options* o) { o->contours.simplify_epsilon_px = 1.5; }},
       {"min_area_200px", "contours.min_area_px = 200 (default 30): small far blobs dropped",
        [](Recorder::Options* o) { o->contours.min_area_px = 200; }},
-      {"keyframes_3m", "keyframe_spacing_m = 3 (default 1.5)", [](Recorder::Options* o) { o->keyframe_spacing_m = 3.0; }},
+      {"keyframes_6m", "keyframe_spacing_m = 6 (default 3)", [](Recorder::Options* o) { o->keyframe_spacing_m = 6.0; }},
       {"landmarks_30m", "landmarks.max_range_m = 30 (default 60)",
        [](Recorder::Options* o) { o->landmarks.max_range_m = 30.0; }},
-      {"landmarks_8_obs", "min_landmark_observations = 8 (default 3): short tracks not uploaded",
-       [](Recorder::Options* o) { o->min_landmark_observations = 8; }},
-      {"contours_20m", "contour_range_m = 20 (default 30)", [](Recorder::Options* o) { o->contour_range_m = 20; }},
-      {"combined_low", "keyframes every 4 m, simplify 1.5 px, min area 200 px, contours to 20 m, landmarks of 8+",
+      {"landmarks_10_obs", "min_landmark_observations = 10 (default 6): short tracks not uploaded",
+       [](Recorder::Options* o) { o->min_landmark_observations = 10; }},
+      {"contours_30m", "contour_range_m = 30 (default 20): more of the far ground", [](Recorder::Options* o) { o->contour_range_m = 30; }},
+      {"keyframes_1.5m", "keyframe_spacing_m = 1.5 (default 3)", [](Recorder::Options* o) { o->keyframe_spacing_m = 1.5; }},
+      {"combined_low", "keyframes every 6 m, simplify 1.5 px, min area 200 px, landmarks of 10+ observations",
        [](Recorder::Options* o) {
-         o->keyframe_spacing_m = 4.0;
+         o->keyframe_spacing_m = 6.0;
          o->contours.simplify_epsilon_px = 1.5;
          o->contours.min_area_px = 200;
-         o->contour_range_m = 20;
-         o->min_landmark_observations = 8;
+         o->min_landmark_observations = 10;
        }},
   };
 }

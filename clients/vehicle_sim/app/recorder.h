@@ -89,16 +89,17 @@ class Recorder {
     double km_per_session = 2.0;
     // Length of one submap, metres.
     double submap_length_m = 300.0;
-    // A keyframe every this many metres...
-    double keyframe_spacing_m = 1.5;
+    // A keyframe every this many metres... (1.5 m gives the same local accuracy for about
+    // twice the bytes; scripts/bench.sh sim measures the knobs)
+    double keyframe_spacing_m = 3.0;
     // ... or after this much turning, radians.
     double keyframe_turn_rad = 0.1;
     // Landmarks the frontend kept with fewer inlier observations are not uploaded (nor
     // their observations): short tracks cost bytes and seldom match across sessions.
-    int min_landmark_observations = 3;
+    int min_landmark_observations = 6;
     // Contours are extracted below the image row where flat ground this far ahead appears, m
     // (0: the whole image).
-    double contour_range_m = 30.0;
+    double contour_range_m = 20.0;
     // Sessions recorded in parallel.
     int threads = 2;
     // Vehicles of the fleet; sessions are dealt to them in turn.
