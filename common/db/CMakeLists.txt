@@ -5,6 +5,8 @@ set(SEMEDGE_MIGRATIONS_INIT "")
 foreach(path ${SEMEDGE_MIGRATION_FILES})
   get_filename_component(name ${path} NAME_WE)
   string(REGEX MATCH "^[0-9]+" version ${name})
+  # "0008" would be an octal literal in C++: strip the leading zeros.
+  math(EXPR version "${version}" OUTPUT_FORMAT DECIMAL)
   file(READ ${path} sql)
   string(APPEND SEMEDGE_MIGRATIONS_INIT
     "    {${version}, \"${name}\", R\"semedge_sql(${sql})semedge_sql\"},\n")
