@@ -89,9 +89,9 @@ TEST_F(RecorderTest, WritesSubmapsTruthAndManifest) {
   const RecordSummary& summary = **summary_;
   EXPECT_EQ(summary.sessions, 2);
   EXPECT_NEAR(summary.km, 1.0, 0.1);
-  // A keyframe every 3 m of odometry (or 0.1 rad of turning).
-  EXPECT_GT(summary.keyframes, 300);
-  EXPECT_LT(summary.keyframes, 500);
+  // A keyframe every 6 m of odometry (or 0.1 rad of turning).
+  EXPECT_GT(summary.keyframes, 150);
+  EXPECT_LT(summary.keyframes, 300);
   const fs::path dir = *root_ / "a";
   const std::vector<fs::path> files = SubmapFiles(dir);
   EXPECT_EQ(static_cast<int>(files.size()), summary.submaps);

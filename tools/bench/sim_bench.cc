@@ -91,24 +91,25 @@ struct Knob {
 
 std::vector<Knob> Knobs() {
   return {
-      {"defaults", "as recorded by default", [](Recorder::Options*) {}},
-      {"simplify_1.5px", "contours.simplify_epsilon_px = 1.5 (default 1.0)",
-       [](Recorder::Options* o) { o->contours.simplify_epsilon_px = 1.5; }},
-      {"min_area_200px", "contours.min_area_px = 200 (default 30): small far blobs dropped",
-       [](Recorder::Options* o) { o->contours.min_area_px = 200; }},
-      {"keyframes_6m", "keyframe_spacing_m = 6 (default 3)", [](Recorder::Options* o) { o->keyframe_spacing_m = 6.0; }},
-      {"landmarks_30m", "landmarks.max_range_m = 30 (default 60)",
-       [](Recorder::Options* o) { o->landmarks.max_range_m = 30.0; }},
-      {"landmarks_10_obs", "min_landmark_observations = 10 (default 6): short tracks not uploaded",
+      {"defaults", "keyframes every 6 m, contours to 20 m at 1.5 px of segments >= 200 px, landmarks of 5+ observations",
+       [](Recorder::Options*) {}},
+      {"keyframes_3m", "keyframe_spacing_m = 3", [](Recorder::Options* o) { o->keyframe_spacing_m = 3.0; }},
+      {"keyframes_1.5m", "keyframe_spacing_m = 1.5", [](Recorder::Options* o) { o->keyframe_spacing_m = 1.5; }},
+      {"simplify_1.0px", "contours.simplify_epsilon_px = 1.0",
+       [](Recorder::Options* o) { o->contours.simplify_epsilon_px = 1.0; }},
+      {"min_area_30px", "contours.min_area_px = 30: small and far segments kept",
+       [](Recorder::Options* o) { o->contours.min_area_px = 30; }},
+      {"contours_30m", "contour_range_m = 30: more of the far ground",
+       [](Recorder::Options* o) { o->contour_range_m = 30; }},
+      {"landmarks_10_obs", "min_landmark_observations = 10: under 50 KB/km, but ~5 landmarks a keyframe starve cross-session matching",
        [](Recorder::Options* o) { o->min_landmark_observations = 10; }},
-      {"contours_30m", "contour_range_m = 30 (default 20): more of the far ground", [](Recorder::Options* o) { o->contour_range_m = 30; }},
-      {"keyframes_1.5m", "keyframe_spacing_m = 1.5 (default 3)", [](Recorder::Options* o) { o->keyframe_spacing_m = 1.5; }},
-      {"combined_low", "keyframes every 6 m, simplify 1.5 px, min area 200 px, landmarks of 10+ observations",
+      {"landmarks_30m", "landmarks.max_range_m = 30", [](Recorder::Options* o) { o->landmarks.max_range_m = 30.0; }},
+      {"rich", "keyframes every 3 m, 1.0 px, segments >= 30 px, landmarks of 6+ observations (no range limit change)",
        [](Recorder::Options* o) {
-         o->keyframe_spacing_m = 6.0;
-         o->contours.simplify_epsilon_px = 1.5;
-         o->contours.min_area_px = 200;
-         o->min_landmark_observations = 10;
+         o->keyframe_spacing_m = 3.0;
+         o->contours.simplify_epsilon_px = 1.0;
+         o->contours.min_area_px = 30;
+         o->min_landmark_observations = 6;
        }},
   };
 }

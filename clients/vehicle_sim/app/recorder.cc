@@ -488,6 +488,13 @@ std::string RecordSummary::BriefReport() const {
   return report;
 }
 
+ContourExtractor::Options Recorder::DefaultContourOptions() {
+  ContourExtractor::Options options;
+  options.simplify_epsilon_px = 1.5;
+  options.min_area_px = 200.0;
+  return options;
+}
+
 submap::CameraCalibration Recorder::DefaultCalibration() {
   submap::CameraCalibration calibration;
   calibration.width_px = 1280;

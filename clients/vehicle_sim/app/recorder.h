@@ -89,14 +89,16 @@ class Recorder {
     double km_per_session = 2.0;
     // Length of one submap, metres.
     double submap_length_m = 300.0;
-    // A keyframe every this many metres... (1.5 m gives the same local accuracy for about
-    // twice the bytes; scripts/bench.sh sim measures the knobs)
-    double keyframe_spacing_m = 3.0;
+    // A keyframe every this many metres... (closer keyframes buy local accuracy with bytes;
+    // scripts/bench.sh sim measures every knob)
+    double keyframe_spacing_m = 6.0;
     // ... or after this much turning, radians.
     double keyframe_turn_rad = 0.1;
     // Landmarks the frontend kept with fewer inlier observations are not uploaded (nor
-    // their observations): short tracks cost bytes and seldom match across sessions.
-    int min_landmark_observations = 6;
+    // their observations): short tracks cost bytes and seldom match across sessions. 10
+    // brings a drive under 50 KB/km but leaves about 5 landmarks a keyframe, too few for
+    // registering sessions with each other.
+    int min_landmark_observations = 5;
     // Contours are extracted below the image row where flat ground this far ahead appears, m
     // (0: the whole image).
     double contour_range_m = 20.0;
@@ -110,7 +112,7 @@ class Recorder {
     OdometryModel::Options odometry;
     LabelRenderer::Options renderer;
     LandmarkObserver::Options landmarks;
-    ContourExtractor::Options contours;
+    ContourExtractor::Options contours = DefaultContourOptions();
     SubmapEstimator::Options estimator;
     // Progress on stderr where it is a terminal.
     bool progress = true;
@@ -121,6 +123,9 @@ class Recorder {
 
     absl::Status Validate() const;
   };
+
+  // The extractor's options as recorded: 1.5 px tolerance, segments of at least 200 px.
+  static ContourExtractor::Options DefaultContourOptions();
 
   // A forward camera 1.4 m high, 1280x720, 70 degrees horizontal field of view, pitched
   // down by 3 degrees.

@@ -72,7 +72,7 @@ class ContourExtractor {
     // a_min: smallest segment area kept, in pixels (area inside the outer contour).
     double min_area_px = 30.0;
     // Douglas-Peucker tolerance, px.
-    double simplify_epsilon_px = 1.0;
+    double simplify_epsilon_px = 0.7;
     // Open pieces shorter than this (along the simplified polyline) are dropped, px.
     double min_open_length_px = 2.0;
     // Rows above this one are not used, as if the image began there (the recorder sets it
