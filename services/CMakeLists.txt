@@ -1,1 +1,2 @@
 add_subdirectory(ingest)
+add_subdirectory(merge)

@@ -321,9 +321,10 @@ class BiasedGpsPositionCostFunctor {
 // duration_s apart, per axis: b_b = phi * b_a + w with phi = exp(-duration / correlation
 // time) and w ~ N(0, sigma^2 (1 - phi^2)), which keeps the stationary standard deviation
 // sigma (the discrete first-order Gauss-Markov process of Brown and Hwang, Introduction to
-// Random Signals and Applied Kalman Filtering). Together with a prior N(0, sigma^2) on the first epoch it is the exact
-// joint distribution of the bias at all epochs. Parameters: bias_a (3), bias_b (3).
-// Residual (3): (b_b - phi * b_a) / (sigma sqrt(1 - phi^2)) per axis.
+// Random Signals and Applied Kalman Filtering). Chained over consecutive epochs, with a
+// prior N(0, sigma^2) on the first, it is the exact joint distribution of the bias at all
+// epochs. Parameters: bias_a (3), bias_b (3). Residual (3): (b_b - phi * b_a) / (sigma
+// sqrt(1 - phi^2)) per axis.
 class GaussMarkovBiasCostFunctor {
  public:
   // duration_s and correlation_time_s must be positive and stationary_sigma positive.

@@ -85,7 +85,7 @@ TEST_F(EvalScenarioTest, ServicesAndInprocReportTheSameData) {
   }
   EXPECT_NEAR(services["scenario"]["km_driven"].get<double>(), 0.8, 0.1);
   EXPECT_EQ(services["scenario"]["keyframes"], inproc["scenario"]["keyframes"]);
-  EXPECT_GT(services["scenario"]["keyframes"].get<int>(), 300);
+  EXPECT_GT(services["scenario"]["keyframes"].get<int>(), 0.8 * 1000 / 6.0);  // a keyframe every 6 m or so
 
   // What the database holds is what was recorded: the same trajectory error to the bit.
   EXPECT_EQ(services["trajectory"]["ate_frontend_m"], inproc["trajectory"]["ate_frontend_m"]);

@@ -42,14 +42,25 @@ struct BundleObservation {
   int landmark = 0;
 };
 
+// The variables of one keyframe.
+struct KeyframeVariables {
+  slam::PoseParameters pose;
+  // GPS bias (fix = antenna + bias + white noise), m; a variable only with the bias model,
+  // started at its prior mean.
+  Eigen::Vector3d gps_bias_in_enu = Eigen::Vector3d::Zero();
+};
+
 // The variables of the submap problem. Blocks are referenced by address from Ceres, so the
-// vectors are sized once and never grow while a problem uses them.
+// vectors are sized once and never grow while a problem uses them. A keyframe's blocks share
+// one vector because Ceres orders the blocks of an elimination group by address (and the
+// sparse factorization, so the rounding, follows that order): blocks in separately
+// allocated vectors would make the result depend on where the allocator put them.
 struct State {
-  std::vector<slam::PoseParameters> poses;
+  std::vector<KeyframeVariables> keyframes;
+  // Whether the keyframes' GPS biases are variables.
+  bool model_gps_bias = false;
   // Odometer scale, yaw-rate bias (rad/s).
   std::array<double, 2> odometry_calibration = {1.0, 0.0};
-  // GPS bias per keyframe (empty without the bias model or without fixes), m.
-  std::vector<Eigen::Vector3d> gps_bias_in_enu;
   std::vector<Eigen::Vector3d> landmarks_in_enu;
 };
 
@@ -143,7 +154,7 @@ void AddMotionFactors(const std::vector<KeyframeInput>& keyframes,
                       const SubmapEstimator::Options& options,
                       State* state,
                       ceres::Problem* problem) {
-  for (slam::PoseParameters& pose : state->poses) pose.AddToProblem(problem);
+  for (KeyframeVariables& variables : state->keyframes) variables.pose.AddToProblem(problem);
   double* calibration = state->odometry_calibration.data();
   problem->AddParameterBlock(calibration, 2);
   if (options.estimate_odometry_calibration) {
@@ -173,8 +184,8 @@ void AddMotionFactors(const std::vector<KeyframeInput>& keyframes,
     sigmas.lateral_m = options.odometry_lateral_sigma_m;
     sigmas.vertical_m = options.odometry_vertical_sigma_m;
     sigmas.roll_pitch_rad = options.odometry_roll_pitch_sigma_rad;
-    slam::PoseParameters& a = state->poses[k - 1];
-    slam::PoseParameters& b = state->poses[k];
+    slam::PoseParameters& a = state->keyframes[k - 1].pose;
+    slam::PoseParameters& b = state->keyframes[k].pose;
     problem->AddResidualBlock(slam::WheelOdometryCostFunctor::Create(measurement, sigmas),
                               nullptr, a.rotation(), a.translation(), b.rotation(),
                               b.translation(), calibration);
@@ -183,22 +194,23 @@ void AddMotionFactors(const std::vector<KeyframeInput>& keyframes,
   // GPS bias: stationary prior on the first keyframe's, the Gauss-Markov process between
   // consecutive keyframes (a keyframe without a fix only lengthens the chain, exactly as if
   // its state were marginalized out).
-  const bool model_gps_bias = !state->gps_bias_in_enu.empty();
+  const bool model_gps_bias = state->model_gps_bias;
   const Eigen::Vector3d axis_factors(1.0, 1.0, options.gps_bias_vertical_factor);
   if (model_gps_bias) {
     const Eigen::Vector3d bias_sigma_m = options.gps_bias_sigma_m * axis_factors;
-    for (Eigen::Vector3d& bias : state->gps_bias_in_enu) {
-      problem->AddParameterBlock(bias.data(), 3);
+    for (KeyframeVariables& variables : state->keyframes) {
+      problem->AddParameterBlock(variables.gps_bias_in_enu.data(), 3);
     }
     ceres::Matrix sqrt_information = ceres::Matrix::Zero(3, 3);
     sqrt_information.diagonal() = bias_sigma_m.cwiseInverse();
     problem->AddResidualBlock(new ceres::NormalPrior(sqrt_information, ceres::Vector::Zero(3)),
-                              nullptr, state->gps_bias_in_enu.front().data());
+                              nullptr, state->keyframes.front().gps_bias_in_enu.data());
     for (size_t k = 1; k < keyframes.size(); ++k) {
       problem->AddResidualBlock(
           slam::GaussMarkovBiasCostFunctor::Create(DurationS(keyframes[k - 1], keyframes[k]),
                                                    options.gps_bias_correlation_s, bias_sigma_m),
-          nullptr, state->gps_bias_in_enu[k - 1].data(), state->gps_bias_in_enu[k].data());
+          nullptr, state->keyframes[k - 1].gps_bias_in_enu.data(),
+          state->keyframes[k].gps_bias_in_enu.data());
     }
   }
   const Eigen::Vector3d white_sigma_m = options.gps_white_sigma_m * axis_factors;
@@ -211,12 +223,13 @@ void AddMotionFactors(const std::vector<KeyframeInput>& keyframes,
   for (size_t k = 0; k < keyframes.size(); ++k) {
     if (!keyframes[k].gps.has_value()) continue;
     const EnuGpsFix& fix = *keyframes[k].gps;
-    slam::PoseParameters& pose = state->poses[k];
+    slam::PoseParameters& pose = state->keyframes[k].pose;
     if (model_gps_bias) {
       problem->AddResidualBlock(
           slam::BiasedGpsPositionCostFunctor::Create(fix.antenna_in_enu, white_sigma_m,
                                                      options.gps_antenna_in_vehicle),
-          gps_loss, pose.rotation(), pose.translation(), state->gps_bias_in_enu[k].data());
+          gps_loss, pose.rotation(), pose.translation(),
+          state->keyframes[k].gps_bias_in_enu.data());
     } else {
       problem->AddResidualBlock(
           slam::GpsPositionCostFunctor::Create(fix.antenna_in_enu, fix.sigma_m,
@@ -230,15 +243,15 @@ void AddMotionFactors(const std::vector<KeyframeInput>& keyframes,
   if (num_gps_fixes == 0) delete gps_loss;
 
   if (options.tilt_prior_sigma_rad > 0.0) {
-    for (slam::PoseParameters& pose : state->poses) {
+    for (KeyframeVariables& variables : state->keyframes) {
       problem->AddResidualBlock(slam::TiltPriorCostFunctor::Create(options.tilt_prior_sigma_rad),
-                                nullptr, pose.rotation());
+                                nullptr, variables.pose.rotation());
     }
   }
 
   // Gauge: GPS fixes the position and heading of the submap only if it has enough fixes
   // spread far enough apart.
-  slam::PoseParameters& first = state->poses.front();
+  slam::PoseParameters& first = state->keyframes.front().pose;
   if (num_gps_fixes == 0) {
     first.SetConstant(problem);
   } else if (num_gps_fixes < options.min_gps_fixes ||
@@ -254,6 +267,7 @@ ceres::Solver::Options SolverOptions(const SubmapEstimator::Options& options,
   solver_options.linear_solver_type = linear_solver;
   solver_options.max_num_iterations = max_iterations;
   solver_options.function_tolerance = options.function_tolerance;
+  solver_options.initial_trust_region_radius = options.initial_trust_region_radius;
   solver_options.num_threads = options.num_threads;
   solver_options.logging_type = ceres::SILENT;
   solver_options.minimizer_progress_to_stdout = false;
@@ -285,9 +299,9 @@ bool SolveStage(const char* name,
 std::vector<geo::Rigid3d> CameraFromEnu(const State& state,
                                         const geo::Rigid3d& camera_from_vehicle) {
   std::vector<geo::Rigid3d> camera_from_enu;
-  camera_from_enu.reserve(state.poses.size());
-  for (const slam::PoseParameters& pose : state.poses) {
-    camera_from_enu.push_back(camera_from_vehicle * pose.ToRigid().Inverse());
+  camera_from_enu.reserve(state.keyframes.size());
+  for (const KeyframeVariables& variables : state.keyframes) {
+    camera_from_enu.push_back(camera_from_vehicle * variables.pose.ToRigid().Inverse());
   }
   return camera_from_enu;
 }
@@ -353,6 +367,7 @@ absl::Status SubmapEstimator::Options::Validate() const {
       at_least("bundle_max_iterations", bundle_max_iterations, 0),
       at_least("refinement_max_iterations", refinement_max_iterations, 0),
       positive("function_tolerance", function_tolerance),
+      positive("initial_trust_region_radius", initial_trust_region_radius),
       at_least("num_threads", num_threads, 1),
   };
   for (const absl::Status& status : checks) {
@@ -403,25 +418,24 @@ absl::StatusOr<SubmapEstimate> SubmapEstimator::Estimate(
   summary.num_keyframes = num_keyframes;
 
   State state;
-  state.poses.reserve(keyframes.size());
-  for (const KeyframeInput& keyframe : keyframes) {
-    state.poses.push_back(slam::PoseParameters::FromRigid(keyframe.enu_from_vehicle));
+  state.keyframes.resize(keyframes.size());
+  for (size_t k = 0; k < keyframes.size(); ++k) {
+    const KeyframeInput& keyframe = keyframes[k];
+    state.keyframes[k].pose = slam::PoseParameters::FromRigid(keyframe.enu_from_vehicle);
     summary.num_gps_fixes += keyframe.gps.has_value() ? 1 : 0;
     summary.num_observations_input += static_cast<int>(keyframe.observations.size());
   }
-  if (options.gps_bias_model && summary.num_gps_fixes > 0) {
-    // Started at its prior mean; the pose graph moves it to the fixes' offsets.
-    state.gps_bias_in_enu.assign(keyframes.size(), Eigen::Vector3d::Zero());
-  }
+  state.model_gps_bias = options.gps_bias_model && summary.num_gps_fixes > 0;
   const auto finish = [&](bool success) {
     summary.success = success;
     summary.odometry_scale = state.odometry_calibration[0];
     summary.yaw_rate_bias_radps = state.odometry_calibration[1];
     estimate.enu_from_vehicle.clear();
-    for (const slam::PoseParameters& pose : state.poses) {
-      estimate.enu_from_vehicle.push_back(pose.ToRigid());
+    estimate.gps_bias_in_enu.clear();
+    for (const KeyframeVariables& variables : state.keyframes) {
+      estimate.enu_from_vehicle.push_back(variables.pose.ToRigid());
+      if (state.model_gps_bias) estimate.gps_bias_in_enu.push_back(variables.gps_bias_in_enu);
     }
-    estimate.gps_bias_in_enu = state.gps_bias_in_enu;
     summary.total_seconds = SecondsSince(start);
     return std::move(estimate);
   };
@@ -520,7 +534,7 @@ absl::StatusOr<SubmapEstimate> SubmapEstimator::Estimate(
       loss = new ceres::CauchyLoss(loss_scale);
     }
     for (const BundleObservation& observation : observations) {
-      slam::PoseParameters& pose = state.poses[observation.keyframe];
+      slam::PoseParameters& pose = state.keyframes[observation.keyframe].pose;
       problem->AddResidualBlock(
           slam::ReprojectionCostFunctor::Create(
               intrinsics, camera_from_vehicle,
@@ -540,12 +554,10 @@ absl::StatusOr<SubmapEstimate> SubmapEstimator::Estimate(
         ordering->AddElementToGroup(landmark.data(), 0);
       }
     }
-    for (slam::PoseParameters& pose : state.poses) {
-      ordering->AddElementToGroup(pose.rotation(), 1);
-      ordering->AddElementToGroup(pose.translation(), 1);
-    }
-    for (Eigen::Vector3d& bias : state.gps_bias_in_enu) {
-      ordering->AddElementToGroup(bias.data(), 1);
+    for (KeyframeVariables& variables : state.keyframes) {
+      ordering->AddElementToGroup(variables.pose.rotation(), 1);
+      ordering->AddElementToGroup(variables.pose.translation(), 1);
+      if (state.model_gps_bias) ordering->AddElementToGroup(variables.gps_bias_in_enu.data(), 1);
     }
     ordering->AddElementToGroup(state.odometry_calibration.data(), 1);
     solver_options.linear_solver_ordering = ordering;

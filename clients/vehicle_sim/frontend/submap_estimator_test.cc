@@ -360,9 +360,10 @@ SubmapEstimator::Options TestOptions() {
   return options;
 }
 
-// Runs the estimator on a scene and checks local accuracy. The thresholds hold over seeds
-// 1-8 of both the straight and the curved road (the ranges seen are noted), not only for
-// the seed tested.
+// The checks below hold over seeds 1-8 (the ranges seen are noted), not only for the seed
+// each TEST runs: DISABLED_ThresholdsHoldOverSeeds1To8 runs them all.
+
+// Runs the estimator on a scene and checks local accuracy.
 void ExpectLocallyAccurate(const SceneOptions& scene_options) {
   const Scene scene = MakeScene(scene_options);
   absl::StatusOr<SubmapEstimate> estimate =
@@ -390,15 +391,19 @@ void ExpectLocallyAccurate(const SceneOptions& scene_options) {
       landmarks_scale_free.p90_m, summary.BriefReport().c_str());
 
   // Shape: 0.5 px keypoint noise on about 36 landmarks per keyframe leaves 0.08-0.13 m over
-  // 100 m (0.17 m with outliers; it falls as 1 / sqrt(landmarks) and with the pixel noise);
-  // dead reckoning bends by about 2 m.
+  // 100 m (it falls as 1 / sqrt(landmarks) and with the pixel noise); dead reckoning bends
+  // by about 2 m.
   EXPECT_LT(optimized.scale_free_max_m, 0.25);
   EXPECT_LT(optimized.scale_free_max_m, 0.2 * dead_reckoning.scale_free_max_m);
-  // Scale: as the GPS track says (seen: within 0.011 %). Nothing else in a submap measures
-  // it, and a GPS bias that drifts over the 30 s of the drive stretches the track by
-  // 0.1-1.4 %, so the relative pose error over 100 m is 0.15-1.4 m: 0.08-0.71 times that of
-  // dead reckoning (1 % scale error and the yaw-rate bias: about 2 m).
-  EXPECT_NEAR(optimized.scale, gps_scale, 2e-4);
+  // Scale: nothing in a submap measures it but the GPS track, which a bias drifting over the
+  // 30 s of the drive stretches by 0.1-1.4 %. The bias model knows that this drift leaves
+  // the track's scale uncertain by about 0.45 % (the least-squares bound over 300 m with the
+  // simulator's bias), so it follows the track only that far (seen: within 0.45 % of it;
+  // independent fixes pinned it to the track, within 0.011 %). Either way the relative pose
+  // error over 100 m is 0.12-1.34 m: 0.06-0.68 times that of dead reckoning (1 % scale
+  // error and the yaw-rate bias: about 2 m). Only a calibrated odometer does better (see
+  // CalibratedOdometerKeepsTheScale).
+  EXPECT_NEAR(optimized.scale, gps_scale, 6e-3);
   EXPECT_LT(optimized.max_m, 0.75 * dead_reckoning.max_m);
   // Odometry calibration: over 30 s the white yaw noise of the odometry leaves the
   // yaw-rate bias uncertain by about 0.0003 rad/s (seen: within 0.0006 rad/s of 0.003);
@@ -406,7 +411,7 @@ void ExpectLocallyAccurate(const SceneOptions& scene_options) {
   EXPECT_NEAR(summary.yaw_rate_bias_radps, scene_options.yaw_rate_bias_radps, 1e-3);
   EXPECT_NEAR(summary.odometry_scale, scene_options.odometry_scale * optimized.scale, 2e-3);
   // Landmarks beside the road in their keyframe's frame, scale removed (seen: median
-  // 0.020-0.036 m, p90 0.048-0.066 m; with the scale error, median 0.02-0.13 m).
+  // 0.021-0.035 m, p90 0.047-0.065 m; with the scale error, median 0.02-0.13 m).
   EXPECT_GT(landmarks_scale_free.count, 300);
   EXPECT_LT(landmarks_scale_free.median_m, 0.05);
   EXPECT_LT(landmarks_scale_free.p90_m, 0.10);
@@ -429,59 +434,113 @@ TEST(SubmapEstimator, CurvedRoadIsLocallyAccurate) {
   ExpectLocallyAccurate(scene_options);
 }
 
-TEST(SubmapEstimator, ConstantGpsBiasLeavesOnlyTheVisualError) {
-  // A GPS bias that stays put over the submap does not stretch the track, so the relative
-  // poses are right at scale too (seen over seeds 1-8, straight and curved: 0.08-0.13 m
-  // over 100 m, scale within 0.04 %, landmarks median 0.020-0.023 m, p90 0.047-0.059 m).
-  SceneOptions scene_options;
-  scene_options.curvature_per_m = 1.0 / 150.0;
+// A GPS bias that stays put over the submap does not stretch the track, so the relative
+// poses are right at scale too (seen, straight and curved: 0.08-0.15 m over 100 m, scale
+// within 0.09 %, landmarks median 0.021-0.023 m, p90 0.047-0.059 m). The bias
+// model lets the bias drift and so holds the scale a little less tightly than independent
+// fixes did when the bias really is constant (they gave 0.08-0.13 m, within 0.04 %).
+void ExpectConstantGpsBiasLeavesOnlyTheVisualError(SceneOptions scene_options) {
   scene_options.gps_bias_correlation_s = std::numeric_limits<double>::infinity();
-  scene_options.seed = 5;
   const Scene scene = MakeScene(scene_options);
   absl::StatusOr<SubmapEstimate> estimate =
       SubmapEstimator::Estimate(scene.calibration, scene.keyframes, TestOptions());
   ASSERT_TRUE(estimate.ok()) << estimate.status();
   const RelativePoseErrors optimized = RelativePoseErrorsOver100M(
       estimate->enu_from_vehicle, scene.true_enu_from_vehicle, scene_options.spacing_m);
-  std::printf("relative pose error over 100 m: %.3f m, scale %+.3f %%\n", optimized.max_m,
-              100.0 * (optimized.scale - 1.0));
-  EXPECT_LT(optimized.max_m, 0.20);
-  EXPECT_NEAR(optimized.scale, 1.0, 1e-3);
   const LandmarkErrors landmarks = LandmarkErrorsNearTheDrive(scene, *estimate, 1.0);
+  std::printf(
+      "constant bias: relative pose error over 100 m: %.3f m, scale %+.3f %%; landmarks "
+      "median %.3f p90 %.3f m\n",
+      optimized.max_m, 100.0 * (optimized.scale - 1.0), landmarks.median_m, landmarks.p90_m);
+  EXPECT_LT(optimized.max_m, 0.20);
+  EXPECT_NEAR(optimized.scale, 1.0, 1.5e-3);
   EXPECT_LT(landmarks.median_m, 0.05);
   EXPECT_LT(landmarks.p90_m, 0.10);
 }
 
-TEST(SubmapEstimator, CalibratedOdometerKeepsTheScale) {
-  // The recorder calibrates the odometer over a whole drive, where the GPS bias averages
-  // out, and may then trust it per submap: the scale comes from the odometer and the
-  // relative poses are right at scale despite the drifting GPS bias (seen over seeds 1-8,
-  // straight and curved: 0.09-0.15 m over 100 m, scale within 0.07 %).
+TEST(SubmapEstimator, ConstantGpsBiasLeavesOnlyTheVisualError) {
   SceneOptions scene_options;
+  scene_options.curvature_per_m = 1.0 / 150.0;
+  scene_options.seed = 5;
+  ExpectConstantGpsBiasLeavesOnlyTheVisualError(scene_options);
+}
+
+// Root mean square, over the keyframes, of the horizontal error of the estimated GPS bias
+// after removing the part that a rigid move of the submap explains: a shift and a turn of
+// the whole submap trade against a constant and a turning bias error, and only the GPS
+// prior holds them.
+double GpsBiasErrorBeyondTheSubmapPoseM(const Scene& scene, const SubmapEstimate& estimate) {
+  const size_t n = scene.keyframes.size();
+  std::vector<Eigen::Vector2d> positions_m;
+  std::vector<Eigen::Vector2d> errors_m;
+  Eigen::Vector2d mean_position_m = Eigen::Vector2d::Zero();
+  Eigen::Vector2d mean_error_m = Eigen::Vector2d::Zero();
+  for (size_t k = 0; k < n; ++k) {
+    positions_m.push_back(scene.true_enu_from_vehicle[k].translation.head<2>());
+    errors_m.push_back((estimate.gps_bias_in_enu[k] - scene.true_gps_bias_in_enu[k]).head<2>());
+    mean_position_m += positions_m.back() / static_cast<double>(n);
+    mean_error_m += errors_m.back() / static_cast<double>(n);
+  }
+  // Least-squares turn about the centroid (the shift is the mean).
+  const auto perpendicular = [](const Eigen::Vector2d& v) {
+    return Eigen::Vector2d(-v.y(), v.x());
+  };
+  double numerator = 0.0;
+  double denominator = 0.0;
+  for (size_t k = 0; k < n; ++k) {
+    const Eigen::Vector2d arm_m = positions_m[k] - mean_position_m;
+    numerator += perpendicular(arm_m).dot(errors_m[k] - mean_error_m);
+    denominator += arm_m.squaredNorm();
+  }
+  const double turn_rad = numerator / denominator;
+  double sum_squared = 0.0;
+  for (size_t k = 0; k < n; ++k) {
+    const Eigen::Vector2d arm_m = positions_m[k] - mean_position_m;
+    sum_squared += (errors_m[k] - mean_error_m - turn_rad * perpendicular(arm_m)).squaredNorm();
+  }
+  return std::sqrt(sum_squared / static_cast<double>(n));
+}
+
+// The recorder calibrates the odometer over a whole drive and then trusts it per submap:
+// the scale comes from the odometer and the relative poses are right at scale despite the
+// drifting GPS bias (seen, straight and curved: 0.08-0.12 m over 100 m, scale within
+// 0.04 %; independent fixes: 0.09-0.15 m, within 0.07 %: their pull on the scale
+// is small against a calibrated odometer, and the camera holds the shape). With the
+// odometer's scale known, the bias's drift is observed too, up to the submap's own shift
+// and turn (seen: RMS error 0.15-0.19 m, about what smoothing 0.3 m white noise over the
+// bias's random walk allows; it drifts by about 1.3 m per axis over the submap).
+void ExpectCalibratedOdometerKeepsTheScale(SceneOptions scene_options) {
   scene_options.odometry_scale = 1.0;
   scene_options.yaw_rate_bias_radps = 0.0;
-  scene_options.seed = 6;
   const Scene scene = MakeScene(scene_options);
   SubmapEstimator::Options options = TestOptions();
   options.estimate_odometry_calibration = false;
   absl::StatusOr<SubmapEstimate> estimate =
       SubmapEstimator::Estimate(scene.calibration, scene.keyframes, options);
   ASSERT_TRUE(estimate.ok()) << estimate.status();
+  ASSERT_EQ(estimate->gps_bias_in_enu.size(), scene.keyframes.size());
   const RelativePoseErrors optimized = RelativePoseErrorsOver100M(
       estimate->enu_from_vehicle, scene.true_enu_from_vehicle, scene_options.spacing_m);
-  std::printf("relative pose error over 100 m: %.3f m, scale %+.3f %% (GPS track %+.3f %%)\n",
-              optimized.max_m, 100.0 * (optimized.scale - 1.0),
-              100.0 * (GpsTrackScale(scene) - 1.0));
-  EXPECT_LT(optimized.max_m, 0.20);
-  EXPECT_NEAR(optimized.scale, 1.0, 1e-3);
+  const double bias_error_m = GpsBiasErrorBeyondTheSubmapPoseM(scene, *estimate);
+  std::printf(
+      "calibrated odometer: relative pose error over 100 m: %.3f m, scale %+.3f %% (GPS track "
+      "%+.3f %%); GPS bias error beyond the submap's pose: RMS %.3f m\n",
+      optimized.max_m, 100.0 * (optimized.scale - 1.0), 100.0 * (GpsTrackScale(scene) - 1.0),
+      bias_error_m);
+  EXPECT_LT(optimized.max_m, 0.15);
+  EXPECT_NEAR(optimized.scale, 1.0, 6e-4);
+  EXPECT_LT(bias_error_m, 0.25);
   EXPECT_EQ(estimate->summary.odometry_scale, 1.0);
   EXPECT_EQ(estimate->summary.yaw_rate_bias_radps, 0.0);
 }
 
-TEST(SubmapEstimator, RemovesOutliers) {
+TEST(SubmapEstimator, CalibratedOdometerKeepsTheScale) {
   SceneOptions scene_options;
-  scene_options.curvature_per_m = 1.0 / 150.0;
-  scene_options.seed = 4;
+  scene_options.seed = 6;
+  ExpectCalibratedOdometerKeepsTheScale(scene_options);
+}
+
+void ExpectRemovesOutliers(SceneOptions scene_options) {
   scene_options.outlier_fraction = 0.05;
   scene_options.outlier_offset_px = 30.0;
   const Scene scene = MakeScene(scene_options);
@@ -505,22 +564,33 @@ TEST(SubmapEstimator, RemovesOutliers) {
   const int num_outliers = static_cast<int>(scene.outliers.size());
   const int num_clean = summary.num_observations_input - num_outliers;
   const int num_clean_kept = num_kept - num_outliers_kept;
-  std::printf("outliers kept %d of %d, clean observations kept %d of %d\n%s\n",
-              num_outliers_kept, num_outliers, num_clean_kept, num_clean,
-              summary.BriefReport().c_str());
+  const RelativePoseErrors optimized = RelativePoseErrorsOver100M(
+      estimate->enu_from_vehicle, scene.true_enu_from_vehicle, scene_options.spacing_m);
+  std::printf(
+      "outliers kept %d of %d, clean observations kept %d of %d; relative pose error over "
+      "100 m: scale-free %.3f m, scale %+.3f %% (GPS track %+.3f %%)\n%s\n",
+      num_outliers_kept, num_outliers, num_clean_kept, num_clean, optimized.scale_free_max_m,
+      100.0 * (optimized.scale - 1.0), 100.0 * (GpsTrackScale(scene) - 1.0),
+      summary.BriefReport().c_str());
   ASSERT_GT(num_outliers, 250);
-  // Seen over seeds 1-8: at most 2 outliers in 1400 kept (a 30 px shift along the epipolar
-  // line of a short track is indistinguishable from depth), 99.6 % of the clean
-  // observations kept (the rest lie on tracks too short or too far to triangulate).
+  // Seen: at most 2 outliers in 1400 kept (a 30 px shift along the epipolar line of a short
+  // track is indistinguishable from depth), 99.6 % of the clean observations kept (the rest
+  // lie on tracks too short or too far to triangulate).
   EXPECT_LE(num_outliers_kept, num_outliers / 200);
   EXPECT_GE(num_clean_kept, 0.99 * num_clean);
 
-  // The outliers do not spoil the accuracy.
-  const RelativePoseErrors optimized = RelativePoseErrorsOver100M(
-      estimate->enu_from_vehicle, scene.true_enu_from_vehicle, scene_options.spacing_m);
+  // The outliers do not spoil the accuracy (seen: scale-free up to 0.17 m; the scale as in
+  // ExpectLocallyAccurate).
   EXPECT_LT(optimized.scale_free_max_m, 0.25);
-  EXPECT_NEAR(optimized.scale, GpsTrackScale(scene), 2e-4);
+  EXPECT_NEAR(optimized.scale, GpsTrackScale(scene), 6e-3);
   EXPECT_LT(summary.final_rms_reprojection_error_px, 0.75);
+}
+
+TEST(SubmapEstimator, RemovesOutliers) {
+  SceneOptions scene_options;
+  scene_options.curvature_per_m = 1.0 / 150.0;
+  scene_options.seed = 4;
+  ExpectRemovesOutliers(scene_options);
 }
 
 TEST(SubmapEstimator, HoldsTheFirstPoseWithoutGps) {
@@ -533,6 +603,7 @@ TEST(SubmapEstimator, HoldsTheFirstPoseWithoutGps) {
   ASSERT_TRUE(estimate.ok()) << estimate.status();
   ASSERT_TRUE(estimate->summary.success) << estimate->summary.BriefReport();
   EXPECT_EQ(estimate->summary.num_gps_fixes, 0);
+  EXPECT_TRUE(estimate->gps_bias_in_enu.empty());
   // Without GPS the submap sits where the initial guess put its first keyframe.
   const geo::Rigid3d& first = estimate->enu_from_vehicle.front();
   const geo::Rigid3d& guess = scene.keyframes.front().enu_from_vehicle;
@@ -541,9 +612,9 @@ TEST(SubmapEstimator, HoldsTheFirstPoseWithoutGps) {
   EXPECT_GT(estimate->summary.num_landmarks, 100);
 }
 
-TEST(SubmapEstimator, RunsThePoseGraphAloneWithoutObservations) {
-  // As when the recorder calibrates the odometry over a whole drive from GPS alone.
-  SceneOptions scene_options;
+// Pose graph of odometry and GPS alone: the scale follows the GPS track within the bias
+// drift's uncertainty (seen: within 0.43 % of it).
+void ExpectPoseGraphAloneWithoutObservations(const SceneOptions& scene_options) {
   Scene scene = MakeScene(scene_options);
   for (KeyframeInput& keyframe : scene.keyframes) keyframe.observations.clear();
   absl::StatusOr<SubmapEstimate> estimate =
@@ -554,7 +625,135 @@ TEST(SubmapEstimator, RunsThePoseGraphAloneWithoutObservations) {
   EXPECT_TRUE(estimate->landmarks.empty());
   const RelativePoseErrors optimized = RelativePoseErrorsOver100M(
       estimate->enu_from_vehicle, scene.true_enu_from_vehicle, scene_options.spacing_m);
-  EXPECT_NEAR(optimized.scale, GpsTrackScale(scene), 1e-3);
+  std::printf("pose graph alone: scale %+.3f %% (GPS track %+.3f %%)\n",
+              100.0 * (optimized.scale - 1.0), 100.0 * (GpsTrackScale(scene) - 1.0));
+  EXPECT_NEAR(optimized.scale, GpsTrackScale(scene), 6e-3);
+}
+
+TEST(SubmapEstimator, RunsThePoseGraphAloneWithoutObservations) {
+  SceneOptions scene_options;
+  ExpectPoseGraphAloneWithoutObservations(scene_options);
+}
+
+struct DriveCalibrationErrors {
+  // Estimated against true odometer scale, relative.
+  double scale = 0.0;
+  double yaw_rate_bias_radps = 0.0;
+  double seconds = 0.0;
+};
+
+// A 2 km drive (1334 keyframes, 200 s) on a winding road, GPS and odometry only, odometry
+// calibration estimated: what the recorder runs to calibrate the odometer per drive.
+DriveCalibrationErrors CalibrateOverADrive(uint32_t seed, bool gps_bias_model) {
+  SceneOptions scene_options;
+  scene_options.seed = seed;
+  scene_options.num_keyframes = 1334;
+  // Heading swings by up to 1.1 rad either way every 400 m.
+  scene_options.curvature_per_m = 1.0 / 60.0;
+  scene_options.curvature_period_m = 400.0;
+  // No observations are used; sparse landmarks only make the scene quick to build.
+  scene_options.landmark_spacing_m = 100.0;
+  Scene scene = MakeScene(scene_options);
+  for (KeyframeInput& keyframe : scene.keyframes) keyframe.observations.clear();
+  SubmapEstimator::Options options = TestOptions();
+  options.estimate_odometry_calibration = true;
+  options.gps_bias_model = gps_bias_model;
+  const absl::StatusOr<SubmapEstimate> estimate =
+      SubmapEstimator::Estimate(scene.calibration, scene.keyframes, options);
+  EXPECT_TRUE(estimate.ok()) << estimate.status();
+  if (!estimate.ok()) return {};
+  EXPECT_TRUE(estimate->summary.success) << estimate->summary.BriefReport();
+  DriveCalibrationErrors errors;
+  errors.scale = estimate->summary.odometry_scale / scene_options.odometry_scale - 1.0;
+  errors.yaw_rate_bias_radps =
+      estimate->summary.yaw_rate_bias_radps - scene_options.yaw_rate_bias_radps;
+  errors.seconds = estimate->summary.total_seconds;
+  return errors;
+}
+
+// Over a drive of 3.3 correlation times the GPS bias averages out only partly: the least-
+// squares bound on the scale of a 2 km straight drive with the simulator's bias is 0.10 %
+// (0.12 % for independent fixes, which would claim 0.002 %), so the bias model can gain
+// little on the scale. Seen over seeds 1-8: scale within 0.17 % (independent fixes:
+// 0.18 %), yaw-rate bias within 0.00021 rad/s (0.00022 rad/s); over seeds 1-32, RMS 0.12 %
+// (0.12 %) and 0.00009 rad/s (0.00011 rad/s). About 0.15 s per drive (independent fixes
+// 0.1 s).
+void ExpectCalibratesTheOdometerOverADrive(uint32_t seed) {
+  const DriveCalibrationErrors bias_model = CalibrateOverADrive(seed, true);
+  const DriveCalibrationErrors independent = CalibrateOverADrive(seed, false);
+  std::printf(
+      "drive of 2 km: odometer scale error %+.3f %% (independent fixes %+.3f %%), yaw-rate "
+      "bias error %+.5f rad/s (%+.5f rad/s), %.3f s (%.3f s)\n",
+      100.0 * bias_model.scale, 100.0 * independent.scale, bias_model.yaw_rate_bias_radps,
+      independent.yaw_rate_bias_radps, bias_model.seconds, independent.seconds);
+  EXPECT_NEAR(bias_model.scale, 0.0, 4e-3);
+  EXPECT_NEAR(bias_model.yaw_rate_bias_radps, 0.0, 4e-4);
+}
+
+TEST(SubmapEstimator, CalibratesTheOdometerOverADrive) {
+  ExpectCalibratesTheOdometerOverADrive(1);
+}
+
+// The fallback model: fixes independent with their reported sigmas. The scale then follows
+// the GPS track however its bias drifted (seen: within 0.012 %).
+void ExpectIndependentGpsFixesPinTheScaleToTheGpsTrack(const SceneOptions& scene_options) {
+  const Scene scene = MakeScene(scene_options);
+  SubmapEstimator::Options options = TestOptions();
+  options.gps_bias_model = false;
+  absl::StatusOr<SubmapEstimate> estimate =
+      SubmapEstimator::Estimate(scene.calibration, scene.keyframes, options);
+  ASSERT_TRUE(estimate.ok()) << estimate.status();
+  ASSERT_TRUE(estimate->summary.success) << estimate->summary.BriefReport();
+  EXPECT_TRUE(estimate->gps_bias_in_enu.empty());
+  const RelativePoseErrors optimized = RelativePoseErrorsOver100M(
+      estimate->enu_from_vehicle, scene.true_enu_from_vehicle, scene_options.spacing_m);
+  std::printf("independent fixes: relative pose error over 100 m: %.3f m, scale %+.4f %% (GPS "
+              "track %+.4f %%)\n",
+              optimized.max_m, 100.0 * (optimized.scale - 1.0),
+              100.0 * (GpsTrackScale(scene) - 1.0));
+  EXPECT_NEAR(optimized.scale, GpsTrackScale(scene), 2e-4);
+}
+
+TEST(SubmapEstimator, IndependentGpsFixesPinTheScaleToTheGpsTrack) {
+  SceneOptions scene_options;
+  scene_options.seed = 2;
+  ExpectIndependentGpsFixesPinTheScaleToTheGpsTrack(scene_options);
+}
+
+TEST(SubmapEstimator, BiasModelIgnoresTheReportedGpsSigma) {
+  SceneOptions scene_options;
+  scene_options.num_keyframes = 60;
+  const Scene scene = MakeScene(scene_options);
+  std::vector<KeyframeInput> keyframes = scene.keyframes;
+  for (KeyframeInput& keyframe : keyframes) keyframe.gps->sigma_m *= 10.0;
+  const absl::StatusOr<SubmapEstimate> reported =
+      SubmapEstimator::Estimate(scene.calibration, scene.keyframes, TestOptions());
+  const absl::StatusOr<SubmapEstimate> scaled =
+      SubmapEstimator::Estimate(scene.calibration, keyframes, TestOptions());
+  ASSERT_TRUE(reported.ok() && scaled.ok());
+  EXPECT_EQ(reported->summary.final_cost, scaled->summary.final_cost);
+  EXPECT_EQ(reported->enu_from_vehicle.back().translation,
+            scaled->enu_from_vehicle.back().translation);
+  EXPECT_EQ(reported->gps_bias_in_enu.back(), scaled->gps_bias_in_enu.back());
+}
+
+TEST(SubmapEstimator, DISABLED_ThresholdsHoldOverSeeds1To8) {
+  for (uint32_t seed = 1; seed <= 8; ++seed) {
+    for (const double curvature_per_m : {0.0, 1.0 / 150.0}) {
+      SCOPED_TRACE(testing::Message() << "seed " << seed << " curvature " << curvature_per_m);
+      SceneOptions scene_options;
+      scene_options.seed = seed;
+      scene_options.curvature_per_m = curvature_per_m;
+      ExpectLocallyAccurate(scene_options);
+      ExpectConstantGpsBiasLeavesOnlyTheVisualError(scene_options);
+      ExpectCalibratedOdometerKeepsTheScale(scene_options);
+      ExpectRemovesOutliers(scene_options);
+      ExpectPoseGraphAloneWithoutObservations(scene_options);
+      ExpectIndependentGpsFixesPinTheScaleToTheGpsTrack(scene_options);
+    }
+    SCOPED_TRACE(testing::Message() << "seed " << seed);
+    ExpectCalibratesTheOdometerOverADrive(seed);
+  }
 }
 
 TEST(SubmapEstimator, RejectsInvalidInputNamingTheField) {
@@ -605,6 +804,14 @@ TEST(SubmapEstimator, RejectsInvalidInputNamingTheField) {
       {"options.triangulation.min_angle_deg",
        [](auto*, auto*, auto* o) { o->triangulation.min_angle_deg = 200.0; }},
       {"options.num_threads", [](auto*, auto*, auto* o) { o->num_threads = 0; }},
+      {"options.gps_bias_sigma_m", [](auto*, auto*, auto* o) { o->gps_bias_sigma_m = 0.0; }},
+      {"options.gps_bias_correlation_s",
+       [](auto*, auto*, auto* o) {
+         o->gps_bias_correlation_s = std::numeric_limits<double>::infinity();
+       }},
+      {"options.gps_white_sigma_m", [](auto*, auto*, auto* o) { o->gps_white_sigma_m = kNan; }},
+      {"options.initial_trust_region_radius",
+       [](auto*, auto*, auto* o) { o->initial_trust_region_radius = -1.0; }},
   };
   for (const Case& test_case : cases) {
     submap::CameraCalibration calibration = scene.calibration;
@@ -646,6 +853,13 @@ TEST(SubmapEstimator, SameInputGivesBitwiseTheSameOutput) {
   ASSERT_EQ(first->enu_from_vehicle.size(), second->enu_from_vehicle.size());
   for (size_t k = 0; k < first->enu_from_vehicle.size(); ++k) {
     EXPECT_TRUE(SameBits(first->enu_from_vehicle[k], second->enu_from_vehicle[k])) << k;
+  }
+  ASSERT_EQ(first->gps_bias_in_enu.size(), second->gps_bias_in_enu.size());
+  for (size_t k = 0; k < first->gps_bias_in_enu.size(); ++k) {
+    for (int axis = 0; axis < 3; ++axis) {
+      EXPECT_TRUE(SameBits(first->gps_bias_in_enu[k][axis], second->gps_bias_in_enu[k][axis]))
+          << k;
+    }
   }
   ASSERT_EQ(first->landmarks.size(), second->landmarks.size());
   for (size_t i = 0; i < first->landmarks.size(); ++i) {
@@ -707,134 +921,6 @@ TEST(SubmapEstimator, EstimatesAtLeastOneHundredKeyframesPerSecond) {
 #ifdef NDEBUG
   EXPECT_GE(keyframes_per_second, 100.0);
 #endif
-}
-
-// Before/after table over seeds 1-8 (run with --gtest_also_run_disabled_tests).
-TEST(SubmapEstimator, DISABLED_SweepSeeds) {
-  struct Scenario {
-    const char* name;
-    std::function<void(SceneOptions*, SubmapEstimator::Options*)> setup;
-  };
-  const std::vector<Scenario> scenarios = {
-      {"straight", [](auto*, auto*) {}},
-      {"curved", [](auto* s, auto*) { s->curvature_per_m = 1.0 / 150.0; }},
-      {"calibrated_straight",
-       [](auto* s, auto* o) {
-         s->odometry_scale = 1.0;
-         s->yaw_rate_bias_radps = 0.0;
-         o->estimate_odometry_calibration = false;
-       }},
-      {"calibrated_curved",
-       [](auto* s, auto* o) {
-         s->curvature_per_m = 1.0 / 150.0;
-         s->odometry_scale = 1.0;
-         s->yaw_rate_bias_radps = 0.0;
-         o->estimate_odometry_calibration = false;
-       }},
-      {"calibrated_sparse_curved",
-       [](auto* s, auto* o) {
-         s->curvature_per_m = 1.0 / 150.0;
-         s->odometry_scale = 1.0;
-         s->yaw_rate_bias_radps = 0.0;
-         s->landmark_spacing_m = 6.0;
-         s->keypoint_noise_px = 1.0;
-         o->keypoint_sigma_px = 1.0;
-         o->estimate_odometry_calibration = false;
-       }},
-      {"miscalibrated_curved",
-       [](auto* s, auto* o) {
-         s->curvature_per_m = 1.0 / 150.0;
-         s->odometry_scale = 1.001;
-         s->yaw_rate_bias_radps = 0.0002;
-         o->estimate_odometry_calibration = false;
-       }},
-      {"calibrated_no_camera_curved",
-       [](auto* s, auto* o) {
-         s->curvature_per_m = 1.0 / 150.0;
-         s->odometry_scale = 1.0;
-         s->yaw_rate_bias_radps = 0.0;
-         s->max_range_m = 0.5;
-         o->estimate_odometry_calibration = false;
-       }},
-      {"constant_bias_curved",
-       [](auto* s, auto*) {
-         s->curvature_per_m = 1.0 / 150.0;
-         s->gps_bias_correlation_s = std::numeric_limits<double>::infinity();
-       }},
-      {"outliers_curved",
-       [](auto* s, auto*) {
-         s->curvature_per_m = 1.0 / 150.0;
-         s->outlier_fraction = 0.05;
-       }},
-  };
-  for (const Scenario& scenario : scenarios) {
-    for (const bool bias_model : {false, true}) {
-      for (uint32_t seed = 1; seed <= 8; ++seed) {
-        SceneOptions scene_options;
-        scene_options.seed = seed;
-        SubmapEstimator::Options options = TestOptions();
-        options.gps_bias_model = bias_model;
-        scenario.setup(&scene_options, &options);
-        const Scene scene = MakeScene(scene_options);
-        const absl::StatusOr<SubmapEstimate> estimate =
-            SubmapEstimator::Estimate(scene.calibration, scene.keyframes, options);
-        ASSERT_TRUE(estimate.ok());
-        const RelativePoseErrors optimized = RelativePoseErrorsOver100M(
-            estimate->enu_from_vehicle, scene.true_enu_from_vehicle, scene_options.spacing_m);
-        const LandmarkErrors landmarks =
-            LandmarkErrorsNearTheDrive(scene, *estimate, optimized.scale);
-        Eigen::Vector3d bias_change_error = Eigen::Vector3d::Zero();
-        if (!estimate->gps_bias_in_enu.empty()) {
-          bias_change_error =
-              (estimate->gps_bias_in_enu.back() - estimate->gps_bias_in_enu.front()) -
-              (scene.true_gps_bias_in_enu.back() - scene.true_gps_bias_in_enu.front());
-        }
-        std::printf(
-            "%-22s bias=%d seed=%u max=%.3f free=%.3f scale=%+.3f%% gps=%+.3f%% "
-            "odo=%.5f yaw=%.5f lm=%.3f/%.3f rms=%.3f bias_change_err=%.2f,%.2f,%.2f "
-            "s=%.3f ok=%d\n",
-            scenario.name, bias_model, seed, optimized.max_m, optimized.scale_free_max_m,
-            100.0 * (optimized.scale - 1.0), 100.0 * (GpsTrackScale(scene) - 1.0),
-            estimate->summary.odometry_scale, estimate->summary.yaw_rate_bias_radps,
-            landmarks.median_m, landmarks.p90_m, estimate->summary.final_rms_reprojection_error_px,
-            bias_change_error.x(), bias_change_error.y(), bias_change_error.z(),
-            estimate->summary.total_seconds, estimate->summary.success);
-      }
-    }
-  }
-}
-
-TEST(SubmapEstimator, DISABLED_SweepSessions) {
-  for (const double curvature_per_m : {1.0 / 150.0, 1.0 / 60.0}) {
-    for (const bool bias_model : {false, true}) {
-      for (uint32_t seed = 1; seed <= 32; ++seed) {
-        SceneOptions scene_options;
-        scene_options.seed = seed;
-        scene_options.num_keyframes = 1334;
-        scene_options.curvature_per_m = curvature_per_m;
-        scene_options.curvature_period_m = 400.0;
-        scene_options.max_range_m = 5.0;
-        Scene scene = MakeScene(scene_options);
-        for (KeyframeInput& keyframe : scene.keyframes) keyframe.observations.clear();
-        SubmapEstimator::Options options = TestOptions();
-        options.gps_bias_model = bias_model;
-        const absl::StatusOr<SubmapEstimate> estimate =
-            SubmapEstimator::Estimate(scene.calibration, scene.keyframes, options);
-        ASSERT_TRUE(estimate.ok());
-        const RelativePoseErrors optimized = RelativePoseErrorsOver100M(
-            estimate->enu_from_vehicle, scene.true_enu_from_vehicle, scene_options.spacing_m);
-        std::printf(
-            "session curv=%.4f bias=%d seed=%u scale_err=%+.3f%% yaw_err=%+.5f max=%.3f "
-            "free=%.3f gps=%+.3f%% s=%.3f it=%d ok=%d\n",
-            curvature_per_m, bias_model, seed,
-            100.0 * (estimate->summary.odometry_scale / scene_options.odometry_scale - 1.0),
-            estimate->summary.yaw_rate_bias_radps - scene_options.yaw_rate_bias_radps,
-            optimized.max_m, optimized.scale_free_max_m, 100.0 * (GpsTrackScale(scene) - 1.0),
-            estimate->summary.total_seconds, estimate->summary.pose_graph_iterations,
-            estimate->summary.success);
-      }
-    }
-  }
 }
 
 }  // namespace
