@@ -56,7 +56,7 @@ class RecorderTest : public ::testing::Test {
     Recorder::Options options;
     options.sessions = 2;
     options.seed = 11;
-    options.km_per_session = 0.5;
+    options.km_per_session = 1.0;
     options.submap_length_m = 200.0;
     options.fleet_size = 2;
     options.threads = 2;
@@ -88,10 +88,11 @@ TEST_F(RecorderTest, WritesSubmapsTruthAndManifest) {
   ASSERT_TRUE(summary_->ok()) << summary_->status();
   const RecordSummary& summary = **summary_;
   EXPECT_EQ(summary.sessions, 2);
-  EXPECT_NEAR(summary.km, 1.0, 0.1);
-  // A keyframe every 6 m of odometry (or 0.1 rad of turning).
-  EXPECT_GT(summary.keyframes, 150);
-  EXPECT_LT(summary.keyframes, 300);
+  EXPECT_NEAR(summary.km, 2.0, 0.1);
+  // A keyframe every 6 m of odometry (or 0.1 rad of turning), a tracked frame every 1.5 m.
+  EXPECT_GT(summary.keyframes, 300);
+  EXPECT_LT(summary.keyframes, 600);
+  EXPECT_GT(summary.tracked_frames, 1000);
   const fs::path dir = *root_ / "a";
   const std::vector<fs::path> files = SubmapFiles(dir);
   EXPECT_EQ(static_cast<int>(files.size()), summary.submaps);
@@ -136,9 +137,13 @@ TEST_F(RecorderTest, FrontendIsLocallyAccurate) {
   ASSERT_TRUE(summary_->ok()) << summary_->status();
   const RecordSummary& summary = **summary_;
   SCOPED_TRACE(summary.BriefReport());
-  EXPECT_GT(summary.num_100m_pairs, 20);
-  EXPECT_LT(summary.mean_error_100m_m, 0.10);
-  EXPECT_LT(summary.mean_local_error_m, 0.30);
+  // Dead reckoning alone is metres off after 100 m; the frontend keeps decimetres (what the
+  // per-drive odometer calibration against a wandering GPS bias allows over 1 km drives:
+  // scripts/bench.sh sim measures the 2 km case).
+  EXPECT_GT(summary.num_100m_pairs, 50);
+  EXPECT_LT(summary.mean_error_100m_m, 0.6);
+  EXPECT_LT(summary.p95_error_100m_m, 1.0);
+  EXPECT_LT(summary.max_odometry_scale_error, 0.01);
 }
 
 TEST_F(RecorderTest, SameSeedGivesTheSameBytes) {

@@ -27,6 +27,8 @@ namespace fs = std::filesystem;
 
 // What the vehicle has at one keyframe, and the truth behind it.
 struct KeyframeRecord {
+  // Uploaded as a keyframe; the others are frames the frontend tracks and optimizes only.
+  bool uploaded = false;
   FrameTruth truth;
   submap::Odometry odometry;  // since the previous keyframe
   Eigen::Vector3d gps_in_world = Eigen::Vector3d::Zero();
@@ -40,6 +42,7 @@ struct SessionResult {
   double length_m = 0.0;
   std::vector<std::string> submap_ids;
   int keyframes = 0;
+  int tracked_frames = 0;
   std::string truth_csv;
   RecordSummary parts;  // bytes, stage times and the largest errors of this session
   double error_sum_m = 0.0;
@@ -149,9 +152,10 @@ class SessionRecorder {
     if (!extractor.ok()) return extractor.status();
     const geo::Rigid3d vehicle_from_camera = options_.calibration.camera_from_vehicle.Inverse();
 
-    // Keyframes: chosen by the odometry the vehicle measures.
+    // Tracked frames and, among them, keyframes: chosen by the odometry the vehicle measures.
     std::vector<KeyframeRecord> keyframes;
     submap::Odometry since_keyframe;
+    submap::Odometry since_upload;
     for (size_t i = 0; i < drive->frames.size(); ++i) {
       const FrameTruth& frame = drive->frames[i];
       if (i > 0) {
@@ -166,16 +170,29 @@ class SessionRecorder {
         since_keyframe.yaw_change_rad += step.yaw_change_rad;
       }
       const bool first = keyframes.empty();
-      if (!first && since_keyframe.distance_m < options_.keyframe_spacing_m &&
+      if (!first && since_keyframe.distance_m < tracking_spacing_m() &&
           std::abs(since_keyframe.yaw_change_rad) < options_.keyframe_turn_rad) {
         continue;
       }
       KeyframeRecord record;
       record.truth = frame;
       record.odometry = first ? submap::Odometry() : since_keyframe;
+      since_upload.distance_m += record.odometry.distance_m;
+      since_upload.yaw_change_rad += record.odometry.yaw_change_rad;
       since_keyframe = submap::Odometry();
       record.gps_in_world = gps.Measure(frame.enu_from_vehicle.translation, frame.stamp_ns);
       const geo::Rigid3d enu_from_camera = frame.enu_from_vehicle * vehicle_from_camera;
+      stage_start = Clock::now();
+      record.sightings = observer->Observe(enu_from_camera, frame.other_cars, rng).sightings;
+      result.parts.landmark_seconds += SecondsSince(stage_start);
+      record.uploaded = first || since_upload.distance_m >= options_.keyframe_spacing_m - 1e-9 ||
+                        std::abs(since_upload.yaw_change_rad) >= options_.keyframe_turn_rad;
+      if (!record.uploaded) {
+        keyframes.push_back(std::move(record));
+        continue;
+      }
+      since_upload = submap::Odometry();
+      ++result.keyframes;
       stage_start = Clock::now();
       const LabelImage labels = renderer->Render(enu_from_camera, frame.other_cars, rng);
       result.parts.render_seconds += SecondsSince(stage_start);
@@ -184,12 +201,9 @@ class SessionRecorder {
       if (!contours.ok()) return contours.status();
       record.contours = std::move(contours->contours);
       result.parts.contour_seconds += SecondsSince(stage_start);
-      stage_start = Clock::now();
-      record.sightings = observer->Observe(enu_from_camera, frame.other_cars, rng).sightings;
-      result.parts.landmark_seconds += SecondsSince(stage_start);
       keyframes.push_back(std::move(record));
     }
-    result.keyframes = static_cast<int>(keyframes.size());
+    result.tracked_frames = static_cast<int>(keyframes.size());
     if (options_.calibrate_odometry) {
       stage_start = Clock::now();
       if (absl::Status calibrated = CalibrateOdometry(&keyframes, &result); !calibrated.ok()) return calibrated;
@@ -204,13 +218,16 @@ class SessionRecorder {
     size_t begin = 0;
     for (size_t i = 1; i < keyframes.size(); ++i) {
       length_m += keyframes[i].odometry.distance_m;
-      if (length_m >= options_.submap_length_m) {
-        ranges.emplace_back(begin, i + 1);
-        begin = i + 1;
+      // A submap begins at a keyframe: its anchor.
+      if (length_m >= options_.submap_length_m && keyframes[i].uploaded) {
+        ranges.emplace_back(begin, i);
+        begin = i;
         length_m = 0.0;
       }
     }
-    if (begin + 2 < keyframes.size()) ranges.emplace_back(begin, keyframes.size());
+    size_t uploaded_left = 0;
+    for (size_t i = begin; i < keyframes.size(); ++i) uploaded_left += keyframes[i].uploaded ? 1 : 0;
+    if (uploaded_left >= 3) ranges.emplace_back(begin, keyframes.size());
 
     const fs::path vehicle_dir = fs::path(dir_) / "submaps" / result.vehicle_id;
     fs::create_directories(vehicle_dir);
@@ -290,6 +307,8 @@ class SessionRecorder {
     return absl::OkStatus();
   }
 
+  double tracking_spacing_m() const { return std::min(options_.tracking_spacing_m, options_.keyframe_spacing_m); }
+
   // Per submap, the odometer is already calibrated over the drive.
   SubmapEstimator::Options SubmapOptions() const {
     SubmapEstimator::Options options = options_.estimator;
@@ -339,9 +358,14 @@ class SessionRecorder {
         descriptors[sighting.landmark.value].push_back(&sighting.descriptor);
       }
     }
+    // What is uploaded: the keyframes among the tracked frames, and their inlier observations.
+    std::vector<size_t> uploaded;  // indices into the estimate
+    for (size_t k = 0; k < estimate->enu_from_vehicle.size(); ++k) {
+      if (all[begin + k].uploaded) uploaded.push_back(k);
+    }
     std::map<int32_t, int> inliers;
-    for (const std::vector<TrackObservation>& observations : estimate->inlier_observations) {
-      for (const TrackObservation& observation : observations) ++inliers[observation.track_id.value];
+    for (size_t k : uploaded) {
+      for (const TrackObservation& observation : estimate->inlier_observations[k]) ++inliers[observation.track_id.value];
     }
     std::map<int32_t, Eigen::Vector3d> landmark_in_local;
     for (const EstimatedLandmark& landmark : estimate->landmarks) {
@@ -349,8 +373,8 @@ class SessionRecorder {
       landmark_in_local[landmark.track_id.value] = landmark.point_in_enu;
     }
     std::map<int32_t, uint32_t> track_index;  // track id -> index in the submap
-    for (const std::vector<TrackObservation>& observations : estimate->inlier_observations) {
-      for (const TrackObservation& observation : observations) {
+    for (size_t k : uploaded) {
+      for (const TrackObservation& observation : estimate->inlier_observations[k]) {
         const int32_t track = observation.track_id.value;
         if (track_index.count(track) != 0) continue;
         const auto landmark = landmark_in_local.find(track);
@@ -363,14 +387,21 @@ class SessionRecorder {
       }
     }
 
+    submap::Odometry since_previous;
     for (size_t k = 0; k < estimate->enu_from_vehicle.size(); ++k) {
       const KeyframeRecord& record = all[begin + k];
+      if (k > 0) {
+        since_previous.distance_m += record.odometry.distance_m;
+        since_previous.yaw_change_rad += record.odometry.yaw_change_rad;
+      }
+      if (!record.uploaded) continue;
       submap::Keyframe kf;
       kf.stamp_ns = record.truth.stamp_ns;
       kf.anchor_from_vehicle = anchor_from_local * estimate->enu_from_vehicle[k];
       const geo::Wgs84 fix = to_wgs84(record.gps_in_world);
       kf.gps = submap::GpsFix{fix.latitude_deg, fix.longitude_deg, fix.altitude_m, gps_sigma_};
-      kf.odometry = k == 0 ? submap::Odometry() : record.odometry;
+      kf.odometry = since_previous;
+      since_previous = submap::Odometry();
       for (const TrackObservation& observation : estimate->inlier_observations[k]) {
         const auto index = track_index.find(observation.track_id.value);
         if (index != track_index.end()) kf.observations.push_back({index->second, observation.keypoint_px});
@@ -387,7 +418,8 @@ class SessionRecorder {
 
       // Truth, and the frontend's local error after aligning the first keyframe.
       const geo::Rigid3d& truth = record.truth.enu_from_vehicle;
-      absl::StrAppendFormat(&result->truth_csv, "%s,%d,%d,%.4f,%.4f,%.4f,%.9f,%.9f,%.9f,%.9f\n", submap.submap_id, k,
+      absl::StrAppendFormat(&result->truth_csv, "%s,%d,%d,%.4f,%.4f,%.4f,%.9f,%.9f,%.9f,%.9f\n", submap.submap_id,
+                            submap.keyframes.size() - 1,
                             kf.stamp_ns, truth.translation.x(), truth.translation.y(), truth.translation.z(),
                             truth.rotation.w(), truth.rotation.x(), truth.rotation.y(), truth.rotation.z());
       const Eigen::Vector3d true_local = (all[begin].truth.enu_from_vehicle.Inverse() * truth).translation;
@@ -398,7 +430,7 @@ class SessionRecorder {
     }
 
     // Accuracy over 100 m of driving, from every 5th keyframe.
-    std::vector<geo::Rigid3d> truth_poses;
+    std::vector<geo::Rigid3d> truth_poses;  // of every tracked frame
     std::vector<double> distance_m = {0.0};
     for (size_t i = begin; i < end; ++i) {
       truth_poses.push_back(all[i].truth.enu_from_vehicle);
@@ -407,12 +439,13 @@ class SessionRecorder {
                              (truth_poses.back().translation - truth_poses[truth_poses.size() - 2].translation).norm());
       }
     }
-    for (size_t i = 0, j = 0; i < truth_poses.size(); i += 5) {
-      while (j < truth_poses.size() && distance_m[j] - distance_m[i] < 100.0) ++j;
-      if (j == truth_poses.size()) break;
+    // Over the uploaded keyframes, from every 2nd one.
+    for (size_t a = 0, b = 0; a < uploaded.size(); a += 2) {
+      while (b < uploaded.size() && distance_m[uploaded[b]] - distance_m[uploaded[a]] < 100.0) ++b;
+      if (b == uploaded.size()) break;
       result->errors_100m_m.push_back(EndPointErrorAfterAligningFirst(
-          {submap.keyframes[i].anchor_from_vehicle, submap.keyframes[j].anchor_from_vehicle},
-          {truth_poses[i], truth_poses[j]}));
+          {submap.keyframes[a].anchor_from_vehicle, submap.keyframes[b].anchor_from_vehicle},
+          {truth_poses[uploaded[a]], truth_poses[uploaded[b]]}));
     }
     if (options_.measure_drift) {
       std::vector<KeyframeInput> without_gps = inputs;
@@ -462,14 +495,14 @@ std::string RecordSummary::BriefReport() const {
   auto per_km = [this](uint64_t part) { return km > 0 ? part / km / 1e3 : 0.0; };
   const double per_keyframe_ms = keyframes > 0 ? 1e3 / keyframes : 0.0;
   std::string report = absl::StrFormat(
-      "%d sessions, %d submaps, %d keyframes, %.2f km in %.1f s (%.0f keyframes/s per core)\n"
+      "%d sessions, %d submaps, %d keyframes (of %d frames tracked), %.2f km in %.1f s (%.0f keyframes/s per core)\n"
       "  per keyframe: drive %.2f ms, render %.2f ms, contours %.2f ms, landmarks %.2f ms, frontend %.2f ms, "
       "encode %.2f ms\n"
       "  %.1f KB/km: poses %.1f, gps+odometry %.1f, contours %.1f, observations %.1f, landmarks %.1f\n"
       "  per keyframe: %.1f contours of %.1f points, %.1f observations; %.1f landmarks per submap\n"
       "  frontend position error after aligning the anchor: mean %.3f m, max %.3f m; over 100 m: mean %.3f m, "
       "p95 %.3f m (%d pairs)",
-      sessions, submaps, keyframes, km, seconds, keyframes_per_core_second(), drive_seconds * per_keyframe_ms,
+      sessions, submaps, keyframes, tracked_frames, km, seconds, keyframes_per_core_second(), drive_seconds * per_keyframe_ms,
       render_seconds * per_keyframe_ms, contour_seconds * per_keyframe_ms, landmark_seconds * per_keyframe_ms,
       frontend_seconds * per_keyframe_ms, encode_seconds * per_keyframe_ms, bytes_per_km() / 1e3,
       per_km(bytes_poses), per_km(bytes_gps_odometry), per_km(bytes_contours), per_km(bytes_observations),
@@ -519,6 +552,7 @@ absl::Status Recorder::Options::Validate() const {
   if (!(km_per_session > 0.05)) return absl::InvalidArgumentError("km_per_session: need more than 0.05");
   if (!(submap_length_m >= 50.0)) return absl::InvalidArgumentError("submap_length_m: need at least 50");
   if (!(keyframe_spacing_m > 0.1)) return absl::InvalidArgumentError("keyframe_spacing_m: need more than 0.1");
+  if (!(tracking_spacing_m > 0.1)) return absl::InvalidArgumentError("tracking_spacing_m: need more than 0.1");
   if (threads < 1) return absl::InvalidArgumentError("threads: need at least 1");
   if (absl::Status s = drive.Validate(); !s.ok()) return s;
   if (absl::Status s = gps.Validate(); !s.ok()) return s;
@@ -572,6 +606,7 @@ absl::StatusOr<RecordSummary> Recorder::Record(const WorldSpec& spec, const Worl
     ++summary.sessions;
     summary.submaps += static_cast<int>(result->submap_ids.size());
     summary.keyframes += result->keyframes;
+    summary.tracked_frames += result->tracked_frames;
     summary.km += result->length_m / 1000.0;
     summary.bytes += result->parts.bytes;
     summary.bytes_poses += result->parts.bytes_poses;

@@ -35,6 +35,8 @@ struct RecordSummary {
   int sessions = 0;
   int submaps = 0;
   int keyframes = 0;
+  // Frames the frontend tracked and optimized (keyframes among them).
+  int tracked_frames = 0;
   double km = 0.0;
   uint64_t bytes = 0;
   // Serialized (uncompressed) bytes by part, scaled to the compressed total.
@@ -89,8 +91,12 @@ class Recorder {
     double km_per_session = 2.0;
     // Length of one submap, metres.
     double submap_length_m = 300.0;
-    // A keyframe every this many metres... (closer keyframes buy local accuracy with bytes;
-    // scripts/bench.sh sim measures every knob)
+    // The frontend tracks and optimizes a frame every this many metres (or after
+    // keyframe_turn_rad of turning)...
+    double tracking_spacing_m = 1.5;
+    // ... and uploads a keyframe every this many metres (or after keyframe_turn_rad of
+    // turning): contours, observations and poses of keyframes only, so this sets the bytes
+    // (scripts/bench.sh sim measures every knob).
     double keyframe_spacing_m = 6.0;
     // ... or after this much turning, radians.
     double keyframe_turn_rad = 0.1;

@@ -1,0 +1,1177 @@
+#include "services/merge/merge_core.h"
+
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <iterator>
+#include <limits>
+#include <memory>
+#include <numeric>
+#include <set>
+#include <tuple>
+
+#include <ceres/loss_function.h>
+#include <ceres/normal_prior.h>
+#include <ceres/problem.h>
+#include <ceres/solver.h>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/core.hpp>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "common/slam/cost_functors.h"
+#include "common/slam/pinhole_camera.h"
+#include "common/slam/pose_parameters.h"
+#include "common/submap/validate.h"
+#include "services/merge/merge_cost_functors.h"
+
+namespace semedge::merge {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double SecondsSince(Clock::time_point start) {
+  return std::chrono::duration<double>(Clock::now() - start).count();
+}
+
+constexpr double kDegToRad = M_PI / 180.0;
+
+double YawOf(const geo::Rigid3d& tile_from_vehicle) {
+  const Eigen::Vector3d forward = tile_from_vehicle.rotation * Eigen::Vector3d::UnitX();
+  return std::atan2(forward.y(), forward.x());
+}
+
+double AngleBetween(double a_rad, double b_rad) { return std::abs(std::remainder(a_rad - b_rad, 2.0 * M_PI)); }
+
+double RotationAngle(const Eigen::Quaterniond& a, const Eigen::Quaterniond& b) {
+  return a.normalized().angularDistance(b.normalized());
+}
+
+// What the merge knows of one submap.
+struct SubmapData {
+  const submap::Submap* submap = nullptr;
+  int session = 0;
+  geo::Rigid3d tile_from_anchor;
+  slam::PinholeIntrinsics intrinsics;
+  // Per keyframe of the submap: its node, or -1 outside the region.
+  std::vector<int> node_of_keyframe;
+  // Per landmark: the keyframes (indices in the submap, increasing) that observe it.
+  std::vector<std::vector<int>> observers;
+  bool has_gps = false;
+};
+
+// A keyframe taking part in the merge.
+struct Node {
+  int submap = 0;
+  int keyframe = 0;
+  int session = 0;
+  int64_t stamp_ns = 0;
+  geo::Rigid3d rough;
+  double yaw_rad = 0.0;
+};
+
+// The request, checked and indexed.
+struct Prepared {
+  explicit Prepared(const geo::Wgs84& origin) : frame(origin) {}
+
+  const submap::Keyframe& KeyframeOf(int node) const {
+    return submaps[nodes[node].submap].submap->keyframes[nodes[node].keyframe];
+  }
+  KeyframeId IdOf(int node) const {
+    return KeyframeId{submaps[nodes[node].submap].submap->submap_id, nodes[node].keyframe};
+  }
+  int NodeOf(const KeyframeId& id) const {
+    const auto it = submap_by_id.find(id.submap_id);
+    if (it == submap_by_id.end()) return -1;
+    const SubmapData& data = submaps[it->second];
+    if (id.keyframe_index < 0 || id.keyframe_index >= static_cast<int>(data.node_of_keyframe.size())) return -1;
+    return data.node_of_keyframe[id.keyframe_index];
+  }
+
+  TileFrame frame;
+  std::vector<std::string> sessions;
+  // Sorted by (session, sequence, submap id).
+  std::vector<SubmapData> submaps;
+  std::map<std::string, int> submap_by_id;
+  // In submap order, then keyframe order.
+  std::vector<Node> nodes;
+  int num_outside_region = 0;
+  int num_warm_started = 0;
+};
+
+bool Inside(const geo::LonLatBox& box, const geo::Wgs84& position) {
+  return position.longitude_deg >= box.min_longitude_deg && position.longitude_deg <= box.max_longitude_deg &&
+         position.latitude_deg >= box.min_latitude_deg && position.latitude_deg <= box.max_latitude_deg;
+}
+
+absl::StatusOr<Prepared> Prepare(const MergeRequest& request) {
+  const geo::Wgs84& origin = request.frame_origin;
+  if (!(std::abs(origin.latitude_deg) <= 90.0) || !(std::abs(origin.longitude_deg) <= 180.0) ||
+      !std::isfinite(origin.altitude_m)) {
+    return absl::InvalidArgumentError("frame_origin: not a WGS84 position");
+  }
+  Prepared prepared(origin);
+  std::vector<int> order;
+  for (size_t i = 0; i < request.submaps.size(); ++i) {
+    const submap::Submap* submap = request.submaps[i];
+    if (submap == nullptr) return absl::InvalidArgumentError(absl::StrCat("submaps[", i, "]: null"));
+    if (absl::Status valid = submap::Validate(*submap); !valid.ok()) {
+      return absl::InvalidArgumentError(absl::StrCat("submaps[", i, "] (", submap->submap_id, "): ", valid.message()));
+    }
+    order.push_back(static_cast<int>(i));
+  }
+  std::sort(order.begin(), order.end(), [&](int a, int b) {
+    const submap::Submap& sa = *request.submaps[a];
+    const submap::Submap& sb = *request.submaps[b];
+    return std::tie(sa.session_id, sa.sequence, sa.submap_id) < std::tie(sb.session_id, sb.sequence, sb.submap_id);
+  });
+  for (int i : order) {
+    const submap::Submap& submap = *request.submaps[i];
+    if (!prepared.submap_by_id.emplace(submap.submap_id, static_cast<int>(prepared.submaps.size())).second) {
+      return absl::InvalidArgumentError(absl::StrCat("submaps[", i, "].submap_id: ", submap.submap_id, " given twice"));
+    }
+    if (prepared.sessions.empty() || prepared.sessions.back() != submap.session_id) {
+      prepared.sessions.push_back(submap.session_id);
+    }
+    SubmapData data;
+    data.submap = &submap;
+    data.session = static_cast<int>(prepared.sessions.size()) - 1;
+    data.tile_from_anchor = prepared.frame.TileFromAnchor(submap.anchor);
+    data.intrinsics = slam::PinholeIntrinsics{submap.calibration.fx_px, submap.calibration.fy_px,
+                                              submap.calibration.cx_px, submap.calibration.cy_px};
+    data.observers.resize(submap.landmarks.size());
+    for (size_t k = 0; k < submap.keyframes.size(); ++k) {
+      for (const submap::Observation& observation : submap.keyframes[k].observations) {
+        data.observers[observation.landmark_index].push_back(static_cast<int>(k));
+      }
+      if (submap.keyframes[k].gps.has_value()) data.has_gps = true;
+    }
+    prepared.submaps.push_back(std::move(data));
+  }
+
+  for (int s = 0; s < static_cast<int>(prepared.submaps.size()); ++s) {
+    SubmapData& data = prepared.submaps[s];
+    const submap::Submap& submap = *data.submap;
+    const int num_keyframes = static_cast<int>(submap.keyframes.size());
+    // Rough poses: from the anchor, or from the previous solution where there is one; the
+    // rest of a warm-started submap moves with its nearest warm keyframe.
+    std::vector<geo::Rigid3d> from_anchor(num_keyframes);
+    std::vector<std::optional<geo::Rigid3d>> warm(num_keyframes);
+    for (int k = 0; k < num_keyframes; ++k) {
+      from_anchor[k] = data.tile_from_anchor * submap.keyframes[k].anchor_from_vehicle;
+      const auto previous = request.previous.find(KeyframeId{submap.submap_id, k});
+      if (previous != request.previous.end()) warm[k] = prepared.frame.FromGlobal(previous->second);
+    }
+    std::vector<geo::Rigid3d> rough = from_anchor;
+    int nearest_warm = -1;
+    for (int k = 0; k < num_keyframes; ++k) {
+      if (warm[k].has_value()) {
+        rough[k] = *warm[k];
+        continue;
+      }
+      // Nearest warm keyframe by index (ties: the earlier).
+      nearest_warm = -1;
+      for (int distance = 1; distance < num_keyframes && nearest_warm < 0; ++distance) {
+        if (k - distance >= 0 && warm[k - distance].has_value()) {
+          nearest_warm = k - distance;
+        } else if (k + distance < num_keyframes && warm[k + distance].has_value()) {
+          nearest_warm = k + distance;
+        }
+      }
+      if (nearest_warm >= 0) {
+        const geo::Rigid3d correction = *warm[nearest_warm] * from_anchor[nearest_warm].Inverse();
+        rough[k] = correction * from_anchor[k];
+      }
+    }
+    data.node_of_keyframe.assign(num_keyframes, -1);
+    for (int k = 0; k < num_keyframes; ++k) {
+      if (request.region.has_value() && !Inside(*request.region, prepared.frame.ToWgs84(rough[k].translation))) {
+        ++prepared.num_outside_region;
+        continue;
+      }
+      if (warm[k].has_value()) ++prepared.num_warm_started;
+      Node node;
+      node.submap = s;
+      node.keyframe = k;
+      node.session = data.session;
+      node.stamp_ns = submap.keyframes[k].stamp_ns;
+      node.rough = rough[k];
+      node.yaw_rad = YawOf(rough[k]);
+      data.node_of_keyframe[k] = static_cast<int>(prepared.nodes.size());
+      prepared.nodes.push_back(node);
+    }
+  }
+  return prepared;
+}
+
+std::pair<std::string, std::string> SessionPair(const Prepared& prepared, int node_a, int node_b) {
+  std::string a = prepared.sessions[prepared.nodes[node_a].session];
+  std::string b = prepared.sessions[prepared.nodes[node_b].session];
+  if (b < a) std::swap(a, b);
+  return {a, b};
+}
+
+// The landmarks seen by the reference keyframe and by its best covisible keyframes, sorted.
+std::vector<uint32_t> ReferenceLandmarks(const SubmapData& data, int keyframe, const MergeCore::Options& options) {
+  const submap::Keyframe& reference = data.submap->keyframes[keyframe];
+  std::map<int, int> shared;
+  for (const submap::Observation& observation : reference.observations) {
+    for (int other : data.observers[observation.landmark_index]) {
+      if (other != keyframe) ++shared[other];
+    }
+  }
+  std::vector<std::pair<int, int>> covisible;  // (-shared, keyframe)
+  for (const auto& [other, count] : shared) {
+    if (count >= options.min_covisible_landmarks) covisible.emplace_back(-count, other);
+  }
+  std::sort(covisible.begin(), covisible.end());
+  if (static_cast<int>(covisible.size()) > options.max_covisible_keyframes) {
+    covisible.resize(options.max_covisible_keyframes);
+  }
+  std::vector<uint32_t> landmarks;
+  for (const submap::Observation& observation : reference.observations) landmarks.push_back(observation.landmark_index);
+  for (const auto& entry : covisible) {
+    for (const submap::Observation& observation : data.submap->keyframes[entry.second].observations) {
+      landmarks.push_back(observation.landmark_index);
+    }
+  }
+  std::sort(landmarks.begin(), landmarks.end());
+  landmarks.erase(std::unique(landmarks.begin(), landmarks.end()), landmarks.end());
+  return landmarks;
+}
+
+enum class ClosureOutcome { kVerified, kTooFewMatches, kPnpFailed, kTooFewInliers, kLargeError };
+
+// Matches the query keyframe's landmarks against those around the reference keyframe and
+// verifies the matches by RANSAC PnP of the query's keypoints.
+ClosureOutcome TryClosure(const Prepared& prepared,
+                          int query_node,
+                          int reference_node,
+                          const MergeCore::Options& options,
+                          LoopClosure* closure) {
+  const SubmapData& query_data = prepared.submaps[prepared.nodes[query_node].submap];
+  const SubmapData& reference_data = prepared.submaps[prepared.nodes[reference_node].submap];
+  const submap::Keyframe& query = prepared.KeyframeOf(query_node);
+  const submap::Keyframe& reference = prepared.KeyframeOf(reference_node);
+
+  std::vector<const submap::Descriptor*> query_descriptors;
+  for (const submap::Observation& observation : query.observations) {
+    query_descriptors.push_back(&query_data.submap->landmarks[observation.landmark_index].descriptor);
+  }
+  const std::vector<uint32_t> reference_landmarks =
+      ReferenceLandmarks(reference_data, prepared.nodes[reference_node].keyframe, options);
+  std::vector<const submap::Descriptor*> reference_descriptors;
+  for (uint32_t index : reference_landmarks) {
+    reference_descriptors.push_back(&reference_data.submap->landmarks[index].descriptor);
+  }
+  const std::vector<DescriptorMatch> matches =
+      DescriptorMatcher::Match(query_descriptors, reference_descriptors, options.matching);
+  closure->num_matches = static_cast<int>(matches.size());
+  if (static_cast<int>(matches.size()) < std::max(options.min_pnp_inliers, 4)) return ClosureOutcome::kTooFewMatches;
+
+  // Landmarks in the reference vehicle's frame, keypoints of the query camera.
+  const geo::Rigid3d reference_from_anchor = reference.anchor_from_vehicle.Inverse();
+  std::vector<cv::Point3d> object_points;
+  std::vector<cv::Point2d> image_points;
+  std::vector<Eigen::Vector3d> points_in_reference;
+  for (const DescriptorMatch& match : matches) {
+    const Eigen::Vector3d point = reference_from_anchor *
+        reference_data.submap->landmarks[reference_landmarks[match.reference_index]].position_in_anchor;
+    points_in_reference.push_back(point);
+    object_points.emplace_back(point.x(), point.y(), point.z());
+    const Eigen::Vector2d& keypoint = query.observations[match.query_index].keypoint_px;
+    image_points.emplace_back(keypoint.x(), keypoint.y());
+  }
+  const slam::PinholeIntrinsics& intrinsics = query_data.intrinsics;
+  const cv::Matx33d camera_matrix(intrinsics.fx_px, 0.0, intrinsics.cx_px, 0.0, intrinsics.fy_px, intrinsics.cy_px,
+                                  0.0, 0.0, 1.0);
+  cv::Mat rotation_vector;
+  cv::Mat translation;
+  std::vector<int> inliers;
+  bool solved = false;
+  try {
+    solved = cv::solvePnPRansac(object_points, image_points, camera_matrix, cv::noArray(), rotation_vector,
+                                translation, false, options.pnp_max_iterations,
+                                static_cast<float>(options.pnp_reprojection_threshold_px), options.pnp_confidence,
+                                inliers, cv::SOLVEPNP_ITERATIVE);
+  } catch (const cv::Exception&) {
+    solved = false;
+  }
+  if (!solved || rotation_vector.empty() || translation.empty()) return ClosureOutcome::kPnpFailed;
+  if (static_cast<int>(inliers.size()) < options.min_pnp_inliers ||
+      inliers.size() < options.min_pnp_inlier_ratio * matches.size()) {
+    return ClosureOutcome::kTooFewInliers;
+  }
+  cv::Mat rotation_matrix;
+  cv::Rodrigues(rotation_vector, rotation_matrix);
+  Eigen::Matrix3d rotation;
+  Eigen::Vector3d camera_translation;
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) rotation(r, c) = rotation_matrix.at<double>(r, c);
+    camera_translation[r] = translation.at<double>(r);
+  }
+  const geo::Rigid3d camera_from_reference(Eigen::Quaterniond(rotation).normalized(), camera_translation);
+
+  // Our own check of the inliers (pixel convention of proto/semedge/v1/submap.proto).
+  double sum_squared_px = 0.0;
+  std::vector<std::pair<uint32_t, uint32_t>> pairs;
+  for (int inlier : inliers) {
+    const Eigen::Vector3d point_in_camera = camera_from_reference * points_in_reference[inlier];
+    if (point_in_camera.z() < options.min_depth_m) return ClosureOutcome::kLargeError;
+    const Eigen::Vector2d error =
+        intrinsics.Project(point_in_camera) - query.observations[matches[inlier].query_index].keypoint_px;
+    sum_squared_px += error.squaredNorm();
+    pairs.emplace_back(query.observations[matches[inlier].query_index].landmark_index,
+                       reference_landmarks[matches[inlier].reference_index]);
+  }
+  closure->num_inliers = static_cast<int>(inliers.size());
+  closure->rms_error_px = std::sqrt(sum_squared_px / inliers.size());
+  if (closure->rms_error_px > options.max_pnp_rms_error_px) return ClosureOutcome::kLargeError;
+  const geo::Rigid3d query_from_reference =
+      query_data.submap->calibration.camera_from_vehicle.Inverse() * camera_from_reference;
+  closure->reference_from_query = query_from_reference.Inverse();
+  if (closure->reference_from_query.translation.norm() > options.max_closure_distance_m) {
+    return ClosureOutcome::kLargeError;
+  }
+  std::sort(pairs.begin(), pairs.end());
+  closure->landmark_pairs = std::move(pairs);
+  closure->query = prepared.IdOf(query_node);
+  closure->reference = prepared.IdOf(reference_node);
+  return ClosureOutcome::kVerified;
+}
+
+LoopClosureSet FindClosures(const Prepared& prepared, const MergeCore::Options& options) {
+  const Clock::time_point start = Clock::now();
+  LoopClosureSet result;
+  const double cell_m = options.max_candidate_distance_m;
+  std::map<std::pair<int64_t, int64_t>, std::vector<int>> grid;
+  auto cell_of = [cell_m](const Eigen::Vector3d& position) {
+    return std::make_pair(static_cast<int64_t>(std::floor(position.x() / cell_m)),
+                          static_cast<int64_t>(std::floor(position.y() / cell_m)));
+  };
+  for (int n = 0; n < static_cast<int>(prepared.nodes.size()); ++n) {
+    grid[cell_of(prepared.nodes[n].rough.translation)].push_back(n);
+  }
+  const double max_heading_rad = options.max_candidate_heading_deg * kDegToRad;
+  std::set<std::pair<int, int>> tried;
+  for (int q = 0; q < static_cast<int>(prepared.nodes.size()); ++q) {
+    const Node& query = prepared.nodes[q];
+    const std::pair<int64_t, int64_t> cell = cell_of(query.rough.translation);
+    // Nearest keyframe per other submap: (distance, node).
+    std::map<int, std::pair<double, int>> nearest;
+    for (int64_t dx = -1; dx <= 1; ++dx) {
+      for (int64_t dy = -1; dy <= 1; ++dy) {
+        const auto it = grid.find({cell.first + dx, cell.second + dy});
+        if (it == grid.end()) continue;
+        for (int r : it->second) {
+          const Node& candidate = prepared.nodes[r];
+          if (candidate.submap == query.submap) continue;
+          if (!options.match_within_session && candidate.session == query.session) continue;
+          const double distance_m = (candidate.rough.translation - query.rough.translation).head<2>().norm();
+          if (distance_m > options.max_candidate_distance_m) continue;
+          if (AngleBetween(candidate.yaw_rad, query.yaw_rad) > max_heading_rad) continue;
+          auto [entry, inserted] = nearest.emplace(candidate.submap, std::make_pair(distance_m, r));
+          if (!inserted && std::make_pair(distance_m, r) < entry->second) entry->second = {distance_m, r};
+        }
+      }
+    }
+    for (const auto& [submap, best] : nearest) {
+      const int r = best.second;
+      if (!tried.insert({std::min(q, r), std::max(q, r)}).second) continue;
+      ++result.num_tried[SessionPair(prepared, q, r)];
+      LoopClosure closure;
+      switch (TryClosure(prepared, q, r, options, &closure)) {
+        case ClosureOutcome::kVerified:
+          result.closures.push_back(std::move(closure));
+          break;
+        case ClosureOutcome::kTooFewMatches:
+          ++result.num_too_few_matches;
+          break;
+        case ClosureOutcome::kPnpFailed:
+          ++result.num_pnp_failed;
+          break;
+        case ClosureOutcome::kTooFewInliers:
+          ++result.num_too_few_inliers;
+          break;
+        case ClosureOutcome::kLargeError:
+          ++result.num_large_error;
+          break;
+      }
+    }
+  }
+  result.seconds = SecondsSince(start);
+  return result;
+}
+
+// A closure resolved to nodes.
+struct Closure {
+  const LoopClosure* source = nullptr;
+  int query = 0;
+  int reference = 0;
+  bool accepted = true;
+};
+
+// Per submap pair, the closures vote on how the two submaps sit relative to each other;
+// those that disagree with the best-supported placement are rejected. Returns the number
+// rejected.
+int ConsensusVote(const Prepared& prepared, const MergeCore::Options& options, std::vector<Closure>* closures) {
+  std::map<std::pair<int, int>, std::vector<int>> by_pair;
+  for (int c = 0; c < static_cast<int>(closures->size()); ++c) {
+    const Closure& closure = (*closures)[c];
+    const int a = prepared.nodes[closure.query].submap;
+    const int b = prepared.nodes[closure.reference].submap;
+    by_pair[{std::min(a, b), std::max(a, b)}].push_back(c);
+  }
+  const double max_rotation_rad = options.consensus_rotation_deg * kDegToRad;
+  int num_rejected = 0;
+  for (const auto& [pair, members] : by_pair) {
+    if (members.size() < 2) continue;
+    // Per closure: the placement of the higher submap's rough frame in the lower one's
+    // (lower_from_higher), and the rough position of its keyframe in the higher submap.
+    std::vector<geo::Rigid3d> placement;
+    std::vector<Eigen::Vector3d> position;
+    for (int c : members) {
+      const Closure& closure = (*closures)[c];
+      const Node& query = prepared.nodes[closure.query];
+      const Node& reference = prepared.nodes[closure.reference];
+      // Maps the query submap's rough frame into the reference submap's.
+      const geo::Rigid3d reference_from_query_rough =
+          reference.rough * closure.source->reference_from_query * query.rough.Inverse();
+      if (query.submap == pair.second) {
+        placement.push_back(reference_from_query_rough);
+        position.push_back(query.rough.translation);
+      } else {
+        placement.push_back(reference_from_query_rough.Inverse());
+        position.push_back(reference.rough.translation);
+      }
+    }
+    const int n = static_cast<int>(members.size());
+    auto agree = [&](int i, int j) {
+      if (RotationAngle(placement[i].rotation, placement[j].rotation) > max_rotation_rad) return false;
+      const double tolerance_m =
+          options.consensus_translation_m + options.consensus_translation_per_m * (position[i] - position[j]).norm();
+      return (placement[i] * position[i] - placement[j] * position[i]).norm() <= tolerance_m &&
+             (placement[i] * position[j] - placement[j] * position[j]).norm() <= tolerance_m;
+    };
+    std::vector<std::vector<bool>> agreement(n, std::vector<bool>(n, false));
+    int best = 0;
+    int best_support = -1;
+    for (int i = 0; i < n; ++i) {
+      int support = 0;
+      for (int j = 0; j < n; ++j) {
+        agreement[i][j] = i == j || agree(i, j);
+        if (agreement[i][j]) ++support;
+      }
+      if (support > best_support) {
+        best_support = support;
+        best = i;
+      }
+    }
+    // No two agree: nothing to vote with; the pose graph's gating decides.
+    if (best_support < 2) continue;
+    for (int j = 0; j < n; ++j) {
+      if (!agreement[best][j]) {
+        (*closures)[members[j]].accepted = false;
+        ++num_rejected;
+      }
+    }
+  }
+  return num_rejected;
+}
+
+// The optimization state: a pose per node and, with the GPS bias model, a bias per node
+// with a fix.
+struct Variables {
+  std::vector<slam::PoseParameters> poses;
+  std::vector<std::array<double, 3>> biases;
+};
+
+using Matrix6d = slam::RelativePoseCostFunctor::Matrix6d;
+
+// Whitening of a submap's own relative pose over `distance_m`.
+Matrix6d SubmapSqrtInformation(const MergeCore::Options& options, double distance_m) {
+  Matrix6d sqrt_information = Matrix6d::Zero();
+  for (int axis = 0; axis < 3; ++axis) {
+    sqrt_information(axis, axis) =
+        1.0 / (options.submap_translation_sigma_m[axis] + options.submap_translation_sigma_per_m[axis] * distance_m);
+    sqrt_information(3 + axis, 3 + axis) =
+        1.0 / (options.submap_rotation_sigma_rad + options.submap_rotation_sigma_per_m_rad * distance_m);
+  }
+  return sqrt_information;
+}
+
+Matrix6d ClosureSqrtInformation(const MergeCore::Options& options) {
+  Matrix6d sqrt_information = Matrix6d::Zero();
+  for (int axis = 0; axis < 3; ++axis) {
+    sqrt_information(axis, axis) = 1.0 / options.closure_translation_sigma_m;
+    sqrt_information(3 + axis, 3 + axis) = 1.0 / options.closure_rotation_sigma_rad;
+  }
+  return sqrt_information;
+}
+
+Variables InitialVariables(const Prepared& prepared) {
+  Variables variables;
+  for (const Node& node : prepared.nodes) variables.poses.push_back(slam::PoseParameters::FromRigid(node.rough));
+  variables.biases.assign(prepared.nodes.size(), {0.0, 0.0, 0.0});
+  return variables;
+}
+
+// The factors every stage shares: the submaps' own relative poses, GPS and the gravity
+// prior.
+void AddTrajectoryFactors(const Prepared& prepared,
+                          const MergeCore::Options& options,
+                          Variables* variables,
+                          ceres::Problem* problem) {
+  for (slam::PoseParameters& pose : variables->poses) pose.AddToProblem(problem);
+
+  // Relative poses between consecutive merged keyframes of each submap.
+  for (const SubmapData& data : prepared.submaps) {
+    int previous = -1;
+    for (size_t k = 0; k < data.node_of_keyframe.size(); ++k) {
+      const int node = data.node_of_keyframe[k];
+      if (node < 0) continue;
+      if (previous >= 0) {
+        const geo::Rigid3d a_from_b = prepared.KeyframeOf(previous).anchor_from_vehicle.Inverse() *
+                                      prepared.KeyframeOf(node).anchor_from_vehicle;
+        problem->AddResidualBlock(
+            slam::RelativePoseCostFunctor::Create(a_from_b, SubmapSqrtInformation(options, a_from_b.translation.norm())),
+            nullptr, variables->poses[previous].rotation(), variables->poses[previous].translation(),
+            variables->poses[node].rotation(), variables->poses[node].translation());
+      }
+      previous = node;
+    }
+  }
+
+  if (options.gravity_prior_sigma_rad > 0.0) {
+    for (size_t n = 0; n < prepared.nodes.size(); ++n) {
+      const Eigen::Vector3d up_in_vehicle = prepared.nodes[n].rough.rotation.conjugate() * Eigen::Vector3d::UnitZ();
+      problem->AddResidualBlock(GravityPriorCostFunctor::Create(up_in_vehicle, options.gravity_prior_sigma_rad),
+                                nullptr, variables->poses[n].rotation());
+    }
+  }
+
+  // GPS, per session in time order.
+  const Eigen::Vector3d axis_factor(1.0, 1.0, options.gps_vertical_factor);
+  std::vector<std::vector<int>> by_session(prepared.sessions.size());
+  for (int n = 0; n < static_cast<int>(prepared.nodes.size()); ++n) {
+    if (prepared.KeyframeOf(n).gps.has_value()) by_session[prepared.nodes[n].session].push_back(n);
+  }
+  for (std::vector<int>& nodes : by_session) {
+    std::sort(nodes.begin(), nodes.end(), [&](int a, int b) {
+      return std::make_pair(prepared.nodes[a].stamp_ns, a) < std::make_pair(prepared.nodes[b].stamp_ns, b);
+    });
+    for (size_t i = 0; i < nodes.size(); ++i) {
+      const int n = nodes[i];
+      const submap::GpsFix& fix = *prepared.KeyframeOf(n).gps;
+      const Eigen::Vector3d antenna_in_tile =
+          prepared.frame.ToTile(geo::Wgs84{fix.latitude_deg, fix.longitude_deg, fix.altitude_m});
+      slam::PoseParameters& pose = variables->poses[n];
+      ceres::LossFunction* loss = new ceres::HuberLoss(options.gps_loss_scale);
+      if (!options.gps_bias_model) {
+        problem->AddResidualBlock(
+            slam::GpsPositionCostFunctor::Create(antenna_in_tile, fix.sigma_enu_m, options.gps_antenna_in_vehicle),
+            loss, pose.rotation(), pose.translation());
+        continue;
+      }
+      double* bias = variables->biases[n].data();
+      problem->AddResidualBlock(
+          slam::BiasedGpsPositionCostFunctor::Create(antenna_in_tile, options.gps_white_sigma_m * axis_factor,
+                                                     options.gps_antenna_in_vehicle),
+          loss, pose.rotation(), pose.translation(), bias);
+      const Eigen::Vector3d bias_sigma = options.gps_bias_sigma_m * axis_factor;
+      if (i == 0) {
+        const Eigen::Matrix3d whitening = bias_sigma.cwiseInverse().asDiagonal();
+        problem->AddResidualBlock(new ceres::NormalPrior(whitening, Eigen::Vector3d::Zero()), nullptr, bias);
+      } else {
+        const double duration_s =
+            std::max(1e-3, (prepared.nodes[n].stamp_ns - prepared.nodes[nodes[i - 1]].stamp_ns) * 1e-9);
+        problem->AddResidualBlock(
+            slam::GaussMarkovBiasCostFunctor::Create(duration_s, options.gps_bias_correlation_s, bias_sigma), nullptr,
+            variables->biases[nodes[i - 1]].data(), bias);
+      }
+    }
+  }
+
+  // A submap without GPS is held near its rough placement (first and last keyframe), so
+  // that it cannot float where no closure holds it either.
+  for (const SubmapData& data : prepared.submaps) {
+    if (data.has_gps) continue;
+    int first = -1;
+    int last = -1;
+    for (int node : data.node_of_keyframe) {
+      if (node < 0) continue;
+      if (first < 0) first = node;
+      last = node;
+    }
+    if (first < 0) continue;
+    std::vector<int> held = {first};
+    if (last != first) held.push_back(last);
+    for (int node : held) {
+      problem->AddResidualBlock(
+          slam::GpsPositionCostFunctor::Create(prepared.nodes[node].rough.translation, Eigen::Vector3d::Constant(10.0),
+                                               Eigen::Vector3d::Zero()),
+          nullptr, variables->poses[node].rotation(), variables->poses[node].translation());
+    }
+  }
+}
+
+ceres::Solver::Options SolverOptions(const MergeCore::Options& options,
+                                     int max_iterations,
+                                     ceres::LinearSolverType linear_solver) {
+  ceres::Solver::Options solver_options;
+  solver_options.linear_solver_type = linear_solver;
+  solver_options.max_num_iterations = max_iterations;
+  solver_options.function_tolerance = options.function_tolerance;
+  solver_options.num_threads = 1;  // determinism
+  solver_options.logging_type = ceres::SILENT;
+  solver_options.minimizer_progress_to_stdout = false;
+  return solver_options;
+}
+
+// Runs one solve; returns whether its solution is usable and notes its termination.
+bool Solve(const char* name,
+           const ceres::Solver::Options& solver_options,
+           ceres::Problem* problem,
+           double* initial_cost,
+           double* final_cost,
+           int* iterations,
+           std::string* reason) {
+  ceres::Solver::Summary summary;
+  ceres::Solve(solver_options, problem, &summary);
+  if (initial_cost != nullptr) *initial_cost = summary.initial_cost;
+  *final_cost = summary.final_cost;
+  *iterations += static_cast<int>(summary.iterations.size());
+  absl::StrAppend(reason, reason->empty() ? "" : " ", name, "=",
+                  ceres::TerminationTypeToString(summary.termination_type));
+  if (!summary.IsSolutionUsable()) {
+    absl::StrAppend(reason, " (", summary.message, ")");
+    return false;
+  }
+  return true;
+}
+
+geo::Rigid3d EstimatedReferenceFromQuery(const Variables& variables, const Closure& closure) {
+  return variables.poses[closure.reference].ToRigid().Inverse() * variables.poses[closure.query].ToRigid();
+}
+
+// The pose graph, relaxed in rounds: each drops the closures beyond the gates.
+bool RelaxPoseGraph(const Prepared& prepared,
+                    const MergeCore::Options& options,
+                    std::vector<Closure>* closures,
+                    Variables* variables,
+                    MergeSummary* summary) {
+  const Matrix6d closure_sqrt_information = ClosureSqrtInformation(options);
+  const double gate_rotation_rad = options.gate_rotation_deg * kDegToRad;
+  for (int round = 0; round < options.max_pose_graph_rounds; ++round) {
+    ceres::Problem problem;
+    AddTrajectoryFactors(prepared, options, variables, &problem);
+    for (const Closure& closure : *closures) {
+      if (!closure.accepted) continue;
+      slam::PoseParameters& reference = variables->poses[closure.reference];
+      slam::PoseParameters& query = variables->poses[closure.query];
+      problem.AddResidualBlock(
+          slam::RelativePoseCostFunctor::Create(closure.source->reference_from_query, closure_sqrt_information),
+          new ceres::HuberLoss(options.closure_loss_scale), reference.rotation(), reference.translation(),
+          query.rotation(), query.translation());
+    }
+    if (prepared.nodes.empty()) return true;
+    ++summary->pose_graph_rounds;
+    if (!Solve(absl::StrCat("pose_graph_", round).c_str(),
+               SolverOptions(options, options.pose_graph_max_iterations, ceres::SPARSE_NORMAL_CHOLESKY), &problem,
+               round == 0 ? &summary->pose_graph_initial_cost : nullptr, &summary->pose_graph_final_cost,
+               &summary->pose_graph_iterations, &summary->reason)) {
+      return false;
+    }
+    int num_rejected = 0;
+    for (Closure& closure : *closures) {
+      if (!closure.accepted) continue;
+      const geo::Rigid3d estimated = EstimatedReferenceFromQuery(*variables, closure);
+      const geo::Rigid3d& measured = closure.source->reference_from_query;
+      if ((estimated.translation - measured.translation).norm() > options.gate_translation_m ||
+          RotationAngle(estimated.rotation, measured.rotation) > gate_rotation_rad) {
+        closure.accepted = false;
+        ++num_rejected;
+      }
+    }
+    summary->num_closures_rejected_by_gating += num_rejected;
+    if (num_rejected == 0) break;
+  }
+  return true;
+}
+
+// Union-find over the landmarks of all submaps, keeping apart two landmarks of one submap.
+class LandmarkSets {
+ public:
+  explicit LandmarkSets(const std::vector<int>& submap_of) : parent_(submap_of.size()), submaps_(submap_of.size()) {
+    std::iota(parent_.begin(), parent_.end(), 0);
+    for (size_t i = 0; i < submap_of.size(); ++i) submaps_[i] = {submap_of[i]};
+  }
+  int Find(int i) {
+    while (parent_[i] != i) {
+      parent_[i] = parent_[parent_[i]];
+      i = parent_[i];
+    }
+    return i;
+  }
+  // False when the two sets hold landmarks of one submap (then they stay apart).
+  bool Union(int a, int b) {
+    a = Find(a);
+    b = Find(b);
+    if (a == b) return true;
+    std::vector<int> joined;
+    std::set_union(submaps_[a].begin(), submaps_[a].end(), submaps_[b].begin(), submaps_[b].end(),
+                   std::back_inserter(joined));
+    if (joined.size() != submaps_[a].size() + submaps_[b].size()) return false;
+    if (b < a) std::swap(a, b);
+    parent_[b] = a;
+    submaps_[a] = std::move(joined);
+    submaps_[b].clear();
+    return true;
+  }
+  const std::vector<int>& SubmapsOf(int root) const { return submaps_[root]; }
+
+ private:
+  std::vector<int> parent_;
+  std::vector<std::vector<int>> submaps_;
+};
+
+struct BundleObservation {
+  int node = 0;
+  int landmark = 0;
+  Eigen::Vector2d keypoint_px = Eigen::Vector2d::Zero();
+  ceres::ResidualBlockId residual = nullptr;
+  bool removed = false;
+};
+
+double ReprojectionErrorPx(const Prepared& prepared,
+                           const Variables& variables,
+                           const std::vector<std::array<double, 3>>& landmarks,
+                           const BundleObservation& observation,
+                           bool* in_front) {
+  const SubmapData& data = prepared.submaps[prepared.nodes[observation.node].submap];
+  const geo::Rigid3d camera_from_tile =
+      data.submap->calibration.camera_from_vehicle * variables.poses[observation.node].ToRigid().Inverse();
+  const Eigen::Vector3d point_in_camera =
+      camera_from_tile * Eigen::Map<const Eigen::Vector3d>(landmarks[observation.landmark].data());
+  *in_front = point_in_camera.z() > 0.0;
+  if (!*in_front) return std::numeric_limits<double>::infinity();
+  return (data.intrinsics.Project(point_in_camera) - observation.keypoint_px).norm();
+}
+
+// Robust bundle adjustment over all observations, with the landmarks matched by accepted
+// closures merged (paper III.B).
+bool BundleAdjust(const Prepared& prepared,
+                  const MergeCore::Options& options,
+                  const std::vector<Closure>& closures,
+                  Variables* variables,
+                  MergeSummary* summary) {
+  // Every landmark by a global index; its position after the pose graph through the first
+  // merged keyframe that observes it.
+  std::vector<int> base(prepared.submaps.size() + 1, 0);
+  std::vector<int> submap_of;
+  for (size_t s = 0; s < prepared.submaps.size(); ++s) {
+    base[s + 1] = base[s] + static_cast<int>(prepared.submaps[s].submap->landmarks.size());
+    submap_of.insert(submap_of.end(), prepared.submaps[s].submap->landmarks.size(), static_cast<int>(s));
+  }
+  std::vector<int> host(base.back(), -1);
+  std::vector<Eigen::Vector3d> position(base.back(), Eigen::Vector3d::Zero());
+  for (size_t s = 0; s < prepared.submaps.size(); ++s) {
+    const SubmapData& data = prepared.submaps[s];
+    for (size_t l = 0; l < data.observers.size(); ++l) {
+      for (int k : data.observers[l]) {
+        const int node = data.node_of_keyframe[k];
+        if (node < 0) continue;
+        const int g = base[s] + static_cast<int>(l);
+        host[g] = node;
+        position[g] = variables->poses[node].ToRigid() * data.submap->keyframes[k].anchor_from_vehicle.Inverse() *
+                      data.submap->landmarks[l].position_in_anchor;
+        break;
+      }
+    }
+  }
+
+  LandmarkSets sets(submap_of);
+  for (const Closure& closure : closures) {
+    if (!closure.accepted) continue;
+    const int query_submap = prepared.nodes[closure.query].submap;
+    const int reference_submap = prepared.nodes[closure.reference].submap;
+    const Eigen::Vector3d camera_in_tile =
+        variables->poses[closure.query].ToRigid() *
+        prepared.submaps[query_submap].submap->calibration.camera_from_vehicle.Inverse().translation;
+    for (const auto& [query_landmark, reference_landmark] : closure.source->landmark_pairs) {
+      const int a = base[query_submap] + static_cast<int>(query_landmark);
+      const int b = base[reference_submap] + static_cast<int>(reference_landmark);
+      if (host[a] < 0 || host[b] < 0) continue;
+      const double tolerance_m =
+          options.max_merge_distance_m + options.max_merge_distance_per_m * (position[a] - camera_in_tile).norm();
+      if ((position[a] - position[b]).norm() > tolerance_m || !sets.Union(a, b)) {
+        ++summary->num_landmark_merges_refused;
+      }
+    }
+  }
+
+  // One parameter block per set, at the mean of its members.
+  std::vector<int> block_of_root(base.back(), -1);
+  std::vector<std::array<double, 3>> landmarks;
+  std::vector<int> members;
+  for (int g = 0; g < base.back(); ++g) {
+    if (host[g] < 0) continue;
+    const int root = sets.Find(g);
+    if (block_of_root[root] < 0) {
+      block_of_root[root] = static_cast<int>(landmarks.size());
+      landmarks.push_back({0.0, 0.0, 0.0});
+      members.push_back(0);
+    }
+    const int block = block_of_root[root];
+    Eigen::Map<Eigen::Vector3d>(landmarks[block].data()) += position[g];
+    ++members[block];
+  }
+  for (size_t b = 0; b < landmarks.size(); ++b) Eigen::Map<Eigen::Vector3d>(landmarks[b].data()) /= members[b];
+  std::vector<bool> multi_session(landmarks.size(), false);
+  for (int g = 0; g < base.back(); ++g) {
+    if (host[g] < 0 || sets.Find(g) != g) continue;
+    std::set<int> sessions;
+    for (int s : sets.SubmapsOf(g)) sessions.insert(prepared.submaps[s].session);
+    multi_session[block_of_root[g]] = sessions.size() > 1;
+    summary->num_landmarks_merged += static_cast<int>(sets.SubmapsOf(g).size()) - 1;
+  }
+
+  // Observations (one per keyframe and landmark block), in front of the camera.
+  std::vector<BundleObservation> observations;
+  std::vector<int> num_observers(landmarks.size(), 0);
+  for (int n = 0; n < static_cast<int>(prepared.nodes.size()); ++n) {
+    const int s = prepared.nodes[n].submap;
+    std::set<int> seen;
+    for (const submap::Observation& observation : prepared.KeyframeOf(n).observations) {
+      const int block = block_of_root[sets.Find(base[s] + static_cast<int>(observation.landmark_index))];
+      if (!seen.insert(block).second) continue;
+      BundleObservation bundle_observation{n, block, observation.keypoint_px, nullptr, false};
+      const SubmapData& data = prepared.submaps[s];
+      const Eigen::Vector3d point_in_camera = data.submap->calibration.camera_from_vehicle *
+                                              (variables->poses[n].ToRigid().Inverse() *
+                                               Eigen::Map<const Eigen::Vector3d>(landmarks[block].data()));
+      if (point_in_camera.z() < options.min_depth_m) continue;
+      observations.push_back(bundle_observation);
+      ++num_observers[block];
+    }
+  }
+
+  ceres::Problem::Options problem_options;
+  problem_options.enable_fast_removal = true;
+  ceres::Problem problem(problem_options);
+  AddTrajectoryFactors(prepared, options, variables, &problem);
+  ceres::LossFunction* reprojection_loss =
+      new ceres::HuberLoss(options.reprojection_loss_scale_px / options.keypoint_sigma_px);
+  ceres::ParameterBlockOrdering* ordering = new ceres::ParameterBlockOrdering();
+  bool loss_used = false;
+  for (BundleObservation& observation : observations) {
+    if (num_observers[observation.landmark] < 2) {
+      observation.removed = true;
+      continue;
+    }
+    const SubmapData& data = prepared.submaps[prepared.nodes[observation.node].submap];
+    slam::PoseParameters& pose = variables->poses[observation.node];
+    double* point = landmarks[observation.landmark].data();
+    observation.residual = problem.AddResidualBlock(
+        slam::ReprojectionCostFunctor::Create(data.intrinsics, data.submap->calibration.camera_from_vehicle,
+                                              observation.keypoint_px, options.keypoint_sigma_px),
+        reprojection_loss, pose.rotation(), pose.translation(), point);
+    loss_used = true;
+    if (!ordering->IsMember(point)) ordering->AddElementToGroup(point, 0);
+    ++summary->num_observations;
+    if (multi_session[observation.landmark]) ++summary->num_inter_session_observations;
+  }
+  if (!loss_used) delete reprojection_loss;
+  for (size_t b = 0; b < landmarks.size(); ++b) {
+    if (num_observers[b] >= 2) ++summary->num_landmarks;
+  }
+  for (slam::PoseParameters& pose : variables->poses) {
+    ordering->AddElementToGroup(pose.rotation(), 1);
+    ordering->AddElementToGroup(pose.translation(), 1);
+  }
+  for (size_t n = 0; n < variables->biases.size(); ++n) {
+    if (problem.HasParameterBlock(variables->biases[n].data())) {
+      ordering->AddElementToGroup(variables->biases[n].data(), 1);
+    }
+  }
+  ceres::Solver::Options solver_options =
+      SolverOptions(options, options.bundle_max_iterations, ceres::SPARSE_SCHUR);
+  solver_options.linear_solver_ordering.reset(ordering);
+
+  for (int round = 0; round < options.bundle_rounds; ++round) {
+    if (!Solve(absl::StrCat("bundle_", round).c_str(), solver_options, &problem,
+               round == 0 ? &summary->bundle_initial_cost : nullptr, &summary->bundle_final_cost,
+               &summary->bundle_iterations, &summary->reason)) {
+      return false;
+    }
+    if (round + 1 == options.bundle_rounds) break;
+    // Remove the outliers, then landmarks left with a single observation.
+    int num_removed = 0;
+    std::vector<int> remaining(landmarks.size(), 0);
+    for (BundleObservation& observation : observations) {
+      if (observation.removed) continue;
+      bool in_front = false;
+      if (ReprojectionErrorPx(prepared, *variables, landmarks, observation, &in_front) >
+          options.max_reprojection_error_px) {
+        problem.RemoveResidualBlock(observation.residual);
+        observation.removed = true;
+        ++num_removed;
+      } else {
+        ++remaining[observation.landmark];
+      }
+    }
+    for (BundleObservation& observation : observations) {
+      if (observation.removed || remaining[observation.landmark] >= 2) continue;
+      problem.RemoveResidualBlock(observation.residual);
+      observation.removed = true;
+      ++num_removed;
+    }
+    for (size_t b = 0; b < landmarks.size(); ++b) {
+      // All observations of such a landmark are gone.
+      if (remaining[b] < 2 && problem.HasParameterBlock(landmarks[b].data())) {
+        problem.RemoveParameterBlock(landmarks[b].data());
+        ordering->Remove(landmarks[b].data());
+      }
+    }
+    summary->num_observations_removed += num_removed;
+    if (num_removed == 0) break;
+  }
+  double sum_squared_px = 0.0;
+  int num_kept = 0;
+  for (const BundleObservation& observation : observations) {
+    if (observation.removed) continue;
+    bool in_front = false;
+    const double error_px = ReprojectionErrorPx(prepared, *variables, landmarks, observation, &in_front);
+    if (!in_front) continue;
+    sum_squared_px += error_px * error_px;
+    ++num_kept;
+  }
+  summary->rms_reprojection_error_px = num_kept > 0 ? std::sqrt(sum_squared_px / num_kept) : 0.0;
+  return true;
+}
+
+}  // namespace
+
+absl::Status MergeCore::Options::Validate() const {
+  auto positive = [](double value) { return value > 0.0 && std::isfinite(value); };
+  if (!positive(max_candidate_distance_m)) return absl::InvalidArgumentError("max_candidate_distance_m: must be positive");
+  if (!(max_candidate_heading_deg >= 0.0 && max_candidate_heading_deg <= 180.0)) {
+    return absl::InvalidArgumentError("max_candidate_heading_deg: must lie in [0, 180]");
+  }
+  if (max_covisible_keyframes < 0) return absl::InvalidArgumentError("max_covisible_keyframes: must not be negative");
+  if (min_covisible_landmarks < 1) return absl::InvalidArgumentError("min_covisible_landmarks: need at least 1");
+  if (absl::Status status = matching.Validate(); !status.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat("matching.", status.message()));
+  }
+  if (pnp_max_iterations < 1) return absl::InvalidArgumentError("pnp_max_iterations: need at least 1");
+  if (!positive(pnp_reprojection_threshold_px)) {
+    return absl::InvalidArgumentError("pnp_reprojection_threshold_px: must be positive");
+  }
+  if (!(pnp_confidence > 0.0 && pnp_confidence < 1.0)) return absl::InvalidArgumentError("pnp_confidence: must lie in (0, 1)");
+  if (min_pnp_inliers < 4) return absl::InvalidArgumentError("min_pnp_inliers: need at least 4");
+  if (!(min_pnp_inlier_ratio >= 0.0 && min_pnp_inlier_ratio <= 1.0)) {
+    return absl::InvalidArgumentError("min_pnp_inlier_ratio: must lie in [0, 1]");
+  }
+  if (!positive(max_pnp_rms_error_px)) return absl::InvalidArgumentError("max_pnp_rms_error_px: must be positive");
+  if (!positive(max_closure_distance_m)) return absl::InvalidArgumentError("max_closure_distance_m: must be positive");
+  if (!positive(consensus_translation_m)) return absl::InvalidArgumentError("consensus_translation_m: must be positive");
+  if (!(consensus_translation_per_m >= 0.0)) {
+    return absl::InvalidArgumentError("consensus_translation_per_m: must not be negative");
+  }
+  if (!positive(consensus_rotation_deg)) return absl::InvalidArgumentError("consensus_rotation_deg: must be positive");
+  if (!positive(closure_translation_sigma_m)) {
+    return absl::InvalidArgumentError("closure_translation_sigma_m: must be positive");
+  }
+  if (!positive(closure_rotation_sigma_rad)) {
+    return absl::InvalidArgumentError("closure_rotation_sigma_rad: must be positive");
+  }
+  if (!positive(closure_loss_scale)) return absl::InvalidArgumentError("closure_loss_scale: must be positive");
+  if (!positive(gate_translation_m)) return absl::InvalidArgumentError("gate_translation_m: must be positive");
+  if (!positive(gate_rotation_deg)) return absl::InvalidArgumentError("gate_rotation_deg: must be positive");
+  if (max_pose_graph_rounds < 1) return absl::InvalidArgumentError("max_pose_graph_rounds: need at least 1");
+  for (int axis = 0; axis < 3; ++axis) {
+    if (!positive(submap_translation_sigma_m[axis])) {
+      return absl::InvalidArgumentError(absl::StrCat("submap_translation_sigma_m[", axis, "]: must be positive"));
+    }
+    if (!(submap_translation_sigma_per_m[axis] >= 0.0)) {
+      return absl::InvalidArgumentError(absl::StrCat("submap_translation_sigma_per_m[", axis, "]: must not be negative"));
+    }
+  }
+  if (!positive(submap_rotation_sigma_rad)) {
+    return absl::InvalidArgumentError("submap_rotation_sigma_rad: must be positive");
+  }
+  if (!(submap_rotation_sigma_per_m_rad >= 0.0)) {
+    return absl::InvalidArgumentError("submap_rotation_sigma_per_m_rad: must not be negative");
+  }
+  if (!(gravity_prior_sigma_rad >= 0.0)) return absl::InvalidArgumentError("gravity_prior_sigma_rad: must not be negative");
+  if (!positive(gps_bias_sigma_m)) return absl::InvalidArgumentError("gps_bias_sigma_m: must be positive");
+  if (!positive(gps_vertical_factor)) return absl::InvalidArgumentError("gps_vertical_factor: must be positive");
+  if (!positive(gps_bias_correlation_s)) return absl::InvalidArgumentError("gps_bias_correlation_s: must be positive");
+  if (!positive(gps_white_sigma_m)) return absl::InvalidArgumentError("gps_white_sigma_m: must be positive");
+  if (!positive(gps_loss_scale)) return absl::InvalidArgumentError("gps_loss_scale: must be positive");
+  if (!gps_antenna_in_vehicle.allFinite()) return absl::InvalidArgumentError("gps_antenna_in_vehicle: must be finite");
+  if (!positive(keypoint_sigma_px)) return absl::InvalidArgumentError("keypoint_sigma_px: must be positive");
+  if (!positive(reprojection_loss_scale_px)) {
+    return absl::InvalidArgumentError("reprojection_loss_scale_px: must be positive");
+  }
+  if (!positive(max_reprojection_error_px)) {
+    return absl::InvalidArgumentError("max_reprojection_error_px: must be positive");
+  }
+  if (bundle_rounds < 1) return absl::InvalidArgumentError("bundle_rounds: need at least 1");
+  if (!(max_merge_distance_m >= 0.0)) return absl::InvalidArgumentError("max_merge_distance_m: must not be negative");
+  if (!(max_merge_distance_per_m >= 0.0)) {
+    return absl::InvalidArgumentError("max_merge_distance_per_m: must not be negative");
+  }
+  if (!positive(min_depth_m)) return absl::InvalidArgumentError("min_depth_m: must be positive");
+  if (pose_graph_max_iterations < 1) return absl::InvalidArgumentError("pose_graph_max_iterations: need at least 1");
+  if (bundle_max_iterations < 1) return absl::InvalidArgumentError("bundle_max_iterations: need at least 1");
+  if (!positive(function_tolerance)) return absl::InvalidArgumentError("function_tolerance: must be positive");
+  return absl::OkStatus();
+}
+
+std::string MergeSummary::BriefReport() const {
+  std::string report = absl::StrFormat(
+      "merge %s: %d sessions, %d submaps, %d keyframes (%d outside the region, %d warm) in %.2f s (%.0f keyframes/s)\n"
+      "  closures: %d pairs tried, %d verified, %d rejected by consensus, %d by gating, %d accepted "
+      "(after the pose graph: rms %.3f m, %.4f rad)\n"
+      "  pose graph: %d rounds, %d iterations, cost %.1f -> %.1f\n"
+      "  bundle: %d landmarks (%d merged, %d merges refused), %d observations (%d across sessions, %d removed), "
+      "%d iterations, cost %.1f -> %.1f, rms %.3f px\n"
+      "  seconds: prepare %.3f, matching %.3f, pose graph %.3f, bundle %.3f\n"
+      "  reason: %s",
+      success ? "ok" : "FAILED", num_sessions, num_submaps, num_keyframes, num_keyframes_outside_region,
+      num_keyframes_warm_started, total_seconds, keyframes_per_second(), num_pairs_tried, num_closures_verified,
+      num_closures_rejected_by_consensus, num_closures_rejected_by_gating, num_closures_accepted,
+      closure_rms_translation_m, closure_rms_rotation_rad, pose_graph_rounds, pose_graph_iterations,
+      pose_graph_initial_cost, pose_graph_final_cost, num_landmarks, num_landmarks_merged, num_landmark_merges_refused,
+      num_observations, num_inter_session_observations, num_observations_removed, bundle_iterations,
+      bundle_initial_cost, bundle_final_cost, rms_reprojection_error_px, prepare_seconds, matching_seconds,
+      pose_graph_seconds, bundle_seconds, reason);
+  for (const SessionPairSummary& pair : session_pairs) {
+    absl::StrAppendFormat(&report, "\n  %s ~ %s: %d tried, %d verified, %d accepted (%.0f %%)", pair.session_a,
+                          pair.session_b, pair.num_tried, pair.num_verified, pair.num_accepted,
+                          100.0 * pair.success_rate());
+  }
+  return report;
+}
+
+const AlignedKeyframe* MergeResult::Find(const KeyframeId& id) const {
+  const auto it = std::lower_bound(keyframes.begin(), keyframes.end(), id,
+                                   [](const AlignedKeyframe& keyframe, const KeyframeId& key) { return keyframe.id < key; });
+  return it != keyframes.end() && it->id == id ? &*it : nullptr;
+}
+
+std::map<KeyframeId, GlobalPose> MergeResult::GlobalPoses() const {
+  const TileFrame frame(frame_origin);
+  std::map<KeyframeId, GlobalPose> poses;
+  for (const AlignedKeyframe& keyframe : keyframes) poses[keyframe.id] = frame.ToGlobal(keyframe.tile_from_vehicle);
+  return poses;
+}
+
+absl::StatusOr<LoopClosureSet> MergeCore::FindLoopClosures(const MergeRequest& request) const {
+  if (absl::Status valid = options_.Validate(); !valid.ok()) return valid;
+  absl::StatusOr<Prepared> prepared = Prepare(request);
+  if (!prepared.ok()) return prepared.status();
+  return FindClosures(*prepared, options_);
+}
+
+absl::StatusOr<MergeResult> MergeCore::Optimize(const MergeRequest& request, const LoopClosureSet& closure_set) const {
+  if (absl::Status valid = options_.Validate(); !valid.ok()) return valid;
+  const Clock::time_point start = Clock::now();
+  absl::StatusOr<Prepared> prepared_or = Prepare(request);
+  if (!prepared_or.ok()) return prepared_or.status();
+  const Prepared& prepared = *prepared_or;
+
+  MergeResult result;
+  result.frame_origin = request.frame_origin;
+  MergeSummary& summary = result.summary;
+  summary.num_submaps = static_cast<int>(prepared.submaps.size());
+  summary.num_sessions = static_cast<int>(prepared.sessions.size());
+  summary.num_keyframes = static_cast<int>(prepared.nodes.size());
+  summary.num_keyframes_outside_region = prepared.num_outside_region;
+  summary.num_keyframes_warm_started = prepared.num_warm_started;
+  summary.matching_seconds = closure_set.seconds;
+  for (const auto& [pair, count] : closure_set.num_tried) summary.num_pairs_tried += count;
+
+  std::vector<Closure> closures;
+  for (const LoopClosure& source : closure_set.closures) {
+    const int query = prepared.NodeOf(source.query);
+    const int reference = prepared.NodeOf(source.reference);
+    if (query < 0 || reference < 0 || query == reference) {
+      ++summary.num_closures_unknown;
+      continue;
+    }
+    closures.push_back(Closure{&source, query, reference, true});
+  }
+  summary.num_closures_verified = static_cast<int>(closures.size());
+  summary.prepare_seconds = SecondsSince(start);
+
+  Clock::time_point stage_start = Clock::now();
+  Variables variables = InitialVariables(prepared);
+  summary.num_closures_rejected_by_consensus = ConsensusVote(prepared, options_, &closures);
+  const bool relaxed = RelaxPoseGraph(prepared, options_, &closures, &variables, &summary);
+  summary.pose_graph_seconds = SecondsSince(stage_start);
+
+  double sum_squared_m = 0.0;
+  double sum_squared_rad = 0.0;
+  std::map<std::pair<std::string, std::string>, SessionPairSummary> pairs;
+  for (const auto& [pair, count] : closure_set.num_tried) {
+    SessionPairSummary& entry = pairs[pair];
+    entry.session_a = pair.first;
+    entry.session_b = pair.second;
+    entry.num_tried = count;
+  }
+  for (const Closure& closure : closures) {
+    const std::pair<std::string, std::string> pair = SessionPair(prepared, closure.query, closure.reference);
+    SessionPairSummary& entry = pairs[pair];
+    entry.session_a = pair.first;
+    entry.session_b = pair.second;
+    ++entry.num_verified;
+    if (!closure.accepted) continue;
+    ++entry.num_accepted;
+    ++summary.num_closures_accepted;
+    const geo::Rigid3d estimated = EstimatedReferenceFromQuery(variables, closure);
+    sum_squared_m += (estimated.translation - closure.source->reference_from_query.translation).squaredNorm();
+    sum_squared_rad += std::pow(RotationAngle(estimated.rotation, closure.source->reference_from_query.rotation), 2);
+  }
+  for (auto& [pair, entry] : pairs) summary.session_pairs.push_back(entry);
+  if (summary.num_closures_accepted > 0) {
+    summary.closure_rms_translation_m = std::sqrt(sum_squared_m / summary.num_closures_accepted);
+    summary.closure_rms_rotation_rad = std::sqrt(sum_squared_rad / summary.num_closures_accepted);
+  }
+
+  bool bundled = true;
+  if (relaxed && options_.bundle_adjustment) {
+    stage_start = Clock::now();
+    bundled = BundleAdjust(prepared, options_, closures, &variables, &summary);
+    summary.bundle_seconds = SecondsSince(stage_start);
+  }
+  summary.success = relaxed && bundled;
+  if (prepared.nodes.empty()) absl::StrAppend(&summary.reason, "no keyframes to merge");
+
+  for (size_t n = 0; n < prepared.nodes.size(); ++n) {
+    AlignedKeyframe keyframe;
+    keyframe.id = prepared.IdOf(static_cast<int>(n));
+    keyframe.session_id = prepared.sessions[prepared.nodes[n].session];
+    keyframe.stamp_ns = prepared.nodes[n].stamp_ns;
+    keyframe.tile_from_vehicle = variables.poses[n].ToRigid();
+    keyframe.initial_tile_from_vehicle = prepared.nodes[n].rough;
+    result.keyframes.push_back(std::move(keyframe));
+  }
+  std::sort(result.keyframes.begin(), result.keyframes.end(),
+            [](const AlignedKeyframe& a, const AlignedKeyframe& b) { return a.id < b.id; });
+  summary.total_seconds = summary.matching_seconds + SecondsSince(start);
+  return result;
+}
+
+absl::StatusOr<MergeResult> MergeCore::Merge(const MergeRequest& request) const {
+  const Clock::time_point start = Clock::now();
+  absl::StatusOr<LoopClosureSet> closures = FindLoopClosures(request);
+  if (!closures.ok()) return closures.status();
+  absl::StatusOr<MergeResult> result = Optimize(request, *closures);
+  if (result.ok()) result->summary.total_seconds = SecondsSince(start);
+  return result;
+}
+
+}  // namespace semedge::merge

@@ -1,0 +1,333 @@
+#pragma once
+
+// Per-tile co-registration of sessions (paper III.B; ../shared/DESIGN.md "Merge"): the step
+// that turns many GPS-noisy drives into one consistent frame. Transport-free: no database,
+// no gRPC; the worker loads the submaps of a tile (plus margin) and stores the result.
+//
+//  1. Rough global poses from the submaps' anchors (or from the previous solution).
+//  2. For each keyframe, the nearest keyframe of every other submap (other sessions, and
+//     the session's own other submaps) by rough position, within distance and heading
+//     gates; descriptor matching (Hamming, ratio and mutual checks) of its landmarks
+//     against those of the other keyframe and its covisible keyframes; RANSAC PnP (OpenCV)
+//     of its keypoints against the matched landmarks; accepted on inlier count and
+//     reprojection error -> loop closures (relative poses).
+//  3. Outlier rejection: per submap pair, the closures must agree on how the two submaps
+//     sit relative to each other (a consensus vote); then a multi-session pose graph
+//     (Ceres, SE(3) with a quaternion manifold): the submaps' own relative poses between
+//     consecutive keyframes, GPS with a Gauss-Markov bias per session (or independent fixes
+//     with their covariance), a weak gravity prior, and the closures under a Huber loss,
+//     relaxed and gated in rounds so that wrong closures are dropped before they bend the
+//     map.
+//  4. Robust bundle adjustment over intra- and inter-session observations, with the
+//     landmarks matched by accepted closures merged, and outlier observations removed.
+//
+// Deterministic: the same request gives the same result (single-threaded Ceres, sorted
+// iteration, OpenCV's RANSAC with its fixed seed).
+//
+//   MergeCore core(MergeCore::Options{});
+//   MergeRequest request;
+//   request.frame_origin = TileFrame::TileCenter(tile);
+//   request.region = geo::TileBounds(tile);             // optional, widened by the margin
+//   for (const submap::Submap& s : submaps) request.submaps.push_back(&s);
+//   absl::StatusOr<MergeResult> result = core.Merge(request);
+//   if (!result.ok()) return result.status();           // invalid input
+//   LOG(INFO) << result->summary.BriefReport();         // counts and reason inside
+//   for (const AlignedKeyframe& kf : result->keyframes) store(kf.id, frame.ToGlobal(kf.tile_from_vehicle));
+
+#include <cstdint>
+#include <map>
+#include <optional>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "common/geo/local_frame.h"
+#include "common/geo/rigid3.h"
+#include "common/geo/tile_math.h"
+#include "common/submap/submap.h"
+#include "services/merge/descriptor_matcher.h"
+#include "services/merge/merge_types.h"
+#include "services/merge/tile_frame.h"
+
+namespace semedge::merge {
+
+struct MergeRequest {
+  // Origin of the ENU frame of the result, normally TileFrame::TileCenter(tile).
+  geo::Wgs84 frame_origin;
+  // The submaps that overlap the tile and its margin (not owned; must outlive the call).
+  std::vector<const submap::Submap*> submaps;
+  // Keyframes whose rough position lies outside this box (WGS84) are left out, with their
+  // observations; unset: all keyframes.
+  std::optional<geo::LonLatBox> region;
+  // Warm start: the previous solution's poses. Keyframes found here start from them; the
+  // others of the same submap move along with their nearest warm keyframe.
+  std::map<KeyframeId, GlobalPose> previous;
+};
+
+// A verified relative pose between a keyframe of one submap and the nearest keyframe of
+// another (paper III.B: "loop closure constraints").
+struct LoopClosure {
+  // The keyframe whose keypoints were matched.
+  KeyframeId query;
+  // The keyframe of the other submap around which the landmarks were gathered.
+  KeyframeId reference;
+  // PnP result: the query vehicle's pose in the reference vehicle's frame.
+  geo::Rigid3d reference_from_query;
+  // Descriptor matches, and those RANSAC kept.
+  int num_matches = 0;
+  int num_inliers = 0;
+  // Root mean square reprojection error of the inliers, px.
+  double rms_error_px = 0.0;
+  // The inlier matches: (landmark index in the query's submap, landmark index in the
+  // reference's submap). Accepted closures merge these landmarks.
+  std::vector<std::pair<uint32_t, uint32_t>> landmark_pairs;
+};
+
+// Matching statistics per pair of sessions (a session with itself: its own submaps).
+struct SessionPairSummary {
+  std::string session_a;
+  std::string session_b;
+  // Keyframe pairs for which matching was tried.
+  int num_tried = 0;
+  // Closures that passed PnP verification.
+  int num_verified = 0;
+  // Closures that survived the consensus vote and the pose-graph gating.
+  int num_accepted = 0;
+
+  // Registration success rate: accepted closures per tried keyframe pair.
+  double success_rate() const { return num_tried > 0 ? static_cast<double>(num_accepted) / num_tried : 0.0; }
+};
+
+// What FindLoopClosures produces; Optimize consumes it (tests may alter the closures
+// between the two to probe the outlier rejection).
+struct LoopClosureSet {
+  std::vector<LoopClosure> closures;
+  // Keyframe pairs tried, per session pair (sorted session ids).
+  std::map<std::pair<std::string, std::string>, int> num_tried;
+  // Why tried pairs failed.
+  int num_too_few_matches = 0;
+  int num_pnp_failed = 0;
+  int num_too_few_inliers = 0;
+  int num_large_error = 0;
+  double seconds = 0.0;
+};
+
+struct MergeSummary {
+  bool success = false;
+  // Why the result is (not) usable, with the termination of each solver stage.
+  std::string reason;
+
+  int num_submaps = 0;
+  int num_sessions = 0;
+  int num_keyframes = 0;
+  // Keyframes outside MergeRequest::region, left out.
+  int num_keyframes_outside_region = 0;
+  // Keyframes that started from MergeRequest::previous.
+  int num_keyframes_warm_started = 0;
+
+  // Loop closures.
+  int num_pairs_tried = 0;
+  int num_closures_verified = 0;
+  // Closures naming keyframes not in the merge (only with altered closure sets).
+  int num_closures_unknown = 0;
+  int num_closures_rejected_by_consensus = 0;
+  int num_closures_rejected_by_gating = 0;
+  int num_closures_accepted = 0;
+  std::vector<SessionPairSummary> session_pairs;
+
+  // Pose graph.
+  double pose_graph_initial_cost = 0.0;
+  double pose_graph_final_cost = 0.0;
+  int pose_graph_iterations = 0;
+  int pose_graph_rounds = 0;
+  // Of the accepted closures after the pose graph: root mean square translation error, m,
+  // and rotation error, rad.
+  double closure_rms_translation_m = 0.0;
+  double closure_rms_rotation_rad = 0.0;
+
+  // Bundle adjustment.
+  int num_landmarks = 0;
+  // Landmarks of one submap merged into one of another (paper III.B: duplicate map points).
+  int num_landmarks_merged = 0;
+  // Landmark pairs of accepted closures not merged: too far apart after the pose graph, or
+  // would join two landmarks of one submap.
+  int num_landmark_merges_refused = 0;
+  int num_observations = 0;
+  // Of those, observations across sessions (of a merged landmark from another session).
+  int num_inter_session_observations = 0;
+  int num_observations_removed = 0;
+  double bundle_initial_cost = 0.0;
+  double bundle_final_cost = 0.0;
+  int bundle_iterations = 0;
+  // Over the kept observations after the final solve, px.
+  double rms_reprojection_error_px = 0.0;
+
+  double prepare_seconds = 0.0;
+  double matching_seconds = 0.0;
+  double pose_graph_seconds = 0.0;
+  double bundle_seconds = 0.0;
+  double total_seconds = 0.0;
+
+  // Keyframes per second over the whole merge.
+  double keyframes_per_second() const { return total_seconds > 0 ? num_keyframes / total_seconds : 0.0; }
+  std::string BriefReport() const;
+};
+
+struct AlignedKeyframe {
+  KeyframeId id;
+  std::string session_id;
+  int64_t stamp_ns = 0;
+  // The aligned pose in the frame of MergeRequest::frame_origin (TileFrame::ToGlobal gives
+  // WGS84).
+  geo::Rigid3d tile_from_vehicle;
+  // The rough pose it started from (anchor or previous solution).
+  geo::Rigid3d initial_tile_from_vehicle;
+};
+
+struct MergeResult {
+  geo::Wgs84 frame_origin;
+  // Sorted by id.
+  std::vector<AlignedKeyframe> keyframes;
+  MergeSummary summary;
+
+  // The keyframe's pose, or null.
+  const AlignedKeyframe* Find(const KeyframeId& id) const;
+  // All poses in WGS84, for storage or as the next MergeRequest::previous.
+  std::map<KeyframeId, GlobalPose> GlobalPoses() const;
+};
+
+class MergeCore {
+ public:
+  struct Options {
+    // --- Candidate keyframe pairs (rough global poses).
+    // Largest horizontal distance between the rough positions of two keyframes, m (GPS
+    // errors of two sessions add up: a few metres).
+    double max_candidate_distance_m = 15.0;
+    // Largest difference of heading, deg (the landmarks seen driving the other way differ).
+    double max_candidate_heading_deg = 45.0;
+    // Also close loops between submaps of one session (consecutive submaps share no
+    // landmarks and no odometry otherwise).
+    bool match_within_session = true;
+
+    // --- Descriptor matching.
+    // Landmarks of up to this many covisible keyframes of the reference keyframe join its
+    // own in the matching set...
+    int max_covisible_keyframes = 8;
+    // ... those that share at least this many landmarks with it.
+    int min_covisible_landmarks = 3;
+    DescriptorMatcher::Options matching;
+
+    // --- PnP verification (OpenCV solvePnPRansac).
+    int pnp_max_iterations = 200;
+    // RANSAC inlier threshold, px (loose: the other submap's landmarks carry their own
+    // triangulation error).
+    double pnp_reprojection_threshold_px = 4.0;
+    double pnp_confidence = 0.999;
+    // Fewest inliers, and fewest inliers per descriptor match, of an accepted closure.
+    int min_pnp_inliers = 10;
+    double min_pnp_inlier_ratio = 0.3;
+    // Largest root mean square reprojection error of the inliers, px.
+    double max_pnp_rms_error_px = 2.5;
+    // Largest distance between the two keyframes of a closure, m.
+    double max_closure_distance_m = 30.0;
+
+    // --- Consensus vote per submap pair: two closures agree when the relative placements
+    // of the two submaps they imply differ by less than
+    // consensus_translation_m + consensus_translation_per_m * (distance between the query
+    // keyframes) and consensus_rotation_deg.
+    double consensus_translation_m = 0.75;
+    double consensus_translation_per_m = 0.01;
+    double consensus_rotation_deg = 3.0;
+
+    // --- Pose graph.
+    // Standard deviations of a closure's translation (m) and rotation (rad).
+    double closure_translation_sigma_m = 0.15;
+    double closure_rotation_sigma_rad = 0.01;
+    // Huber scale of the closure residuals, in standard deviations.
+    double closure_loss_scale = 3.0;
+    // After each relaxation, closures whose error exceeds these are dropped (m, deg).
+    double gate_translation_m = 0.6;
+    double gate_rotation_deg = 2.5;
+    // Relaxation rounds at most (each drops the closures beyond the gates).
+    int max_pose_graph_rounds = 4;
+    // The submaps' own relative poses between consecutive keyframes: standard deviations
+    // per axis of the earlier keyframe's vehicle frame (x forward, y left, z up), fixed plus
+    // per metre between the keyframes. The defaults are about the errors of the simulated
+    // frontend (clients/vehicle_sim/frontend), whose lateral error per step is several cm.
+    Eigen::Vector3d submap_translation_sigma_m = Eigen::Vector3d(0.01, 0.03, 0.01);
+    Eigen::Vector3d submap_translation_sigma_per_m = Eigen::Vector3d(0.004, 0.012, 0.003);
+    // Of the relative rotation, rad, fixed plus per metre.
+    double submap_rotation_sigma_rad = 0.002;
+    double submap_rotation_sigma_per_m_rad = 0.0005;
+    // Weak prior on each keyframe's tilt against the submap's own estimate, rad (0: none).
+    double gravity_prior_sigma_rad = 0.02;
+
+    // --- GPS.
+    // With the bias model, fix = antenna + bias + white noise, the bias a state per
+    // keyframe following a first-order Gauss-Markov process per session and axis (as
+    // consumer receivers and the simulator's GpsModel); the fixes' reported sigmas are then
+    // ignored. Without it, fixes are independent with their reported sigmas: sessions then
+    // weigh by their number of keyframes and a bias wandering within the tile bends them.
+    bool gps_bias_model = true;
+    // Stationary standard deviation of the bias per horizontal axis, m.
+    double gps_bias_sigma_m = 1.5;
+    // Vertical bias and white noise relative to the horizontal ones.
+    double gps_vertical_factor = 2.0;
+    // Correlation time of the bias, s.
+    double gps_bias_correlation_s = 60.0;
+    // White noise per fix and horizontal axis, m.
+    double gps_white_sigma_m = 0.3;
+    // Huber scale of the GPS residuals, in standard deviations.
+    double gps_loss_scale = 3.0;
+    // GPS antenna position in the vehicle frame, m.
+    Eigen::Vector3d gps_antenna_in_vehicle = Eigen::Vector3d::Zero();
+
+    // --- Bundle adjustment.
+    bool bundle_adjustment = true;
+    // Standard deviation of keypoint positions, px.
+    double keypoint_sigma_px = 0.5;
+    // Huber scale of the reprojection error, px.
+    double reprojection_loss_scale_px = 1.0;
+    // Observations with a larger error after a solve are removed, px.
+    double max_reprojection_error_px = 2.5;
+    // Solve and remove outliers this many times.
+    int bundle_rounds = 2;
+    // Landmarks matched by a closure are merged only if, after the pose graph, they lie
+    // closer than this plus the per-metre part times their distance from the query camera
+    // (triangulated depth is uncertain), m.
+    double max_merge_distance_m = 0.5;
+    double max_merge_distance_per_m = 0.05;
+    // Observations of a landmark closer than this to the camera are left out, m.
+    double min_depth_m = 0.5;
+
+    // --- Solvers.
+    int pose_graph_max_iterations = 100;
+    int bundle_max_iterations = 50;
+    double function_tolerance = 1e-7;
+
+    absl::Status Validate() const;
+  };
+
+  // `options` must pass Validate() (Merge checks and fails with INVALID_ARGUMENT).
+  explicit MergeCore(const Options& options) : options_(options) {}
+
+  // The whole merge: FindLoopClosures, then Optimize.
+  absl::StatusOr<MergeResult> Merge(const MergeRequest& request) const;
+
+  // Steps 1-2: rough poses, candidate pairs, matching, PnP.
+  absl::StatusOr<LoopClosureSet> FindLoopClosures(const MergeRequest& request) const;
+
+  // Steps 3-4 from the given closures (normally FindLoopClosures' of the same request).
+  absl::StatusOr<MergeResult> Optimize(const MergeRequest& request, const LoopClosureSet& closures) const;
+
+  const Options& options() const { return options_; }
+
+ private:
+  Options options_;
+};
+
+}  // namespace semedge::merge

@@ -1,0 +1,44 @@
+#pragma once
+
+// Cost functors of the multi-session merge beyond those of common/slam/cost_functors.h
+// (same conventions: world_from_vehicle rotation as an Eigen quaternion (x, y, z, w),
+// whitened residuals, a static Create() for ceres::AutoDiffCostFunction).
+
+#include <ceres/autodiff_cost_function.h>
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+namespace semedge::merge {
+
+// Keeps the vehicle's tilt near a measured one: the measured direction of the world's up
+// axis in the vehicle frame (from the submap's own estimate, which saw the road's grade and
+// crossfall) should map to world up. Neither GPS on a straight road nor relative poses fix
+// the roll of a whole trajectory about its direction of travel; this weak prior does,
+// without pulling sloped roads level as slam::TiltPriorCostFunctor (up_in_vehicle = z)
+// would. Parameters: world_from_vehicle rotation (4). Residual (2): the world x and y
+// components of R * up_in_vehicle / sigma_rad (about the tilt error for small errors).
+class GravityPriorCostFunctor {
+ public:
+  GravityPriorCostFunctor(const Eigen::Vector3d& up_in_vehicle, double sigma_rad)
+      : up_in_vehicle_(up_in_vehicle.normalized()), inverse_sigma_rad_(1.0 / sigma_rad) {}
+
+  static ceres::CostFunction* Create(const Eigen::Vector3d& up_in_vehicle, double sigma_rad) {
+    return new ceres::AutoDiffCostFunction<GravityPriorCostFunctor, 2, 4>(
+        new GravityPriorCostFunctor(up_in_vehicle, sigma_rad));
+  }
+
+  template <typename T>
+  bool operator()(const T* world_from_vehicle_rotation, T* residuals) const {
+    const Eigen::Map<const Eigen::Quaternion<T>> q(world_from_vehicle_rotation);
+    const Eigen::Matrix<T, 3, 1> up_in_world = q * up_in_vehicle_.cast<T>();
+    residuals[0] = up_in_world.x() * T(inverse_sigma_rad_);
+    residuals[1] = up_in_world.y() * T(inverse_sigma_rad_);
+    return true;
+  }
+
+ private:
+  Eigen::Vector3d up_in_vehicle_;
+  double inverse_sigma_rad_;
+};
+
+}  // namespace semedge::merge
