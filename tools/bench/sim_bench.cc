@@ -104,6 +104,21 @@ std::vector<Knob> Knobs() {
       {"landmarks_10_obs", "min_landmark_observations = 10: under 50 KB/km, but ~5 landmarks a keyframe starve cross-session matching",
        [](Recorder::Options* o) { o->min_landmark_observations = 10; }},
       {"landmarks_30m", "landmarks.max_range_m = 30", [](Recorder::Options* o) { o->landmarks.max_range_m = 30.0; }},
+      {"low", "landmarks of 10+ observations within 30 m, segments >= 300 px, 2 px tolerance",
+       [](Recorder::Options* o) {
+         o->min_landmark_observations = 10;
+         o->landmarks.max_range_m = 30.0;
+         o->contours.min_area_px = 300;
+         o->contours.simplify_epsilon_px = 2.0;
+       }},
+      {"lowest", "as low, keyframes every 12 m",
+       [](Recorder::Options* o) {
+         o->min_landmark_observations = 10;
+         o->landmarks.max_range_m = 30.0;
+         o->contours.min_area_px = 300;
+         o->contours.simplify_epsilon_px = 2.0;
+         o->keyframe_spacing_m = 12.0;
+       }},
       {"rich", "keyframes every 3 m, 1.0 px, segments >= 30 px, landmarks of 6+ observations (no range limit change)",
        [](Recorder::Options* o) {
          o->keyframe_spacing_m = 3.0;
