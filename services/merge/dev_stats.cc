@@ -14,34 +14,36 @@ int main() {
   merge::testing::Recording all;
   for (uint64_t seed : {28, 266, 207}) {
     const std::string dir = "/tmp/merge-dev2/" + std::to_string(seed);
-    absl::StatusOr<merge::testing::Recording> rec = std::filesystem::exists(dir) ? merge::testing::LoadRecording(dir)
-        : merge::testing::RecordSessions(*world, seed, 2, 0.6, dir);
-    if (!rec.ok()) { std::printf("%s\n", rec.status().ToString().c_str()); return 1; }
+    auto rec = merge::testing::LoadRecording(dir);
     merge::testing::Append(std::move(*rec), &all);
   }
-  // Per step relative pose error of the frontend.
-  double sum_t[3] = {0, 0, 0}, sum_r = 0, sum_d = 0; int n = 0;
+  double s_lat = 0, s_along = 0, s_yaw = 0, s_odo_d = 0, s_odo_yaw = 0; int n = 0;
   for (const auto& s : all.submaps) {
-    double along = 0, sx = 0, sy = 0;
     for (size_t k = 1; k < s.keyframes.size(); ++k) {
-      const auto est = s.keyframes[k - 1].anchor_from_vehicle.Inverse() * s.keyframes[k].anchor_from_vehicle;
       const auto& ta = all.truth.at({s.submap_id, int(k - 1)});
       const auto& tb = all.truth.at({s.submap_id, int(k)});
       const auto tru = ta.Inverse() * tb;
-      const Eigen::Vector3d e = est.translation - tru.translation;
-      for (int i = 0; i < 3; ++i) sum_t[i] += e[i] * e[i];
-      sum_r += std::pow(est.rotation.angularDistance(tru.rotation), 2);
-      sum_d += tru.translation.norm();
-      if (s.submap_id == "s28-0:0" && k < 40) {
-        const Eigen::Vector3d re = semedge::geo::RotationVectorFromQuaternion(tru.rotation.conjugate() * est.rotation);
-        std::printf("  k %zu d %.2f e %.3f %.3f %.3f rot %.4f %.4f %.4f\n", k, tru.translation.norm(), e.x(), e.y(), e.z(), re.x(), re.y(), re.z());
-      }
-      along += e.x(); sx += est.translation.x(); sy += tru.translation.x();
+      const Eigen::Vector3d fa = ta.rotation * Eigen::Vector3d::UnitX(), fb = tb.rotation * Eigen::Vector3d::UnitX();
+      const double yaw = std::remainder(std::atan2(fb.y(), fb.x()) - std::atan2(fa.y(), fa.x()), 2 * M_PI);
+      const double d = tru.translation.head<2>().norm();
+      // arc model: chord along yaw/2
+      const double half = yaw / 2;
+      const double lateral = -std::sin(half) * tru.translation.x() + std::cos(half) * tru.translation.y();
+      s_lat += lateral * lateral; 
+      const auto& odo = s.keyframes[k].odometry;
+      s_odo_d += std::pow(odo.distance_m - d, 2); s_odo_yaw += std::pow(odo.yaw_change_rad - yaw, 2);
       ++n;
+      if (s.submap_id == "s28-0:0" && k < 12) std::printf("k %zu d %.3f yaw %.4f lateral %.4f odo d %.3f yaw %.4f\n", k, d, yaw, lateral, odo.distance_m, odo.yaw_change_rad);
     }
-    std::printf("%s: %zu kf, %zu lm, scale error %.4f %%\n", s.submap_id.c_str(), s.keyframes.size(), s.landmarks.size(), 100 * (sx / sy - 1));
   }
-  std::printf("per step: rms x %.4f y %.4f z %.4f m, rot %.5f rad, mean step %.2f m\n", std::sqrt(sum_t[0] / n),
-              std::sqrt(sum_t[1] / n), std::sqrt(sum_t[2] / n), std::sqrt(sum_r / n), sum_d / n);
+  for (const auto& s : all.submaps) {
+    if (s.session_id != "s28-0") continue;
+    std::printf("%s:", s.submap_id.c_str());
+    for (const auto& kf : s.keyframes) std::printf(" %zu", kf.observations.size());
+    std::printf("\n");
+  }
+  std::printf("truth arc-model lateral rms %.4f m; odometry err rms distance %.4f m yaw %.5f rad\n", std::sqrt(s_lat / n), std::sqrt(s_odo_d / n), std::sqrt(s_odo_yaw / n));
+  (void)s_along; (void)s_yaw;
   return 0;
 }
+// appended

@@ -1,6 +1,8 @@
 #include "services/merge/merge_core.h"
 
 #include <algorithm>
+#include <cstdio>
+#include <cstdlib>
 #include <array>
 #include <chrono>
 #include <cmath>
@@ -377,11 +379,19 @@ LoopClosureSet FindClosures(const Prepared& prepared, const MergeCore::Options& 
       }
     }
     for (const auto& [submap, best] : nearest) {
-      const int r = best.second;
-      if (!tried.insert({std::min(q, r), std::max(q, r)}).second) continue;
-      ++result.num_tried[SessionPair(prepared, q, r)];
+      if (!tried.insert({std::min(q, best.second), std::max(q, best.second)}).second) continue;
+      // The keyframe with more observations gives the keypoints (the last keyframes of a
+      // submap see few landmarks that were tracked long enough to be uploaded).
+      int query_node = q;
+      int reference_node = best.second;
+      if (prepared.KeyframeOf(reference_node).observations.size() > prepared.KeyframeOf(query_node).observations.size()) {
+        std::swap(query_node, reference_node);
+      }
+      ++result.num_tried[SessionPair(prepared, query_node, reference_node)];
       LoopClosure closure;
-      switch (TryClosure(prepared, q, r, options, &closure)) {
+      const ClosureOutcome outcome = TryClosure(prepared, query_node, reference_node, options, &closure);
+      if (std::getenv("MERGE_DEBUG")) std::fprintf(stderr, "try %s %s outcome %d matches %d inliers %d rms %.2f d %.1f\n", prepared.IdOf(query_node).ToString().c_str(), prepared.IdOf(reference_node).ToString().c_str(), int(outcome), closure.num_matches, closure.num_inliers, closure.rms_error_px, best.first);
+      switch (outcome) {
         case ClosureOutcome::kVerified:
           result.closures.push_back(std::move(closure));
           break;
@@ -759,6 +769,85 @@ double ReprojectionErrorPx(const Prepared& prepared,
   return (data.intrinsics.Project(point_in_camera) - observation.keypoint_px).norm();
 }
 
+// Duplicate landmarks beyond the closures' matches (paper III.B: "merge duplicate map
+// points"): landmarks of two submaps that accepted closures link, close to each other after
+// the pose graph, with matching descriptors (the nearest in descriptor space among the
+// other submap's landmarks around, passing the ratio test). Returns the merges refused
+// because they would join two landmarks of one submap.
+int MergeDuplicates(const Prepared& prepared,
+                    const MergeCore::Options& options,
+                    const std::vector<Closure>& closures,
+                    const std::vector<int>& base,
+                    const std::vector<int>& submap_of,
+                    const std::vector<int>& host,
+                    const std::vector<Eigen::Vector3d>& position,
+                    const std::vector<double>& depth_m,
+                    LandmarkSets* sets) {
+  std::set<std::pair<int, int>> linked;
+  for (const Closure& closure : closures) {
+    if (!closure.accepted) continue;
+    const int a = prepared.nodes[closure.query].submap;
+    const int b = prepared.nodes[closure.reference].submap;
+    linked.insert({std::min(a, b), std::max(a, b)});
+  }
+  if (linked.empty()) return 0;
+  const int num_landmarks = static_cast<int>(host.size());
+  auto radius_of = [&](int g) { return options.max_merge_distance_m + options.max_merge_distance_per_m * depth_m[g]; };
+  const double cell_m = 2.0;
+  auto cell_of = [cell_m](const Eigen::Vector3d& p) {
+    return std::make_tuple(static_cast<int64_t>(std::floor(p.x() / cell_m)), static_cast<int64_t>(std::floor(p.y() / cell_m)),
+                           static_cast<int64_t>(std::floor(p.z() / cell_m)));
+  };
+  std::map<std::tuple<int64_t, int64_t, int64_t>, std::vector<int>> grid;
+  for (int g = 0; g < num_landmarks; ++g) {
+    if (host[g] >= 0) grid[cell_of(position[g])].push_back(g);
+  }
+  int num_refused = 0;
+  for (int a = 0; a < num_landmarks; ++a) {
+    if (host[a] < 0) continue;
+    const int submap_a = submap_of[a];
+    const double radius_m = radius_of(a);
+    const int reach = static_cast<int>(std::ceil(radius_m / cell_m));
+    const auto [cx, cy, cz] = cell_of(position[a]);
+    // Per other submap (linked, and later in the order so that each pair is seen once):
+    // best and second best descriptor distance of the landmarks within the radius.
+    std::map<int, std::tuple<int, int, int>> best;  // submap -> (best, second, landmark)
+    for (int dx = -reach; dx <= reach; ++dx) {
+      for (int dy = -reach; dy <= reach; ++dy) {
+        for (int dz = -reach; dz <= reach; ++dz) {
+          const auto it = grid.find({cx + dx, cy + dy, cz + dz});
+          if (it == grid.end()) continue;
+          for (int b : it->second) {
+            const int submap_b = submap_of[b];
+            if (submap_b <= submap_a || linked.count({submap_a, submap_b}) == 0) continue;
+            if ((position[a] - position[b]).norm() > std::max(radius_m, radius_of(b))) continue;
+            const int distance = HammingDistance(
+                prepared.submaps[submap_a].submap->landmarks[a - base[submap_a]].descriptor,
+                prepared.submaps[submap_b].submap->landmarks[b - base[submap_b]].descriptor);
+            auto [entry, inserted] = best.emplace(submap_b, std::make_tuple(distance, std::numeric_limits<int>::max(), b));
+            if (inserted) continue;
+            auto& [first, second, landmark] = entry->second;
+            if (std::make_pair(distance, b) < std::make_pair(first, landmark)) {
+              second = first;
+              first = distance;
+              landmark = b;
+            } else if (distance < second) {
+              second = distance;
+            }
+          }
+        }
+      }
+    }
+    for (const auto& [submap_b, entry] : best) {
+      const auto& [first, second, b] = entry;
+      if (first > options.matching.max_distance_bits) continue;
+      if (second != std::numeric_limits<int>::max() && !(first < options.matching.max_ratio * second)) continue;
+      if (!sets->Union(a, b)) ++num_refused;
+    }
+  }
+  return num_refused;
+}
+
 // Robust bundle adjustment over all observations, with the landmarks matched by accepted
 // closures merged (paper III.B).
 bool BundleAdjust(const Prepared& prepared,
@@ -776,6 +865,8 @@ bool BundleAdjust(const Prepared& prepared,
   }
   std::vector<int> host(base.back(), -1);
   std::vector<Eigen::Vector3d> position(base.back(), Eigen::Vector3d::Zero());
+  // Distance from the host keyframe's camera, m.
+  std::vector<double> depth(base.back(), 0.0);
   for (size_t s = 0; s < prepared.submaps.size(); ++s) {
     const SubmapData& data = prepared.submaps[s];
     for (size_t l = 0; l < data.observers.size(); ++l) {
@@ -784,8 +875,11 @@ bool BundleAdjust(const Prepared& prepared,
         if (node < 0) continue;
         const int g = base[s] + static_cast<int>(l);
         host[g] = node;
-        position[g] = variables->poses[node].ToRigid() * data.submap->keyframes[k].anchor_from_vehicle.Inverse() *
+        const geo::Rigid3d tile_from_vehicle = variables->poses[node].ToRigid();
+        position[g] = tile_from_vehicle * data.submap->keyframes[k].anchor_from_vehicle.Inverse() *
                       data.submap->landmarks[l].position_in_anchor;
+        depth[g] = (position[g] - tile_from_vehicle * data.submap->calibration.camera_from_vehicle.Inverse().translation)
+                       .norm();
         break;
       }
     }
@@ -809,6 +903,11 @@ bool BundleAdjust(const Prepared& prepared,
         ++summary->num_landmark_merges_refused;
       }
     }
+  }
+
+  if (options.merge_duplicates) {
+    summary->num_landmark_merges_refused +=
+        MergeDuplicates(prepared, options, closures, base, submap_of, host, position, depth, &sets);
   }
 
   // One parameter block per set, at the mean of its members.

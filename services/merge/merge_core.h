@@ -301,6 +301,10 @@ class MergeCore {
     // (triangulated depth is uncertain), m.
     double max_merge_distance_m = 0.5;
     double max_merge_distance_per_m = 0.05;
+    // Also merge landmarks of submaps that accepted closures link when they lie within the
+    // distance above and their descriptors match (DescriptorMatcher::Options thresholds);
+    // closures alone find only what one keyframe's keypoints see.
+    bool merge_duplicates = true;
     // Observations of a landmark closer than this to the camera are left out, m.
     double min_depth_m = 0.5;
 

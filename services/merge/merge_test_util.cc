@@ -1,6 +1,8 @@
 #include "services/merge/merge_test_util.h"
 
 #include <algorithm>
+#include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -191,6 +193,7 @@ ErrorStats RelativeError(const PoseMap& estimated,
     Eigen::Vector3d error = (estimated.at(b).translation - estimated.at(*nearest).translation) -
                             (true_b.translation - truth.at(*nearest).translation);
     if (horizontal) error.z() = 0.0;
+    if (std::getenv("MERGE_DEBUG")) std::fprintf(stderr, "pair %s %s d %.1f err %.3f %.3f %.3f\n", b.ToString().c_str(), nearest->ToString().c_str(), nearest_m, error.x(), error.y(), error.z());
     errors.push_back(error.norm());
   }
   return Stats(errors);
