@@ -32,16 +32,6 @@ bool InRange(const Eigen::Vector2d& point_m) {
 
 }  // namespace
 
-size_t Coverage::KeyHash::operator()(uint64_t key) const {
-  // splitmix64's finalizer: block keys are packed coordinates, far from uniform.
-  key ^= key >> 30;
-  key *= 0xbf58476d1ce4e5b9ULL;
-  key ^= key >> 27;
-  key *= 0x94d049bb133111ebULL;
-  key ^= key >> 31;
-  return static_cast<size_t>(key);
-}
-
 Coverage Coverage::Everywhere() {
   Coverage coverage;
   coverage.everywhere_ = true;

@@ -10,6 +10,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "tools/eval/metrics/cell_key_hash.h"
 
 namespace semedge::eval {
 
@@ -58,9 +59,6 @@ class Coverage {
 
  private:
   using Block = std::array<uint64_t, 64>;  // one 64-bit word per row of 64 cells
-  struct KeyHash {
-    size_t operator()(uint64_t key) const;
-  };
 
   Coverage() = default;
   absl::Status AddNamedPolygon(const std::vector<Eigen::Vector2d>& ring_m, std::string_view name);
@@ -69,7 +67,7 @@ class Coverage {
 
   bool everywhere_ = false;
   double cell_size_m_ = kDefaultCellSizeM;
-  std::unordered_map<uint64_t, Block, KeyHash> blocks_;
+  std::unordered_map<uint64_t, Block, CellKeyHash> blocks_;
 };
 
 }  // namespace semedge::eval

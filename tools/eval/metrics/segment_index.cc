@@ -19,15 +19,6 @@ int64_t CellOf(double coordinate_m, double cell_size_m) {
 
 }  // namespace
 
-size_t SegmentIndex::KeyHash::operator()(uint64_t key) const {
-  key ^= key >> 30;
-  key *= 0xbf58476d1ce4e5b9ULL;
-  key ^= key >> 27;
-  key *= 0x94d049bb133111ebULL;
-  key ^= key >> 31;
-  return static_cast<size_t>(key);
-}
-
 SegmentIndex::SegmentIndex(std::vector<Segment> segments, int num_classes, double cell_size_m)
     : cell_size_m_(cell_size_m), cells_(static_cast<size_t>(std::max(num_classes, 0))) {
   segments_.reserve(segments.size());

@@ -7,6 +7,7 @@
 
 #include <Eigen/Core>
 
+#include "tools/eval/metrics/cell_key_hash.h"
 #include "tools/eval/metrics/edge.h"
 
 namespace semedge::eval {
@@ -52,9 +53,6 @@ class SegmentIndex {
   double cell_size_m() const { return cell_size_m_; }
 
  private:
-  struct KeyHash {
-    size_t operator()(uint64_t key) const;
-  };
   struct Range {
     uint32_t begin = 0;
     uint32_t end = 0;
@@ -63,7 +61,7 @@ class SegmentIndex {
   std::vector<Segment> segments_;
   double cell_size_m_;
   // Per class: cell key -> range of entries_.
-  std::vector<std::unordered_map<uint64_t, Range, KeyHash>> cells_;
+  std::vector<std::unordered_map<uint64_t, Range, CellKeyHash>> cells_;
   std::vector<uint32_t> entries_;
 };
 
