@@ -16,16 +16,17 @@ semedge_add_library(NAME merge_core
     OpenCV::opencv
 )
 
-# Simulated recordings for the tests.
-semedge_add_library(NAME merge_test_util
+# merge_test_util.cc records simulated drives for the tests (vehicle simulator).
+semedge_add_test(NAME merge_core_test
   SRCS
+    descriptor_matcher_test.cc
+    merge_core_test.cc
+    merge_cost_functors_test.cc
     merge_test_util.cc
-  PUBLIC_LINK
+    tile_frame_test.cc
+  LINK
     semedge::merge_core
     semedge::sim_app
     semedge::submap
+  TIMEOUT 120
 )
-
-semedge_add_executable(NAME dev_seed_search SRCS dev_seed_search.cc LINK semedge::sim_app)
-semedge_add_executable(NAME dev_stats SRCS dev_stats.cc LINK semedge::merge_test_util)
-semedge_add_executable(NAME dev_eval SRCS dev_eval.cc LINK semedge::merge_test_util)

@@ -39,7 +39,8 @@ std::vector<DescriptorMatch> DescriptorMatcher::Match(
   std::vector<int> distances(static_cast<size_t>(num_query) * num_reference);
   for (int q = 0; q < num_query; ++q) {
     for (int r = 0; r < num_reference; ++r) {
-      distances[static_cast<size_t>(q) * num_reference + r] = HammingDistance(*query[q], *reference[r]);
+      distances[static_cast<size_t>(q) * num_reference + r] =
+          HammingDistance(*query[q], *reference[r]);
     }
   }
   // Nearest query descriptor of each reference (for the mutual check).

@@ -7,7 +7,8 @@
 //   DescriptorMatcher::Options options;
 //   const std::vector<DescriptorMatch> matches =
 //       DescriptorMatcher::Match(query_descriptors, reference_descriptors, options);
-//   for (const DescriptorMatch& m : matches) use(query[m.query_index], reference[m.reference_index]);
+//   for (const DescriptorMatch& m : matches) use(query[m.query_index],
+//   reference[m.reference_index]);
 
 #include <vector>
 

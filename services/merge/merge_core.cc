@@ -1,8 +1,6 @@
 #include "services/merge/merge_core.h"
 
 #include <algorithm>
-#include <cstdio>
-#include <cstdlib>
 #include <array>
 #include <chrono>
 #include <cmath>
@@ -44,7 +42,9 @@ double YawOf(const geo::Rigid3d& tile_from_vehicle) {
   return std::atan2(forward.y(), forward.x());
 }
 
-double AngleBetween(double a_rad, double b_rad) { return std::abs(std::remainder(a_rad - b_rad, 2.0 * M_PI)); }
+double AngleBetween(double a_rad, double b_rad) {
+  return std::abs(std::remainder(a_rad - b_rad, 2.0 * M_PI));
+}
 
 double RotationAngle(const Eigen::Quaterniond& a, const Eigen::Quaterniond& b) {
   return a.normalized().angularDistance(b.normalized());
@@ -71,6 +71,8 @@ struct Node {
   int64_t stamp_ns = 0;
   geo::Rigid3d rough;
   double yaw_rad = 0.0;
+  // Starts from the previous solution.
+  bool warm = false;
 };
 
 // The request, checked and indexed.
@@ -87,7 +89,9 @@ struct Prepared {
     const auto it = submap_by_id.find(id.submap_id);
     if (it == submap_by_id.end()) return -1;
     const SubmapData& data = submaps[it->second];
-    if (id.keyframe_index < 0 || id.keyframe_index >= static_cast<int>(data.node_of_keyframe.size())) return -1;
+    if (id.keyframe_index < 0 ||
+        id.keyframe_index >= static_cast<int>(data.node_of_keyframe.size()))
+      return -1;
     return data.node_of_keyframe[id.keyframe_index];
   }
 
@@ -103,8 +107,10 @@ struct Prepared {
 };
 
 bool Inside(const geo::LonLatBox& box, const geo::Wgs84& position) {
-  return position.longitude_deg >= box.min_longitude_deg && position.longitude_deg <= box.max_longitude_deg &&
-         position.latitude_deg >= box.min_latitude_deg && position.latitude_deg <= box.max_latitude_deg;
+  return position.longitude_deg >= box.min_longitude_deg &&
+         position.longitude_deg <= box.max_longitude_deg &&
+         position.latitude_deg >= box.min_latitude_deg &&
+         position.latitude_deg <= box.max_latitude_deg;
 }
 
 absl::StatusOr<Prepared> Prepare(const MergeRequest& request) {
@@ -117,21 +123,26 @@ absl::StatusOr<Prepared> Prepare(const MergeRequest& request) {
   std::vector<int> order;
   for (size_t i = 0; i < request.submaps.size(); ++i) {
     const submap::Submap* submap = request.submaps[i];
-    if (submap == nullptr) return absl::InvalidArgumentError(absl::StrCat("submaps[", i, "]: null"));
+    if (submap == nullptr)
+      return absl::InvalidArgumentError(absl::StrCat("submaps[", i, "]: null"));
     if (absl::Status valid = submap::Validate(*submap); !valid.ok()) {
-      return absl::InvalidArgumentError(absl::StrCat("submaps[", i, "] (", submap->submap_id, "): ", valid.message()));
+      return absl::InvalidArgumentError(
+          absl::StrCat("submaps[", i, "] (", submap->submap_id, "): ", valid.message()));
     }
     order.push_back(static_cast<int>(i));
   }
   std::sort(order.begin(), order.end(), [&](int a, int b) {
     const submap::Submap& sa = *request.submaps[a];
     const submap::Submap& sb = *request.submaps[b];
-    return std::tie(sa.session_id, sa.sequence, sa.submap_id) < std::tie(sb.session_id, sb.sequence, sb.submap_id);
+    return std::tie(sa.session_id, sa.sequence, sa.submap_id) <
+           std::tie(sb.session_id, sb.sequence, sb.submap_id);
   });
   for (int i : order) {
     const submap::Submap& submap = *request.submaps[i];
-    if (!prepared.submap_by_id.emplace(submap.submap_id, static_cast<int>(prepared.submaps.size())).second) {
-      return absl::InvalidArgumentError(absl::StrCat("submaps[", i, "].submap_id: ", submap.submap_id, " given twice"));
+    if (!prepared.submap_by_id.emplace(submap.submap_id, static_cast<int>(prepared.submaps.size()))
+             .second) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("submaps[", i, "].submap_id: ", submap.submap_id, " given twice"));
     }
     if (prepared.sessions.empty() || prepared.sessions.back() != submap.session_id) {
       prepared.sessions.push_back(submap.session_id);
@@ -140,8 +151,10 @@ absl::StatusOr<Prepared> Prepare(const MergeRequest& request) {
     data.submap = &submap;
     data.session = static_cast<int>(prepared.sessions.size()) - 1;
     data.tile_from_anchor = prepared.frame.TileFromAnchor(submap.anchor);
-    data.intrinsics = slam::PinholeIntrinsics{submap.calibration.fx_px, submap.calibration.fy_px,
-                                              submap.calibration.cx_px, submap.calibration.cy_px};
+    data.intrinsics = slam::PinholeIntrinsics{submap.calibration.fx_px,
+                                              submap.calibration.fy_px,
+                                              submap.calibration.cx_px,
+                                              submap.calibration.cy_px};
     data.observers.resize(submap.landmarks.size());
     for (size_t k = 0; k < submap.keyframes.size(); ++k) {
       for (const submap::Observation& observation : submap.keyframes[k].observations) {
@@ -166,14 +179,17 @@ absl::StatusOr<Prepared> Prepare(const MergeRequest& request) {
       if (previous != request.previous.end()) warm[k] = prepared.frame.FromGlobal(previous->second);
     }
     std::vector<geo::Rigid3d> rough = from_anchor;
-    int nearest_warm = -1;
-    for (int k = 0; k < num_keyframes; ++k) {
+    const bool any_warm =
+        std::any_of(warm.begin(), warm.end(), [](const std::optional<geo::Rigid3d>& pose) {
+          return pose.has_value();
+        });
+    for (int k = 0; any_warm && k < num_keyframes; ++k) {
       if (warm[k].has_value()) {
         rough[k] = *warm[k];
         continue;
       }
       // Nearest warm keyframe by index (ties: the earlier).
-      nearest_warm = -1;
+      int nearest_warm = -1;
       for (int distance = 1; distance < num_keyframes && nearest_warm < 0; ++distance) {
         if (k - distance >= 0 && warm[k - distance].has_value()) {
           nearest_warm = k - distance;
@@ -188,7 +204,8 @@ absl::StatusOr<Prepared> Prepare(const MergeRequest& request) {
     }
     data.node_of_keyframe.assign(num_keyframes, -1);
     for (int k = 0; k < num_keyframes; ++k) {
-      if (request.region.has_value() && !Inside(*request.region, prepared.frame.ToWgs84(rough[k].translation))) {
+      if (request.region.has_value() &&
+          !Inside(*request.region, prepared.frame.ToWgs84(rough[k].translation))) {
         ++prepared.num_outside_region;
         continue;
       }
@@ -200,6 +217,7 @@ absl::StatusOr<Prepared> Prepare(const MergeRequest& request) {
       node.stamp_ns = submap.keyframes[k].stamp_ns;
       node.rough = rough[k];
       node.yaw_rad = YawOf(rough[k]);
+      node.warm = warm[k].has_value();
       data.node_of_keyframe[k] = static_cast<int>(prepared.nodes.size());
       prepared.nodes.push_back(node);
     }
@@ -215,7 +233,9 @@ std::pair<std::string, std::string> SessionPair(const Prepared& prepared, int no
 }
 
 // The landmarks seen by the reference keyframe and by its best covisible keyframes, sorted.
-std::vector<uint32_t> ReferenceLandmarks(const SubmapData& data, int keyframe, const MergeCore::Options& options) {
+std::vector<uint32_t> ReferenceLandmarks(const SubmapData& data,
+                                         int keyframe,
+                                         const MergeCore::Options& options) {
   const submap::Keyframe& reference = data.submap->keyframes[keyframe];
   std::map<int, int> shared;
   for (const submap::Observation& observation : reference.observations) {
@@ -232,9 +252,11 @@ std::vector<uint32_t> ReferenceLandmarks(const SubmapData& data, int keyframe, c
     covisible.resize(options.max_covisible_keyframes);
   }
   std::vector<uint32_t> landmarks;
-  for (const submap::Observation& observation : reference.observations) landmarks.push_back(observation.landmark_index);
+  for (const submap::Observation& observation : reference.observations)
+    landmarks.push_back(observation.landmark_index);
   for (const auto& entry : covisible) {
-    for (const submap::Observation& observation : data.submap->keyframes[entry.second].observations) {
+    for (const submap::Observation& observation :
+         data.submap->keyframes[entry.second].observations) {
       landmarks.push_back(observation.landmark_index);
     }
   }
@@ -259,7 +281,8 @@ ClosureOutcome TryClosure(const Prepared& prepared,
 
   std::vector<const submap::Descriptor*> query_descriptors;
   for (const submap::Observation& observation : query.observations) {
-    query_descriptors.push_back(&query_data.submap->landmarks[observation.landmark_index].descriptor);
+    query_descriptors.push_back(
+        &query_data.submap->landmarks[observation.landmark_index].descriptor);
   }
   const std::vector<uint32_t> reference_landmarks =
       ReferenceLandmarks(reference_data, prepared.nodes[reference_node].keyframe, options);
@@ -270,7 +293,8 @@ ClosureOutcome TryClosure(const Prepared& prepared,
   const std::vector<DescriptorMatch> matches =
       DescriptorMatcher::Match(query_descriptors, reference_descriptors, options.matching);
   closure->num_matches = static_cast<int>(matches.size());
-  if (static_cast<int>(matches.size()) < std::max(options.min_pnp_inliers, 4)) return ClosureOutcome::kTooFewMatches;
+  if (static_cast<int>(matches.size()) < std::max(options.min_pnp_inliers, 4))
+    return ClosureOutcome::kTooFewMatches;
 
   // Landmarks in the reference vehicle's frame, keypoints of the query camera.
   const geo::Rigid3d reference_from_anchor = reference.anchor_from_vehicle.Inverse();
@@ -278,25 +302,42 @@ ClosureOutcome TryClosure(const Prepared& prepared,
   std::vector<cv::Point2d> image_points;
   std::vector<Eigen::Vector3d> points_in_reference;
   for (const DescriptorMatch& match : matches) {
-    const Eigen::Vector3d point = reference_from_anchor *
-        reference_data.submap->landmarks[reference_landmarks[match.reference_index]].position_in_anchor;
+    const Eigen::Vector3d point =
+        reference_from_anchor *
+        reference_data.submap->landmarks[reference_landmarks[match.reference_index]]
+            .position_in_anchor;
     points_in_reference.push_back(point);
     object_points.emplace_back(point.x(), point.y(), point.z());
     const Eigen::Vector2d& keypoint = query.observations[match.query_index].keypoint_px;
     image_points.emplace_back(keypoint.x(), keypoint.y());
   }
   const slam::PinholeIntrinsics& intrinsics = query_data.intrinsics;
-  const cv::Matx33d camera_matrix(intrinsics.fx_px, 0.0, intrinsics.cx_px, 0.0, intrinsics.fy_px, intrinsics.cy_px,
-                                  0.0, 0.0, 1.0);
+  const cv::Matx33d camera_matrix(intrinsics.fx_px,
+                                  0.0,
+                                  intrinsics.cx_px,
+                                  0.0,
+                                  intrinsics.fy_px,
+                                  intrinsics.cy_px,
+                                  0.0,
+                                  0.0,
+                                  1.0);
   cv::Mat rotation_vector;
   cv::Mat translation;
   std::vector<int> inliers;
   bool solved = false;
   try {
-    solved = cv::solvePnPRansac(object_points, image_points, camera_matrix, cv::noArray(), rotation_vector,
-                                translation, false, options.pnp_max_iterations,
-                                static_cast<float>(options.pnp_reprojection_threshold_px), options.pnp_confidence,
-                                inliers, cv::SOLVEPNP_ITERATIVE);
+    solved = cv::solvePnPRansac(object_points,
+                                image_points,
+                                camera_matrix,
+                                cv::noArray(),
+                                rotation_vector,
+                                translation,
+                                false,
+                                options.pnp_max_iterations,
+                                static_cast<float>(options.pnp_reprojection_threshold_px),
+                                options.pnp_confidence,
+                                inliers,
+                                cv::SOLVEPNP_ITERATIVE);
   } catch (const cv::Exception&) {
     solved = false;
   }
@@ -305,6 +346,8 @@ ClosureOutcome TryClosure(const Prepared& prepared,
       inliers.size() < options.min_pnp_inlier_ratio * matches.size()) {
     return ClosureOutcome::kTooFewInliers;
   }
+  rotation_vector.convertTo(rotation_vector, CV_64F);
+  translation.convertTo(translation, CV_64F);
   cv::Mat rotation_matrix;
   cv::Rodrigues(rotation_vector, rotation_matrix);
   Eigen::Matrix3d rotation;
@@ -313,16 +356,19 @@ ClosureOutcome TryClosure(const Prepared& prepared,
     for (int c = 0; c < 3; ++c) rotation(r, c) = rotation_matrix.at<double>(r, c);
     camera_translation[r] = translation.at<double>(r);
   }
-  const geo::Rigid3d camera_from_reference(Eigen::Quaterniond(rotation).normalized(), camera_translation);
+  const geo::Rigid3d camera_from_reference(Eigen::Quaterniond(rotation).normalized(),
+                                           camera_translation);
 
-  // Our own check of the inliers (pixel convention of proto/semedge/v1/submap.proto).
+  // Our own check of the inliers. OpenCV projects as PinholeIntrinsics does (u = fx x / z +
+  // cx); the pixel-centre convention of proto/semedge/v1/submap.proto (centres at +0.5)
+  // matters only when converting to pixel indices, which nothing here does.
   double sum_squared_px = 0.0;
   std::vector<std::pair<uint32_t, uint32_t>> pairs;
   for (int inlier : inliers) {
     const Eigen::Vector3d point_in_camera = camera_from_reference * points_in_reference[inlier];
     if (point_in_camera.z() < options.min_depth_m) return ClosureOutcome::kLargeError;
-    const Eigen::Vector2d error =
-        intrinsics.Project(point_in_camera) - query.observations[matches[inlier].query_index].keypoint_px;
+    const Eigen::Vector2d error = intrinsics.Project(point_in_camera) -
+                                  query.observations[matches[inlier].query_index].keypoint_px;
     sum_squared_px += error.squaredNorm();
     pairs.emplace_back(query.observations[matches[inlier].query_index].landmark_index,
                        reference_landmarks[matches[inlier].reference_index]);
@@ -369,28 +415,40 @@ LoopClosureSet FindClosures(const Prepared& prepared, const MergeCore::Options& 
         for (int r : it->second) {
           const Node& candidate = prepared.nodes[r];
           if (candidate.submap == query.submap) continue;
+          if (options.hold_warm_started && candidate.warm && query.warm) continue;
           if (!options.match_within_session && candidate.session == query.session) continue;
-          const double distance_m = (candidate.rough.translation - query.rough.translation).head<2>().norm();
+          const double distance_m =
+              (candidate.rough.translation - query.rough.translation).head<2>().norm();
           if (distance_m > options.max_candidate_distance_m) continue;
           if (AngleBetween(candidate.yaw_rad, query.yaw_rad) > max_heading_rad) continue;
           auto [entry, inserted] = nearest.emplace(candidate.submap, std::make_pair(distance_m, r));
-          if (!inserted && std::make_pair(distance_m, r) < entry->second) entry->second = {distance_m, r};
+          if (!inserted && std::make_pair(distance_m, r) < entry->second)
+            entry->second = {distance_m, r};
         }
       }
     }
-    for (const auto& [submap, best] : nearest) {
+    // The nearest submaps first, at most max_candidates_per_keyframe of them (so that the
+    // work grows linearly with the sessions in a tile).
+    std::vector<std::pair<double, int>> candidates;
+    for (const auto& entry : nearest) candidates.push_back(entry.second);
+    std::sort(candidates.begin(), candidates.end());
+    if (static_cast<int>(candidates.size()) > options.max_candidates_per_keyframe) {
+      candidates.resize(options.max_candidates_per_keyframe);
+    }
+    for (const std::pair<double, int>& best : candidates) {
       if (!tried.insert({std::min(q, best.second), std::max(q, best.second)}).second) continue;
       // The keyframe with more observations gives the keypoints (the last keyframes of a
       // submap see few landmarks that were tracked long enough to be uploaded).
       int query_node = q;
       int reference_node = best.second;
-      if (prepared.KeyframeOf(reference_node).observations.size() > prepared.KeyframeOf(query_node).observations.size()) {
+      if (prepared.KeyframeOf(reference_node).observations.size() >
+          prepared.KeyframeOf(query_node).observations.size()) {
         std::swap(query_node, reference_node);
       }
       ++result.num_tried[SessionPair(prepared, query_node, reference_node)];
       LoopClosure closure;
-      const ClosureOutcome outcome = TryClosure(prepared, query_node, reference_node, options, &closure);
-      if (std::getenv("MERGE_DEBUG")) std::fprintf(stderr, "try %s %s outcome %d matches %d inliers %d rms %.2f d %.1f\n", prepared.IdOf(query_node).ToString().c_str(), prepared.IdOf(reference_node).ToString().c_str(), int(outcome), closure.num_matches, closure.num_inliers, closure.rms_error_px, best.first);
+      const ClosureOutcome outcome =
+          TryClosure(prepared, query_node, reference_node, options, &closure);
       switch (outcome) {
         case ClosureOutcome::kVerified:
           result.closures.push_back(std::move(closure));
@@ -417,15 +475,20 @@ LoopClosureSet FindClosures(const Prepared& prepared, const MergeCore::Options& 
 // A closure resolved to nodes.
 struct Closure {
   const LoopClosure* source = nullptr;
+  // Index in the LoopClosureSet.
+  int index = 0;
   int query = 0;
   int reference = 0;
   bool accepted = true;
+  ClosureStatus status = ClosureStatus::kAccepted;
 };
 
 // Per submap pair, the closures vote on how the two submaps sit relative to each other;
 // those that disagree with the best-supported placement are rejected. Returns the number
 // rejected.
-int ConsensusVote(const Prepared& prepared, const MergeCore::Options& options, std::vector<Closure>* closures) {
+int ConsensusVote(const Prepared& prepared,
+                  const MergeCore::Options& options,
+                  std::vector<Closure>* closures) {
   std::map<std::pair<int, int>, std::vector<int>> by_pair;
   for (int c = 0; c < static_cast<int>(closures->size()); ++c) {
     const Closure& closure = (*closures)[c];
@@ -458,9 +521,11 @@ int ConsensusVote(const Prepared& prepared, const MergeCore::Options& options, s
     }
     const int n = static_cast<int>(members.size());
     auto agree = [&](int i, int j) {
-      if (RotationAngle(placement[i].rotation, placement[j].rotation) > max_rotation_rad) return false;
+      if (RotationAngle(placement[i].rotation, placement[j].rotation) > max_rotation_rad)
+        return false;
       const double tolerance_m =
-          options.consensus_translation_m + options.consensus_translation_per_m * (position[i] - position[j]).norm();
+          options.consensus_translation_m +
+          options.consensus_translation_per_m * (position[i] - position[j]).norm();
       return (placement[i] * position[i] - placement[j] * position[i]).norm() <= tolerance_m &&
              (placement[i] * position[j] - placement[j] * position[j]).norm() <= tolerance_m;
     };
@@ -483,6 +548,7 @@ int ConsensusVote(const Prepared& prepared, const MergeCore::Options& options, s
     for (int j = 0; j < n; ++j) {
       if (!agreement[best][j]) {
         (*closures)[members[j]].accepted = false;
+        (*closures)[members[j]].status = ClosureStatus::kRejectedByConsensus;
         ++num_rejected;
       }
     }
@@ -495,6 +561,9 @@ int ConsensusVote(const Prepared& prepared, const MergeCore::Options& options, s
 struct Variables {
   std::vector<slam::PoseParameters> poses;
   std::vector<std::array<double, 3>> biases;
+  // Wheel odometry calibration, held at {scale 1, yaw-rate bias 0}: the vehicle calibrates
+  // its odometer over whole drives.
+  std::array<double, 2> odometry_calibration = {1.0, 0.0};
 };
 
 using Matrix6d = slam::RelativePoseCostFunctor::Matrix6d;
@@ -504,9 +573,11 @@ Matrix6d SubmapSqrtInformation(const MergeCore::Options& options, double distanc
   Matrix6d sqrt_information = Matrix6d::Zero();
   for (int axis = 0; axis < 3; ++axis) {
     sqrt_information(axis, axis) =
-        1.0 / (options.submap_translation_sigma_m[axis] + options.submap_translation_sigma_per_m[axis] * distance_m);
+        1.0 / (options.submap_translation_sigma_m[axis] +
+               options.submap_translation_sigma_per_m[axis] * distance_m);
     sqrt_information(3 + axis, 3 + axis) =
-        1.0 / (options.submap_rotation_sigma_rad + options.submap_rotation_sigma_per_m_rad * distance_m);
+        1.0 /
+        (options.submap_rotation_sigma_rad + options.submap_rotation_sigma_per_m_rad * distance_m);
   }
   return sqrt_information;
 }
@@ -522,7 +593,8 @@ Matrix6d ClosureSqrtInformation(const MergeCore::Options& options) {
 
 Variables InitialVariables(const Prepared& prepared) {
   Variables variables;
-  for (const Node& node : prepared.nodes) variables.poses.push_back(slam::PoseParameters::FromRigid(node.rough));
+  for (const Node& node : prepared.nodes)
+    variables.poses.push_back(slam::PoseParameters::FromRigid(node.rough));
   variables.biases.assign(prepared.nodes.size(), {0.0, 0.0, 0.0});
   return variables;
 }
@@ -541,13 +613,37 @@ void AddTrajectoryFactors(const Prepared& prepared,
     for (size_t k = 0; k < data.node_of_keyframe.size(); ++k) {
       const int node = data.node_of_keyframe[k];
       if (node < 0) continue;
+      if (previous >= 0 && options.wheel_odometry &&
+          prepared.nodes[previous].keyframe + 1 == static_cast<int>(k)) {
+        // The keyframe's odometry runs from the previous keyframe of the submap.
+        const submap::Keyframe& keyframe = prepared.KeyframeOf(node);
+        slam::WheelOdometryMeasurement measurement;
+        measurement.distance_m = keyframe.odometry.distance_m;
+        measurement.yaw_change_rad = keyframe.odometry.yaw_change_rad;
+        measurement.duration_s =
+            (prepared.nodes[node].stamp_ns - prepared.nodes[previous].stamp_ns) * 1e-9;
+        slam::WheelOdometrySigmas sigmas = options.odometry_sigmas;
+        sigmas.distance_m += options.odometry_distance_sigma_per_m * measurement.distance_m;
+        problem->AddResidualBlock(slam::WheelOdometryCostFunctor::Create(measurement, sigmas),
+                                  nullptr,
+                                  variables->poses[previous].rotation(),
+                                  variables->poses[previous].translation(),
+                                  variables->poses[node].rotation(),
+                                  variables->poses[node].translation(),
+                                  variables->odometry_calibration.data());
+        problem->SetParameterBlockConstant(variables->odometry_calibration.data());
+      }
       if (previous >= 0) {
         const geo::Rigid3d a_from_b = prepared.KeyframeOf(previous).anchor_from_vehicle.Inverse() *
                                       prepared.KeyframeOf(node).anchor_from_vehicle;
         problem->AddResidualBlock(
-            slam::RelativePoseCostFunctor::Create(a_from_b, SubmapSqrtInformation(options, a_from_b.translation.norm())),
-            nullptr, variables->poses[previous].rotation(), variables->poses[previous].translation(),
-            variables->poses[node].rotation(), variables->poses[node].translation());
+            slam::RelativePoseCostFunctor::Create(
+                a_from_b, SubmapSqrtInformation(options, a_from_b.translation.norm())),
+            nullptr,
+            variables->poses[previous].rotation(),
+            variables->poses[previous].translation(),
+            variables->poses[node].rotation(),
+            variables->poses[node].translation());
       }
       previous = node;
     }
@@ -555,9 +651,12 @@ void AddTrajectoryFactors(const Prepared& prepared,
 
   if (options.gravity_prior_sigma_rad > 0.0) {
     for (size_t n = 0; n < prepared.nodes.size(); ++n) {
-      const Eigen::Vector3d up_in_vehicle = prepared.nodes[n].rough.rotation.conjugate() * Eigen::Vector3d::UnitZ();
-      problem->AddResidualBlock(GravityPriorCostFunctor::Create(up_in_vehicle, options.gravity_prior_sigma_rad),
-                                nullptr, variables->poses[n].rotation());
+      const Eigen::Vector3d up_in_vehicle =
+          prepared.nodes[n].rough.rotation.conjugate() * Eigen::Vector3d::UnitZ();
+      problem->AddResidualBlock(
+          GravityPriorCostFunctor::Create(up_in_vehicle, options.gravity_prior_sigma_rad),
+          nullptr,
+          variables->poses[n].rotation());
     }
   }
 
@@ -569,7 +668,8 @@ void AddTrajectoryFactors(const Prepared& prepared,
   }
   for (std::vector<int>& nodes : by_session) {
     std::sort(nodes.begin(), nodes.end(), [&](int a, int b) {
-      return std::make_pair(prepared.nodes[a].stamp_ns, a) < std::make_pair(prepared.nodes[b].stamp_ns, b);
+      return std::make_pair(prepared.nodes[a].stamp_ns, a) <
+             std::make_pair(prepared.nodes[b].stamp_ns, b);
     });
     for (size_t i = 0; i < nodes.size(); ++i) {
       const int n = nodes[i];
@@ -580,25 +680,35 @@ void AddTrajectoryFactors(const Prepared& prepared,
       ceres::LossFunction* loss = new ceres::HuberLoss(options.gps_loss_scale);
       if (!options.gps_bias_model) {
         problem->AddResidualBlock(
-            slam::GpsPositionCostFunctor::Create(antenna_in_tile, fix.sigma_enu_m, options.gps_antenna_in_vehicle),
-            loss, pose.rotation(), pose.translation());
+            slam::GpsPositionCostFunctor::Create(
+                antenna_in_tile, fix.sigma_enu_m, options.gps_antenna_in_vehicle),
+            loss,
+            pose.rotation(),
+            pose.translation());
         continue;
       }
       double* bias = variables->biases[n].data();
       problem->AddResidualBlock(
-          slam::BiasedGpsPositionCostFunctor::Create(antenna_in_tile, options.gps_white_sigma_m * axis_factor,
+          slam::BiasedGpsPositionCostFunctor::Create(antenna_in_tile,
+                                                     options.gps_white_sigma_m * axis_factor,
                                                      options.gps_antenna_in_vehicle),
-          loss, pose.rotation(), pose.translation(), bias);
+          loss,
+          pose.rotation(),
+          pose.translation(),
+          bias);
       const Eigen::Vector3d bias_sigma = options.gps_bias_sigma_m * axis_factor;
       if (i == 0) {
         const Eigen::Matrix3d whitening = bias_sigma.cwiseInverse().asDiagonal();
-        problem->AddResidualBlock(new ceres::NormalPrior(whitening, Eigen::Vector3d::Zero()), nullptr, bias);
-      } else {
-        const double duration_s =
-            std::max(1e-3, (prepared.nodes[n].stamp_ns - prepared.nodes[nodes[i - 1]].stamp_ns) * 1e-9);
         problem->AddResidualBlock(
-            slam::GaussMarkovBiasCostFunctor::Create(duration_s, options.gps_bias_correlation_s, bias_sigma), nullptr,
-            variables->biases[nodes[i - 1]].data(), bias);
+            new ceres::NormalPrior(whitening, Eigen::Vector3d::Zero()), nullptr, bias);
+      } else {
+        const double duration_s = std::max(
+            1e-3, (prepared.nodes[n].stamp_ns - prepared.nodes[nodes[i - 1]].stamp_ns) * 1e-9);
+        problem->AddResidualBlock(slam::GaussMarkovBiasCostFunctor::Create(
+                                      duration_s, options.gps_bias_correlation_s, bias_sigma),
+                                  nullptr,
+                                  variables->biases[nodes[i - 1]].data(),
+                                  bias);
       }
     }
   }
@@ -619,24 +729,52 @@ void AddTrajectoryFactors(const Prepared& prepared,
     if (last != first) held.push_back(last);
     for (int node : held) {
       problem->AddResidualBlock(
-          slam::GpsPositionCostFunctor::Create(prepared.nodes[node].rough.translation, Eigen::Vector3d::Constant(10.0),
+          slam::GpsPositionCostFunctor::Create(prepared.nodes[node].rough.translation,
+                                               Eigen::Vector3d::Constant(10.0),
                                                Eigen::Vector3d::Zero()),
-          nullptr, variables->poses[node].rotation(), variables->poses[node].translation());
+          nullptr,
+          variables->poses[node].rotation(),
+          variables->poses[node].translation());
+    }
+  }
+
+  // An incremental merge keeps the previous solution.
+  if (options.hold_warm_started) {
+    for (size_t n = 0; n < prepared.nodes.size(); ++n) {
+      if (!prepared.nodes[n].warm) continue;
+      variables->poses[n].SetConstant(problem);
+      if (problem->HasParameterBlock(variables->biases[n].data())) {
+        problem->SetParameterBlockConstant(variables->biases[n].data());
+      }
     }
   }
 }
 
 ceres::Solver::Options SolverOptions(const MergeCore::Options& options,
                                      int max_iterations,
-                                     ceres::LinearSolverType linear_solver) {
+                                     ceres::LinearSolverType linear_solver,
+                                     int num_free_keyframes) {
   ceres::Solver::Options solver_options;
   solver_options.linear_solver_type = linear_solver;
   solver_options.max_num_iterations = max_iterations;
   solver_options.function_tolerance = options.function_tolerance;
   solver_options.num_threads = 1;  // determinism
+  // Eigen's simplicial Cholesky is faster on small problems and single-threaded; CHOLMOD's
+  // supernodal one wins once many sessions share the roads (the factor fills in).
+  solver_options.sparse_linear_algebra_library_type =
+      num_free_keyframes >= options.suite_sparse_min_keyframes ? ceres::SUITE_SPARSE
+                                                               : ceres::EIGEN_SPARSE;
   solver_options.logging_type = ceres::SILENT;
   solver_options.minimizer_progress_to_stdout = false;
   return solver_options;
+}
+
+int NumFreeKeyframes(const Prepared& prepared, const MergeCore::Options& options) {
+  int count = 0;
+  for (const Node& node : prepared.nodes) {
+    if (!(options.hold_warm_started && node.warm)) ++count;
+  }
+  return count;
 }
 
 // Runs one solve; returns whether its solution is usable and notes its termination.
@@ -652,7 +790,10 @@ bool Solve(const char* name,
   if (initial_cost != nullptr) *initial_cost = summary.initial_cost;
   *final_cost = summary.final_cost;
   *iterations += static_cast<int>(summary.iterations.size());
-  absl::StrAppend(reason, reason->empty() ? "" : " ", name, "=",
+  absl::StrAppend(reason,
+                  reason->empty() ? "" : " ",
+                  name,
+                  "=",
                   ceres::TerminationTypeToString(summary.termination_type));
   if (!summary.IsSolutionUsable()) {
     absl::StrAppend(reason, " (", summary.message, ")");
@@ -662,7 +803,8 @@ bool Solve(const char* name,
 }
 
 geo::Rigid3d EstimatedReferenceFromQuery(const Variables& variables, const Closure& closure) {
-  return variables.poses[closure.reference].ToRigid().Inverse() * variables.poses[closure.query].ToRigid();
+  return variables.poses[closure.reference].ToRigid().Inverse() *
+         variables.poses[closure.query].ToRigid();
 }
 
 // The pose graph, relaxed in rounds: each drops the closures beyond the gates.
@@ -673,26 +815,36 @@ bool RelaxPoseGraph(const Prepared& prepared,
                     MergeSummary* summary) {
   const Matrix6d closure_sqrt_information = ClosureSqrtInformation(options);
   const double gate_rotation_rad = options.gate_rotation_deg * kDegToRad;
-  for (int round = 0; round < options.max_pose_graph_rounds; ++round) {
+  for (int round = 0;; ++round) {
     ceres::Problem problem;
     AddTrajectoryFactors(prepared, options, variables, &problem);
     for (const Closure& closure : *closures) {
       if (!closure.accepted) continue;
       slam::PoseParameters& reference = variables->poses[closure.reference];
       slam::PoseParameters& query = variables->poses[closure.query];
-      problem.AddResidualBlock(
-          slam::RelativePoseCostFunctor::Create(closure.source->reference_from_query, closure_sqrt_information),
-          new ceres::HuberLoss(options.closure_loss_scale), reference.rotation(), reference.translation(),
-          query.rotation(), query.translation());
+      problem.AddResidualBlock(slam::RelativePoseCostFunctor::Create(
+                                   closure.source->reference_from_query, closure_sqrt_information),
+                               new ceres::HuberLoss(options.closure_loss_scale),
+                               reference.rotation(),
+                               reference.translation(),
+                               query.rotation(),
+                               query.translation());
     }
-    if (prepared.nodes.empty()) return true;
     ++summary->pose_graph_rounds;
     if (!Solve(absl::StrCat("pose_graph_", round).c_str(),
-               SolverOptions(options, options.pose_graph_max_iterations, ceres::SPARSE_NORMAL_CHOLESKY), &problem,
-               round == 0 ? &summary->pose_graph_initial_cost : nullptr, &summary->pose_graph_final_cost,
-               &summary->pose_graph_iterations, &summary->reason)) {
+               SolverOptions(options,
+                             options.pose_graph_max_iterations,
+                             ceres::SPARSE_NORMAL_CHOLESKY,
+                             NumFreeKeyframes(prepared, options)),
+               &problem,
+               round == 0 ? &summary->pose_graph_initial_cost : nullptr,
+               &summary->pose_graph_final_cost,
+               &summary->pose_graph_iterations,
+               &summary->reason)) {
       return false;
     }
+    // The last round's solution stands (it saw no closure that is rejected afterwards).
+    if (round + 1 >= options.max_pose_graph_rounds) break;
     int num_rejected = 0;
     for (Closure& closure : *closures) {
       if (!closure.accepted) continue;
@@ -701,6 +853,7 @@ bool RelaxPoseGraph(const Prepared& prepared,
       if ((estimated.translation - measured.translation).norm() > options.gate_translation_m ||
           RotationAngle(estimated.rotation, measured.rotation) > gate_rotation_rad) {
         closure.accepted = false;
+        closure.status = ClosureStatus::kRejectedByGating;
         ++num_rejected;
       }
     }
@@ -713,7 +866,8 @@ bool RelaxPoseGraph(const Prepared& prepared,
 // Union-find over the landmarks of all submaps, keeping apart two landmarks of one submap.
 class LandmarkSets {
  public:
-  explicit LandmarkSets(const std::vector<int>& submap_of) : parent_(submap_of.size()), submaps_(submap_of.size()) {
+  explicit LandmarkSets(const std::vector<int>& submap_of)
+      : parent_(submap_of.size()), submaps_(submap_of.size()) {
     std::iota(parent_.begin(), parent_.end(), 0);
     for (size_t i = 0; i < submap_of.size(); ++i) submaps_[i] = {submap_of[i]};
   }
@@ -730,7 +884,10 @@ class LandmarkSets {
     b = Find(b);
     if (a == b) return true;
     std::vector<int> joined;
-    std::set_union(submaps_[a].begin(), submaps_[a].end(), submaps_[b].begin(), submaps_[b].end(),
+    std::set_union(submaps_[a].begin(),
+                   submaps_[a].end(),
+                   submaps_[b].begin(),
+                   submaps_[b].end(),
                    std::back_inserter(joined));
     if (joined.size() != submaps_[a].size() + submaps_[b].size()) return false;
     if (b < a) std::swap(a, b);
@@ -760,8 +917,8 @@ double ReprojectionErrorPx(const Prepared& prepared,
                            const BundleObservation& observation,
                            bool* in_front) {
   const SubmapData& data = prepared.submaps[prepared.nodes[observation.node].submap];
-  const geo::Rigid3d camera_from_tile =
-      data.submap->calibration.camera_from_vehicle * variables.poses[observation.node].ToRigid().Inverse();
+  const geo::Rigid3d camera_from_tile = data.submap->calibration.camera_from_vehicle *
+                                        variables.poses[observation.node].ToRigid().Inverse();
   const Eigen::Vector3d point_in_camera =
       camera_from_tile * Eigen::Map<const Eigen::Vector3d>(landmarks[observation.landmark].data());
   *in_front = point_in_camera.z() > 0.0;
@@ -772,7 +929,8 @@ double ReprojectionErrorPx(const Prepared& prepared,
 // Duplicate landmarks beyond the closures' matches (paper III.B: "merge duplicate map
 // points"): landmarks of two submaps that accepted closures link, close to each other after
 // the pose graph, with matching descriptors (the nearest in descriptor space among the
-// other submap's landmarks around, passing the ratio test). Returns the merges refused
+// other submap's landmarks within the first one's merge distance, passing the ratio test).
+// Returns the merges refused
 // because they would join two landmarks of one submap.
 int MergeDuplicates(const Prepared& prepared,
                     const MergeCore::Options& options,
@@ -792,10 +950,13 @@ int MergeDuplicates(const Prepared& prepared,
   }
   if (linked.empty()) return 0;
   const int num_landmarks = static_cast<int>(host.size());
-  auto radius_of = [&](int g) { return options.max_merge_distance_m + options.max_merge_distance_per_m * depth_m[g]; };
+  auto radius_of = [&](int g) {
+    return options.max_merge_distance_m + options.max_merge_distance_per_m * depth_m[g];
+  };
   const double cell_m = 2.0;
   auto cell_of = [cell_m](const Eigen::Vector3d& p) {
-    return std::make_tuple(static_cast<int64_t>(std::floor(p.x() / cell_m)), static_cast<int64_t>(std::floor(p.y() / cell_m)),
+    return std::make_tuple(static_cast<int64_t>(std::floor(p.x() / cell_m)),
+                           static_cast<int64_t>(std::floor(p.y() / cell_m)),
                            static_cast<int64_t>(std::floor(p.z() / cell_m)));
   };
   std::map<std::tuple<int64_t, int64_t, int64_t>, std::vector<int>> grid;
@@ -820,11 +981,12 @@ int MergeDuplicates(const Prepared& prepared,
           for (int b : it->second) {
             const int submap_b = submap_of[b];
             if (submap_b <= submap_a || linked.count({submap_a, submap_b}) == 0) continue;
-            if ((position[a] - position[b]).norm() > std::max(radius_m, radius_of(b))) continue;
+            if ((position[a] - position[b]).norm() > radius_m) continue;
             const int distance = HammingDistance(
                 prepared.submaps[submap_a].submap->landmarks[a - base[submap_a]].descriptor,
                 prepared.submaps[submap_b].submap->landmarks[b - base[submap_b]].descriptor);
-            auto [entry, inserted] = best.emplace(submap_b, std::make_tuple(distance, std::numeric_limits<int>::max(), b));
+            auto [entry, inserted] = best.emplace(
+                submap_b, std::make_tuple(distance, std::numeric_limits<int>::max(), b));
             if (inserted) continue;
             auto& [first, second, landmark] = entry->second;
             if (std::make_pair(distance, b) < std::make_pair(first, landmark)) {
@@ -841,7 +1003,9 @@ int MergeDuplicates(const Prepared& prepared,
     for (const auto& [submap_b, entry] : best) {
       const auto& [first, second, b] = entry;
       if (first > options.matching.max_distance_bits) continue;
-      if (second != std::numeric_limits<int>::max() && !(first < options.matching.max_ratio * second)) continue;
+      if (second != std::numeric_limits<int>::max() &&
+          !(first < options.matching.max_ratio * second))
+        continue;
       if (!sets->Union(a, b)) ++num_refused;
     }
   }
@@ -861,7 +1025,8 @@ bool BundleAdjust(const Prepared& prepared,
   std::vector<int> submap_of;
   for (size_t s = 0; s < prepared.submaps.size(); ++s) {
     base[s + 1] = base[s] + static_cast<int>(prepared.submaps[s].submap->landmarks.size());
-    submap_of.insert(submap_of.end(), prepared.submaps[s].submap->landmarks.size(), static_cast<int>(s));
+    submap_of.insert(
+        submap_of.end(), prepared.submaps[s].submap->landmarks.size(), static_cast<int>(s));
   }
   std::vector<int> host(base.back(), -1);
   std::vector<Eigen::Vector3d> position(base.back(), Eigen::Vector3d::Zero());
@@ -878,8 +1043,10 @@ bool BundleAdjust(const Prepared& prepared,
         const geo::Rigid3d tile_from_vehicle = variables->poses[node].ToRigid();
         position[g] = tile_from_vehicle * data.submap->keyframes[k].anchor_from_vehicle.Inverse() *
                       data.submap->landmarks[l].position_in_anchor;
-        depth[g] = (position[g] - tile_from_vehicle * data.submap->calibration.camera_from_vehicle.Inverse().translation)
-                       .norm();
+        depth[g] =
+            (position[g] -
+             tile_from_vehicle * data.submap->calibration.camera_from_vehicle.Inverse().translation)
+                .norm();
         break;
       }
     }
@@ -890,15 +1057,17 @@ bool BundleAdjust(const Prepared& prepared,
     if (!closure.accepted) continue;
     const int query_submap = prepared.nodes[closure.query].submap;
     const int reference_submap = prepared.nodes[closure.reference].submap;
-    const Eigen::Vector3d camera_in_tile =
-        variables->poses[closure.query].ToRigid() *
-        prepared.submaps[query_submap].submap->calibration.camera_from_vehicle.Inverse().translation;
+    const Eigen::Vector3d camera_in_tile = variables->poses[closure.query].ToRigid() *
+                                           prepared.submaps[query_submap]
+                                               .submap->calibration.camera_from_vehicle.Inverse()
+                                               .translation;
     for (const auto& [query_landmark, reference_landmark] : closure.source->landmark_pairs) {
       const int a = base[query_submap] + static_cast<int>(query_landmark);
       const int b = base[reference_submap] + static_cast<int>(reference_landmark);
       if (host[a] < 0 || host[b] < 0) continue;
       const double tolerance_m =
-          options.max_merge_distance_m + options.max_merge_distance_per_m * (position[a] - camera_in_tile).norm();
+          options.max_merge_distance_m +
+          options.max_merge_distance_per_m * (position[a] - camera_in_tile).norm();
       if ((position[a] - position[b]).norm() > tolerance_m || !sets.Union(a, b)) {
         ++summary->num_landmark_merges_refused;
       }
@@ -926,7 +1095,8 @@ bool BundleAdjust(const Prepared& prepared,
     Eigen::Map<Eigen::Vector3d>(landmarks[block].data()) += position[g];
     ++members[block];
   }
-  for (size_t b = 0; b < landmarks.size(); ++b) Eigen::Map<Eigen::Vector3d>(landmarks[b].data()) /= members[b];
+  for (size_t b = 0; b < landmarks.size(); ++b)
+    Eigen::Map<Eigen::Vector3d>(landmarks[b].data()) /= members[b];
   std::vector<bool> multi_session(landmarks.size(), false);
   for (int g = 0; g < base.back(); ++g) {
     if (host[g] < 0 || sets.Find(g) != g) continue;
@@ -939,20 +1109,25 @@ bool BundleAdjust(const Prepared& prepared,
   // Observations (one per keyframe and landmark block), in front of the camera.
   std::vector<BundleObservation> observations;
   std::vector<int> num_observers(landmarks.size(), 0);
+  // With held warm keyframes, landmarks only they see change nothing and are left out.
+  std::vector<bool> free_observer(landmarks.size(), !options.hold_warm_started);
   for (int n = 0; n < static_cast<int>(prepared.nodes.size()); ++n) {
     const int s = prepared.nodes[n].submap;
     std::set<int> seen;
     for (const submap::Observation& observation : prepared.KeyframeOf(n).observations) {
-      const int block = block_of_root[sets.Find(base[s] + static_cast<int>(observation.landmark_index))];
+      const int block =
+          block_of_root[sets.Find(base[s] + static_cast<int>(observation.landmark_index))];
       if (!seen.insert(block).second) continue;
       BundleObservation bundle_observation{n, block, observation.keypoint_px, nullptr, false};
       const SubmapData& data = prepared.submaps[s];
-      const Eigen::Vector3d point_in_camera = data.submap->calibration.camera_from_vehicle *
-                                              (variables->poses[n].ToRigid().Inverse() *
-                                               Eigen::Map<const Eigen::Vector3d>(landmarks[block].data()));
+      const Eigen::Vector3d point_in_camera =
+          data.submap->calibration.camera_from_vehicle *
+          (variables->poses[n].ToRigid().Inverse() *
+           Eigen::Map<const Eigen::Vector3d>(landmarks[block].data()));
       if (point_in_camera.z() < options.min_depth_m) continue;
       observations.push_back(bundle_observation);
       ++num_observers[block];
+      if (!prepared.nodes[n].warm) free_observer[block] = true;
     }
   }
 
@@ -962,10 +1137,9 @@ bool BundleAdjust(const Prepared& prepared,
   AddTrajectoryFactors(prepared, options, variables, &problem);
   ceres::LossFunction* reprojection_loss =
       new ceres::HuberLoss(options.reprojection_loss_scale_px / options.keypoint_sigma_px);
-  ceres::ParameterBlockOrdering* ordering = new ceres::ParameterBlockOrdering();
   bool loss_used = false;
   for (BundleObservation& observation : observations) {
-    if (num_observers[observation.landmark] < 2) {
+    if (num_observers[observation.landmark] < 2 || !free_observer[observation.landmark]) {
       observation.removed = true;
       continue;
     }
@@ -973,35 +1147,35 @@ bool BundleAdjust(const Prepared& prepared,
     slam::PoseParameters& pose = variables->poses[observation.node];
     double* point = landmarks[observation.landmark].data();
     observation.residual = problem.AddResidualBlock(
-        slam::ReprojectionCostFunctor::Create(data.intrinsics, data.submap->calibration.camera_from_vehicle,
-                                              observation.keypoint_px, options.keypoint_sigma_px),
-        reprojection_loss, pose.rotation(), pose.translation(), point);
+        slam::ReprojectionCostFunctor::Create(data.intrinsics,
+                                              data.submap->calibration.camera_from_vehicle,
+                                              observation.keypoint_px,
+                                              options.keypoint_sigma_px),
+        reprojection_loss,
+        pose.rotation(),
+        pose.translation(),
+        point);
     loss_used = true;
-    if (!ordering->IsMember(point)) ordering->AddElementToGroup(point, 0);
     ++summary->num_observations;
     if (multi_session[observation.landmark]) ++summary->num_inter_session_observations;
   }
   if (!loss_used) delete reprojection_loss;
   for (size_t b = 0; b < landmarks.size(); ++b) {
-    if (num_observers[b] >= 2) ++summary->num_landmarks;
+    if (num_observers[b] >= 2 && free_observer[b]) ++summary->num_landmarks;
   }
-  for (slam::PoseParameters& pose : variables->poses) {
-    ordering->AddElementToGroup(pose.rotation(), 1);
-    ordering->AddElementToGroup(pose.translation(), 1);
-  }
-  for (size_t n = 0; n < variables->biases.size(); ++n) {
-    if (problem.HasParameterBlock(variables->biases[n].data())) {
-      ordering->AddElementToGroup(variables->biases[n].data(), 1);
-    }
-  }
-  ceres::Solver::Options solver_options =
-      SolverOptions(options, options.bundle_max_iterations, ceres::SPARSE_SCHUR);
-  solver_options.linear_solver_ordering.reset(ordering);
+  const ceres::Solver::Options solver_options = SolverOptions(options,
+                                                              options.bundle_max_iterations,
+                                                              ceres::SPARSE_NORMAL_CHOLESKY,
+                                                              NumFreeKeyframes(prepared, options));
 
   for (int round = 0; round < options.bundle_rounds; ++round) {
-    if (!Solve(absl::StrCat("bundle_", round).c_str(), solver_options, &problem,
-               round == 0 ? &summary->bundle_initial_cost : nullptr, &summary->bundle_final_cost,
-               &summary->bundle_iterations, &summary->reason)) {
+    if (!Solve(absl::StrCat("bundle_", round).c_str(),
+               solver_options,
+               &problem,
+               round == 0 ? &summary->bundle_initial_cost : nullptr,
+               &summary->bundle_final_cost,
+               &summary->bundle_iterations,
+               &summary->reason)) {
       return false;
     }
     if (round + 1 == options.bundle_rounds) break;
@@ -1030,7 +1204,6 @@ bool BundleAdjust(const Prepared& prepared,
       // All observations of such a landmark are gone.
       if (remaining[b] < 2 && problem.HasParameterBlock(landmarks[b].data())) {
         problem.RemoveParameterBlock(landmarks[b].data());
-        ordering->Remove(landmarks[b].data());
       }
     }
     summary->num_observations_removed += num_removed;
@@ -1041,7 +1214,8 @@ bool BundleAdjust(const Prepared& prepared,
   for (const BundleObservation& observation : observations) {
     if (observation.removed) continue;
     bool in_front = false;
-    const double error_px = ReprojectionErrorPx(prepared, *variables, landmarks, observation, &in_front);
+    const double error_px =
+        ReprojectionErrorPx(prepared, *variables, landmarks, observation, &in_front);
     if (!in_front) continue;
     sum_squared_px += error_px * error_px;
     ++num_kept;
@@ -1054,47 +1228,65 @@ bool BundleAdjust(const Prepared& prepared,
 
 absl::Status MergeCore::Options::Validate() const {
   auto positive = [](double value) { return value > 0.0 && std::isfinite(value); };
-  if (!positive(max_candidate_distance_m)) return absl::InvalidArgumentError("max_candidate_distance_m: must be positive");
+  if (!positive(max_candidate_distance_m))
+    return absl::InvalidArgumentError("max_candidate_distance_m: must be positive");
   if (!(max_candidate_heading_deg >= 0.0 && max_candidate_heading_deg <= 180.0)) {
     return absl::InvalidArgumentError("max_candidate_heading_deg: must lie in [0, 180]");
   }
-  if (max_covisible_keyframes < 0) return absl::InvalidArgumentError("max_covisible_keyframes: must not be negative");
-  if (min_covisible_landmarks < 1) return absl::InvalidArgumentError("min_covisible_landmarks: need at least 1");
+  if (max_candidates_per_keyframe < 1) {
+    return absl::InvalidArgumentError("max_candidates_per_keyframe: need at least 1");
+  }
+  if (max_covisible_keyframes < 0)
+    return absl::InvalidArgumentError("max_covisible_keyframes: must not be negative");
+  if (min_covisible_landmarks < 1)
+    return absl::InvalidArgumentError("min_covisible_landmarks: need at least 1");
   if (absl::Status status = matching.Validate(); !status.ok()) {
     return absl::InvalidArgumentError(absl::StrCat("matching.", status.message()));
   }
-  if (pnp_max_iterations < 1) return absl::InvalidArgumentError("pnp_max_iterations: need at least 1");
+  if (pnp_max_iterations < 1)
+    return absl::InvalidArgumentError("pnp_max_iterations: need at least 1");
   if (!positive(pnp_reprojection_threshold_px)) {
     return absl::InvalidArgumentError("pnp_reprojection_threshold_px: must be positive");
   }
-  if (!(pnp_confidence > 0.0 && pnp_confidence < 1.0)) return absl::InvalidArgumentError("pnp_confidence: must lie in (0, 1)");
+  if (!(pnp_confidence > 0.0 && pnp_confidence < 1.0))
+    return absl::InvalidArgumentError("pnp_confidence: must lie in (0, 1)");
   if (min_pnp_inliers < 4) return absl::InvalidArgumentError("min_pnp_inliers: need at least 4");
   if (!(min_pnp_inlier_ratio >= 0.0 && min_pnp_inlier_ratio <= 1.0)) {
     return absl::InvalidArgumentError("min_pnp_inlier_ratio: must lie in [0, 1]");
   }
-  if (!positive(max_pnp_rms_error_px)) return absl::InvalidArgumentError("max_pnp_rms_error_px: must be positive");
-  if (!positive(max_closure_distance_m)) return absl::InvalidArgumentError("max_closure_distance_m: must be positive");
-  if (!positive(consensus_translation_m)) return absl::InvalidArgumentError("consensus_translation_m: must be positive");
+  if (!positive(max_pnp_rms_error_px))
+    return absl::InvalidArgumentError("max_pnp_rms_error_px: must be positive");
+  if (!positive(max_closure_distance_m))
+    return absl::InvalidArgumentError("max_closure_distance_m: must be positive");
+  if (!positive(consensus_translation_m))
+    return absl::InvalidArgumentError("consensus_translation_m: must be positive");
   if (!(consensus_translation_per_m >= 0.0)) {
     return absl::InvalidArgumentError("consensus_translation_per_m: must not be negative");
   }
-  if (!positive(consensus_rotation_deg)) return absl::InvalidArgumentError("consensus_rotation_deg: must be positive");
+  if (!positive(consensus_rotation_deg))
+    return absl::InvalidArgumentError("consensus_rotation_deg: must be positive");
   if (!positive(closure_translation_sigma_m)) {
     return absl::InvalidArgumentError("closure_translation_sigma_m: must be positive");
   }
   if (!positive(closure_rotation_sigma_rad)) {
     return absl::InvalidArgumentError("closure_rotation_sigma_rad: must be positive");
   }
-  if (!positive(closure_loss_scale)) return absl::InvalidArgumentError("closure_loss_scale: must be positive");
-  if (!positive(gate_translation_m)) return absl::InvalidArgumentError("gate_translation_m: must be positive");
-  if (!positive(gate_rotation_deg)) return absl::InvalidArgumentError("gate_rotation_deg: must be positive");
-  if (max_pose_graph_rounds < 1) return absl::InvalidArgumentError("max_pose_graph_rounds: need at least 1");
+  if (!positive(closure_loss_scale))
+    return absl::InvalidArgumentError("closure_loss_scale: must be positive");
+  if (!positive(gate_translation_m))
+    return absl::InvalidArgumentError("gate_translation_m: must be positive");
+  if (!positive(gate_rotation_deg))
+    return absl::InvalidArgumentError("gate_rotation_deg: must be positive");
+  if (max_pose_graph_rounds < 1)
+    return absl::InvalidArgumentError("max_pose_graph_rounds: need at least 1");
   for (int axis = 0; axis < 3; ++axis) {
     if (!positive(submap_translation_sigma_m[axis])) {
-      return absl::InvalidArgumentError(absl::StrCat("submap_translation_sigma_m[", axis, "]: must be positive"));
+      return absl::InvalidArgumentError(
+          absl::StrCat("submap_translation_sigma_m[", axis, "]: must be positive"));
     }
     if (!(submap_translation_sigma_per_m[axis] >= 0.0)) {
-      return absl::InvalidArgumentError(absl::StrCat("submap_translation_sigma_per_m[", axis, "]: must not be negative"));
+      return absl::InvalidArgumentError(
+          absl::StrCat("submap_translation_sigma_per_m[", axis, "]: must not be negative"));
     }
   }
   if (!positive(submap_rotation_sigma_rad)) {
@@ -1103,14 +1295,22 @@ absl::Status MergeCore::Options::Validate() const {
   if (!(submap_rotation_sigma_per_m_rad >= 0.0)) {
     return absl::InvalidArgumentError("submap_rotation_sigma_per_m_rad: must not be negative");
   }
-  if (!(gravity_prior_sigma_rad >= 0.0)) return absl::InvalidArgumentError("gravity_prior_sigma_rad: must not be negative");
-  if (!positive(gps_bias_sigma_m)) return absl::InvalidArgumentError("gps_bias_sigma_m: must be positive");
-  if (!positive(gps_vertical_factor)) return absl::InvalidArgumentError("gps_vertical_factor: must be positive");
-  if (!positive(gps_bias_correlation_s)) return absl::InvalidArgumentError("gps_bias_correlation_s: must be positive");
-  if (!positive(gps_white_sigma_m)) return absl::InvalidArgumentError("gps_white_sigma_m: must be positive");
-  if (!positive(gps_loss_scale)) return absl::InvalidArgumentError("gps_loss_scale: must be positive");
-  if (!gps_antenna_in_vehicle.allFinite()) return absl::InvalidArgumentError("gps_antenna_in_vehicle: must be finite");
-  if (!positive(keypoint_sigma_px)) return absl::InvalidArgumentError("keypoint_sigma_px: must be positive");
+  if (!(gravity_prior_sigma_rad >= 0.0))
+    return absl::InvalidArgumentError("gravity_prior_sigma_rad: must not be negative");
+  if (!positive(gps_bias_sigma_m))
+    return absl::InvalidArgumentError("gps_bias_sigma_m: must be positive");
+  if (!positive(gps_vertical_factor))
+    return absl::InvalidArgumentError("gps_vertical_factor: must be positive");
+  if (!positive(gps_bias_correlation_s))
+    return absl::InvalidArgumentError("gps_bias_correlation_s: must be positive");
+  if (!positive(gps_white_sigma_m))
+    return absl::InvalidArgumentError("gps_white_sigma_m: must be positive");
+  if (!positive(gps_loss_scale))
+    return absl::InvalidArgumentError("gps_loss_scale: must be positive");
+  if (!gps_antenna_in_vehicle.allFinite())
+    return absl::InvalidArgumentError("gps_antenna_in_vehicle: must be finite");
+  if (!positive(keypoint_sigma_px))
+    return absl::InvalidArgumentError("keypoint_sigma_px: must be positive");
   if (!positive(reprojection_loss_scale_px)) {
     return absl::InvalidArgumentError("reprojection_loss_scale_px: must be positive");
   }
@@ -1118,53 +1318,109 @@ absl::Status MergeCore::Options::Validate() const {
     return absl::InvalidArgumentError("max_reprojection_error_px: must be positive");
   }
   if (bundle_rounds < 1) return absl::InvalidArgumentError("bundle_rounds: need at least 1");
-  if (!(max_merge_distance_m >= 0.0)) return absl::InvalidArgumentError("max_merge_distance_m: must not be negative");
+  if (!(max_merge_distance_m >= 0.0))
+    return absl::InvalidArgumentError("max_merge_distance_m: must not be negative");
   if (!(max_merge_distance_per_m >= 0.0)) {
     return absl::InvalidArgumentError("max_merge_distance_per_m: must not be negative");
   }
   if (!positive(min_depth_m)) return absl::InvalidArgumentError("min_depth_m: must be positive");
-  if (pose_graph_max_iterations < 1) return absl::InvalidArgumentError("pose_graph_max_iterations: need at least 1");
-  if (bundle_max_iterations < 1) return absl::InvalidArgumentError("bundle_max_iterations: need at least 1");
-  if (!positive(function_tolerance)) return absl::InvalidArgumentError("function_tolerance: must be positive");
+  if (pose_graph_max_iterations < 1)
+    return absl::InvalidArgumentError("pose_graph_max_iterations: need at least 1");
+  if (bundle_max_iterations < 1)
+    return absl::InvalidArgumentError("bundle_max_iterations: need at least 1");
+  if (!positive(function_tolerance))
+    return absl::InvalidArgumentError("function_tolerance: must be positive");
   return absl::OkStatus();
 }
 
 std::string MergeSummary::BriefReport() const {
   std::string report = absl::StrFormat(
-      "merge %s: %d sessions, %d submaps, %d keyframes (%d outside the region, %d warm) in %.2f s (%.0f keyframes/s)\n"
-      "  closures: %d pairs tried, %d verified, %d rejected by consensus, %d by gating, %d accepted "
+      "merge %s: %d sessions, %d submaps, %d keyframes (%d outside the region, %d warm) in %.2f s "
+      "(%.0f keyframes/s)\n"
+      "  closures: %d pairs tried, %d verified, %d rejected by consensus, %d by gating, %d "
+      "accepted "
       "(after the pose graph: rms %.3f m, %.4f rad)\n"
       "  pose graph: %d rounds, %d iterations, cost %.1f -> %.1f\n"
-      "  bundle: %d landmarks (%d merged, %d merges refused), %d observations (%d across sessions, %d removed), "
+      "  bundle: %d landmarks (%d merged, %d merges refused), %d observations (%d across sessions, "
+      "%d removed), "
       "%d iterations, cost %.1f -> %.1f, rms %.3f px\n"
       "  seconds: prepare %.3f, matching %.3f, pose graph %.3f, bundle %.3f\n"
       "  reason: %s",
-      success ? "ok" : "FAILED", num_sessions, num_submaps, num_keyframes, num_keyframes_outside_region,
-      num_keyframes_warm_started, total_seconds, keyframes_per_second(), num_pairs_tried, num_closures_verified,
-      num_closures_rejected_by_consensus, num_closures_rejected_by_gating, num_closures_accepted,
-      closure_rms_translation_m, closure_rms_rotation_rad, pose_graph_rounds, pose_graph_iterations,
-      pose_graph_initial_cost, pose_graph_final_cost, num_landmarks, num_landmarks_merged, num_landmark_merges_refused,
-      num_observations, num_inter_session_observations, num_observations_removed, bundle_iterations,
-      bundle_initial_cost, bundle_final_cost, rms_reprojection_error_px, prepare_seconds, matching_seconds,
-      pose_graph_seconds, bundle_seconds, reason);
+      success ? "ok" : "FAILED",
+      num_sessions,
+      num_submaps,
+      num_keyframes,
+      num_keyframes_outside_region,
+      num_keyframes_warm_started,
+      total_seconds,
+      keyframes_per_second(),
+      num_pairs_tried,
+      num_closures_verified,
+      num_closures_rejected_by_consensus,
+      num_closures_rejected_by_gating,
+      num_closures_accepted,
+      closure_rms_translation_m,
+      closure_rms_rotation_rad,
+      pose_graph_rounds,
+      pose_graph_iterations,
+      pose_graph_initial_cost,
+      pose_graph_final_cost,
+      num_landmarks,
+      num_landmarks_merged,
+      num_landmark_merges_refused,
+      num_observations,
+      num_inter_session_observations,
+      num_observations_removed,
+      bundle_iterations,
+      bundle_initial_cost,
+      bundle_final_cost,
+      rms_reprojection_error_px,
+      prepare_seconds,
+      matching_seconds,
+      pose_graph_seconds,
+      bundle_seconds,
+      reason);
   for (const SessionPairSummary& pair : session_pairs) {
-    absl::StrAppendFormat(&report, "\n  %s ~ %s: %d tried, %d verified, %d accepted (%.0f %%)", pair.session_a,
-                          pair.session_b, pair.num_tried, pair.num_verified, pair.num_accepted,
+    absl::StrAppendFormat(&report,
+                          "\n  %s ~ %s: %d tried, %d verified, %d accepted (%.0f %%)",
+                          pair.session_a,
+                          pair.session_b,
+                          pair.num_tried,
+                          pair.num_verified,
+                          pair.num_accepted,
                           100.0 * pair.success_rate());
   }
   return report;
 }
 
+const char* ClosureStatusName(ClosureStatus status) {
+  switch (status) {
+    case ClosureStatus::kAccepted:
+      return "accepted";
+    case ClosureStatus::kUnknownKeyframe:
+      return "unknown_keyframe";
+    case ClosureStatus::kRejectedByConsensus:
+      return "rejected_by_consensus";
+    case ClosureStatus::kRejectedByGating:
+      return "rejected_by_gating";
+  }
+  return "unknown";
+}
+
 const AlignedKeyframe* MergeResult::Find(const KeyframeId& id) const {
-  const auto it = std::lower_bound(keyframes.begin(), keyframes.end(), id,
-                                   [](const AlignedKeyframe& keyframe, const KeyframeId& key) { return keyframe.id < key; });
+  const auto it = std::lower_bound(
+      keyframes.begin(),
+      keyframes.end(),
+      id,
+      [](const AlignedKeyframe& keyframe, const KeyframeId& key) { return keyframe.id < key; });
   return it != keyframes.end() && it->id == id ? &*it : nullptr;
 }
 
 std::map<KeyframeId, GlobalPose> MergeResult::GlobalPoses() const {
   const TileFrame frame(frame_origin);
   std::map<KeyframeId, GlobalPose> poses;
-  for (const AlignedKeyframe& keyframe : keyframes) poses[keyframe.id] = frame.ToGlobal(keyframe.tile_from_vehicle);
+  for (const AlignedKeyframe& keyframe : keyframes)
+    poses[keyframe.id] = frame.ToGlobal(keyframe.tile_from_vehicle);
   return poses;
 }
 
@@ -1175,7 +1431,8 @@ absl::StatusOr<LoopClosureSet> MergeCore::FindLoopClosures(const MergeRequest& r
   return FindClosures(*prepared, options_);
 }
 
-absl::StatusOr<MergeResult> MergeCore::Optimize(const MergeRequest& request, const LoopClosureSet& closure_set) const {
+absl::StatusOr<MergeResult> MergeCore::Optimize(const MergeRequest& request,
+                                                const LoopClosureSet& closure_set) const {
   if (absl::Status valid = options_.Validate(); !valid.ok()) return valid;
   const Clock::time_point start = Clock::now();
   absl::StatusOr<Prepared> prepared_or = Prepare(request);
@@ -1194,17 +1451,28 @@ absl::StatusOr<MergeResult> MergeCore::Optimize(const MergeRequest& request, con
   for (const auto& [pair, count] : closure_set.num_tried) summary.num_pairs_tried += count;
 
   std::vector<Closure> closures;
-  for (const LoopClosure& source : closure_set.closures) {
+  result.closure_status.assign(closure_set.closures.size(), ClosureStatus::kUnknownKeyframe);
+  for (size_t c = 0; c < closure_set.closures.size(); ++c) {
+    const LoopClosure& source = closure_set.closures[c];
     const int query = prepared.NodeOf(source.query);
     const int reference = prepared.NodeOf(source.reference);
-    if (query < 0 || reference < 0 || query == reference) {
+    if (query < 0 || reference < 0 ||
+        prepared.nodes[query].submap == prepared.nodes[reference].submap) {
       ++summary.num_closures_unknown;
       continue;
     }
-    closures.push_back(Closure{&source, query, reference, true});
+    closures.push_back(
+        Closure{&source, static_cast<int>(c), query, reference, true, ClosureStatus::kAccepted});
   }
   summary.num_closures_verified = static_cast<int>(closures.size());
   summary.prepare_seconds = SecondsSince(start);
+
+  if (prepared.nodes.empty()) {
+    summary.success = true;
+    summary.reason = "no keyframes to merge";
+    summary.total_seconds = summary.matching_seconds + SecondsSince(start);
+    return result;
+  }
 
   Clock::time_point stage_start = Clock::now();
   Variables variables = InitialVariables(prepared);
@@ -1222,7 +1490,8 @@ absl::StatusOr<MergeResult> MergeCore::Optimize(const MergeRequest& request, con
     entry.num_tried = count;
   }
   for (const Closure& closure : closures) {
-    const std::pair<std::string, std::string> pair = SessionPair(prepared, closure.query, closure.reference);
+    const std::pair<std::string, std::string> pair =
+        SessionPair(prepared, closure.query, closure.reference);
     SessionPairSummary& entry = pairs[pair];
     entry.session_a = pair.first;
     entry.session_b = pair.second;
@@ -1231,10 +1500,13 @@ absl::StatusOr<MergeResult> MergeCore::Optimize(const MergeRequest& request, con
     ++entry.num_accepted;
     ++summary.num_closures_accepted;
     const geo::Rigid3d estimated = EstimatedReferenceFromQuery(variables, closure);
-    sum_squared_m += (estimated.translation - closure.source->reference_from_query.translation).squaredNorm();
-    sum_squared_rad += std::pow(RotationAngle(estimated.rotation, closure.source->reference_from_query.rotation), 2);
+    sum_squared_m +=
+        (estimated.translation - closure.source->reference_from_query.translation).squaredNorm();
+    sum_squared_rad += std::pow(
+        RotationAngle(estimated.rotation, closure.source->reference_from_query.rotation), 2);
   }
   for (auto& [pair, entry] : pairs) summary.session_pairs.push_back(entry);
+  for (const Closure& closure : closures) result.closure_status[closure.index] = closure.status;
   if (summary.num_closures_accepted > 0) {
     summary.closure_rms_translation_m = std::sqrt(sum_squared_m / summary.num_closures_accepted);
     summary.closure_rms_rotation_rad = std::sqrt(sum_squared_rad / summary.num_closures_accepted);
@@ -1247,7 +1519,6 @@ absl::StatusOr<MergeResult> MergeCore::Optimize(const MergeRequest& request, con
     summary.bundle_seconds = SecondsSince(stage_start);
   }
   summary.success = relaxed && bundled;
-  if (prepared.nodes.empty()) absl::StrAppend(&summary.reason, "no keyframes to merge");
 
   for (size_t n = 0; n < prepared.nodes.size(); ++n) {
     AlignedKeyframe keyframe;
@@ -1258,7 +1529,8 @@ absl::StatusOr<MergeResult> MergeCore::Optimize(const MergeRequest& request, con
     keyframe.initial_tile_from_vehicle = prepared.nodes[n].rough;
     result.keyframes.push_back(std::move(keyframe));
   }
-  std::sort(result.keyframes.begin(), result.keyframes.end(),
+  std::sort(result.keyframes.begin(),
+            result.keyframes.end(),
             [](const AlignedKeyframe& a, const AlignedKeyframe& b) { return a.id < b.id; });
   summary.total_seconds = summary.matching_seconds + SecondsSince(start);
   return result;

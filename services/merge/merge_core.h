@@ -25,14 +25,17 @@
 // iteration, OpenCV's RANSAC with its fixed seed).
 //
 //   MergeCore core(MergeCore::Options{});
+//   const TileFrame frame = TileFrame::ForTile(tile);
 //   MergeRequest request;
-//   request.frame_origin = TileFrame::TileCenter(tile);
-//   request.region = geo::TileBounds(tile);             // optional, widened by the margin
+//   request.frame_origin = frame.origin();
+//   request.region = region;                            // optional: the tile plus margin
 //   for (const submap::Submap& s : submaps) request.submaps.push_back(&s);
 //   absl::StatusOr<MergeResult> result = core.Merge(request);
 //   if (!result.ok()) return result.status();           // invalid input
 //   LOG(INFO) << result->summary.BriefReport();         // counts and reason inside
-//   for (const AlignedKeyframe& kf : result->keyframes) store(kf.id, frame.ToGlobal(kf.tile_from_vehicle));
+//   for (const AlignedKeyframe& kf : result->keyframes) {
+//     Store(kf.id, frame.ToGlobal(kf.tile_from_vehicle));
+//   }
 
 #include <cstdint>
 #include <map>
@@ -48,6 +51,7 @@
 #include "common/geo/local_frame.h"
 #include "common/geo/rigid3.h"
 #include "common/geo/tile_math.h"
+#include "common/slam/cost_functors.h"
 #include "common/submap/submap.h"
 #include "services/merge/descriptor_matcher.h"
 #include "services/merge/merge_types.h"
@@ -99,7 +103,9 @@ struct SessionPairSummary {
   int num_accepted = 0;
 
   // Registration success rate: accepted closures per tried keyframe pair.
-  double success_rate() const { return num_tried > 0 ? static_cast<double>(num_accepted) / num_tried : 0.0; }
+  double success_rate() const {
+    return num_tried > 0 ? static_cast<double>(num_accepted) / num_tried : 0.0;
+  }
 };
 
 // What FindLoopClosures produces; Optimize consumes it (tests may alter the closures
@@ -132,7 +138,8 @@ struct MergeSummary {
   // Loop closures.
   int num_pairs_tried = 0;
   int num_closures_verified = 0;
-  // Closures naming keyframes not in the merge (only with altered closure sets).
+  // Closures naming keyframes not in the merge, or two keyframes of one submap (only with
+  // altered closure sets).
   int num_closures_unknown = 0;
   int num_closures_rejected_by_consensus = 0;
   int num_closures_rejected_by_gating = 0;
@@ -173,7 +180,9 @@ struct MergeSummary {
   double total_seconds = 0.0;
 
   // Keyframes per second over the whole merge.
-  double keyframes_per_second() const { return total_seconds > 0 ? num_keyframes / total_seconds : 0.0; }
+  double keyframes_per_second() const {
+    return total_seconds > 0 ? num_keyframes / total_seconds : 0.0;
+  }
   std::string BriefReport() const;
 };
 
@@ -188,10 +197,25 @@ struct AlignedKeyframe {
   geo::Rigid3d initial_tile_from_vehicle;
 };
 
+// What became of one loop closure.
+enum class ClosureStatus {
+  kAccepted,
+  // Names a keyframe that is not part of the merge.
+  kUnknownKeyframe,
+  // Disagreed with the other closures between the same two submaps.
+  kRejectedByConsensus,
+  // Beyond the gates after a pose-graph relaxation.
+  kRejectedByGating,
+};
+
+const char* ClosureStatusName(ClosureStatus status);
+
 struct MergeResult {
   geo::Wgs84 frame_origin;
   // Sorted by id.
   std::vector<AlignedKeyframe> keyframes;
+  // Per closure of the LoopClosureSet, in its order.
+  std::vector<ClosureStatus> closure_status;
   MergeSummary summary;
 
   // The keyframe's pose, or null.
@@ -203,14 +227,26 @@ struct MergeResult {
 class MergeCore {
  public:
   struct Options {
+    // --- Incremental merges.
+    // Keyframes that start from MergeRequest::previous keep those poses (held constant in
+    // the pose graph and the bundle adjustment, and not matched among themselves), so that
+    // adding a session costs about what that session brings. Off: every merge re-estimates
+    // the whole tile (the previous solution only starts it); the joint problem grows faster
+    // than linearly with the sessions that share the roads.
+    bool hold_warm_started = false;
+
     // --- Candidate keyframe pairs (rough global poses).
     // Largest horizontal distance between the rough positions of two keyframes, m (GPS
     // errors of two sessions add up: a few metres).
     double max_candidate_distance_m = 15.0;
     // Largest difference of heading, deg (the landmarks seen driving the other way differ).
     double max_candidate_heading_deg = 45.0;
+    // Other submaps matched per keyframe at most, the nearest first: with many sessions in a
+    // tile a few links per keyframe suffice, and the matching stays linear in the sessions.
+    int max_candidates_per_keyframe = 6;
     // Also close loops between submaps of one session (consecutive submaps share no
-    // landmarks and no odometry otherwise).
+    // landmarks and no odometry otherwise; where a submap's last keyframes carry no
+    // observations, as the simulator's do, such closures rarely verify).
     bool match_within_session = true;
 
     // --- Descriptor matching.
@@ -252,17 +288,25 @@ class MergeCore {
     // After each relaxation, closures whose error exceeds these are dropped (m, deg).
     double gate_translation_m = 0.6;
     double gate_rotation_deg = 2.5;
-    // Relaxation rounds at most (each drops the closures beyond the gates).
+    // Relaxation rounds at most; each but the last drops the closures beyond the gates and,
+    // if it dropped any, another round follows.
     int max_pose_graph_rounds = 4;
     // The submaps' own relative poses between consecutive keyframes: standard deviations
     // per axis of the earlier keyframe's vehicle frame (x forward, y left, z up), fixed plus
     // per metre between the keyframes. The defaults are about the errors of the simulated
     // frontend (clients/vehicle_sim/frontend), whose lateral error per step is several cm.
-    Eigen::Vector3d submap_translation_sigma_m = Eigen::Vector3d(0.01, 0.03, 0.01);
-    Eigen::Vector3d submap_translation_sigma_per_m = Eigen::Vector3d(0.004, 0.012, 0.003);
+    Eigen::Vector3d submap_translation_sigma_m = Eigen::Vector3d(0.005, 0.02, 0.004);
+    Eigen::Vector3d submap_translation_sigma_per_m = Eigen::Vector3d(0.003, 0.008, 0.0005);
     // Of the relative rotation, rad, fixed plus per metre.
-    double submap_rotation_sigma_rad = 0.002;
-    double submap_rotation_sigma_per_m_rad = 0.0005;
+    double submap_rotation_sigma_rad = 0.001;
+    double submap_rotation_sigma_per_m_rad = 0.0002;
+    // Also the wheel odometry between consecutive keyframes (slam::WheelOdometryCostFunctor):
+    // its heading change is better than the submap's relative rotation.
+    bool wheel_odometry = true;
+    // Its standard deviations; the distance's grows by the per-metre part (the odometer's
+    // residual scale error).
+    slam::WheelOdometrySigmas odometry_sigmas = DefaultOdometrySigmas();
+    double odometry_distance_sigma_per_m = 0.003;
     // Weak prior on each keyframe's tilt against the submap's own estimate, rad (0: none).
     double gravity_prior_sigma_rad = 0.02;
 
@@ -311,10 +355,26 @@ class MergeCore {
     // --- Solvers.
     int pose_graph_max_iterations = 100;
     int bundle_max_iterations = 50;
-    double function_tolerance = 1e-7;
+    double function_tolerance = 1e-6;
+    // From this many keyframes to optimize, SuiteSparse's Cholesky instead of Eigen's (it
+    // is faster on large tiles; it may start OpenMP threads: run workers with
+    // OMP_NUM_THREADS=1).
+    int suite_sparse_min_keyframes = 1500;
 
     absl::Status Validate() const;
   };
+
+  // Loose where the submaps' truth leaves the planar arc model (sideways motion of several
+  // cm per keyframe step), tight on the heading change.
+  static slam::WheelOdometrySigmas DefaultOdometrySigmas() {
+    slam::WheelOdometrySigmas sigmas;
+    sigmas.distance_m = 0.01;
+    sigmas.yaw_rad = 0.001;
+    sigmas.lateral_m = 0.1;
+    sigmas.vertical_m = 0.05;
+    sigmas.roll_pitch_rad = 0.01;
+    return sigmas;
+  }
 
   // `options` must pass Validate() (Merge checks and fails with INVALID_ARGUMENT).
   explicit MergeCore(const Options& options) : options_(options) {}
@@ -326,7 +386,8 @@ class MergeCore {
   absl::StatusOr<LoopClosureSet> FindLoopClosures(const MergeRequest& request) const;
 
   // Steps 3-4 from the given closures (normally FindLoopClosures' of the same request).
-  absl::StatusOr<MergeResult> Optimize(const MergeRequest& request, const LoopClosureSet& closures) const;
+  absl::StatusOr<MergeResult> Optimize(const MergeRequest& request,
+                                       const LoopClosureSet& closures) const;
 
   const Options& options() const { return options_; }
 

@@ -1,8 +1,6 @@
 #include "services/merge/merge_test_util.h"
 
 #include <algorithm>
-#include <cstdio>
-#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -38,15 +36,17 @@ absl::Status ReadTruth(const fs::path& path, std::map<KeyframeId, geo::Rigid3d>*
       continue;
     }
     const std::vector<std::string> fields = absl::StrSplit(line, ',');
-    if (fields.size() != 10) return absl::InvalidArgumentError(absl::StrCat(path.string(), ": bad line ", line));
+    if (fields.size() != 10)
+      return absl::InvalidArgumentError(absl::StrCat(path.string(), ": bad line ", line));
     KeyframeId id;
     id.submap_id = fields[0];
     double values[7];
     bool ok = absl::SimpleAtoi(fields[1], &id.keyframe_index);
     for (int i = 0; i < 7; ++i) ok = ok && absl::SimpleAtod(fields[3 + i], &values[i]);
     if (!ok) return absl::InvalidArgumentError(absl::StrCat(path.string(), ": bad line ", line));
-    (*truth)[id] = geo::Rigid3d(Eigen::Quaterniond(values[3], values[4], values[5], values[6]).normalized(),
-                                Eigen::Vector3d(values[0], values[1], values[2]));
+    (*truth)[id] =
+        geo::Rigid3d(Eigen::Quaterniond(values[3], values[4], values[5], values[6]).normalized(),
+                     Eigen::Vector3d(values[0], values[1], values[2]));
   }
   return absl::OkStatus();
 }
@@ -89,22 +89,28 @@ absl::StatusOr<Recording> LoadRecording(const std::string& dir) {
     if (entry.path().extension() != ".csv") continue;
     if (absl::Status read = ReadTruth(entry.path(), &recording.truth); !read.ok()) return read;
   }
-  std::sort(recording.submaps.begin(), recording.submaps.end(),
-            [](const submap::Submap& a, const submap::Submap& b) { return a.submap_id < b.submap_id; });
+  std::sort(
+      recording.submaps.begin(),
+      recording.submaps.end(),
+      [](const submap::Submap& a, const submap::Submap& b) { return a.submap_id < b.submap_id; });
   return recording;
 }
 
 void Append(Recording other, Recording* recording) {
   for (submap::Submap& submap : other.submaps) recording->submaps.push_back(std::move(submap));
-  std::sort(recording->submaps.begin(), recording->submaps.end(),
-            [](const submap::Submap& a, const submap::Submap& b) { return a.submap_id < b.submap_id; });
+  std::sort(
+      recording->submaps.begin(),
+      recording->submaps.end(),
+      [](const submap::Submap& a, const submap::Submap& b) { return a.submap_id < b.submap_id; });
   recording->truth.insert(other.truth.begin(), other.truth.end());
 }
 
-std::vector<const submap::Submap*> SubmapsOf(const Recording& recording, const std::vector<std::string>& sessions) {
+std::vector<const submap::Submap*> SubmapsOf(const Recording& recording,
+                                             const std::vector<std::string>& sessions) {
   std::vector<const submap::Submap*> submaps;
   for (const submap::Submap& submap : recording.submaps) {
-    if (sessions.empty() || std::find(sessions.begin(), sessions.end(), submap.session_id) != sessions.end()) {
+    if (sessions.empty() ||
+        std::find(sessions.begin(), sessions.end(), submap.session_id) != sessions.end()) {
       submaps.push_back(&submap);
     }
   }
@@ -120,14 +126,16 @@ std::map<KeyframeId, geo::Rigid3d> TruthInTile(const Recording& recording,
   std::map<KeyframeId, geo::Rigid3d> truth;
   for (const auto& [id, world_from_vehicle] : recording.truth) {
     const vehicle_sim::GeodeticPoint p = world.frame().ToGeodetic(world_from_vehicle.translation);
-    truth[id] = geo::Rigid3d((tile_from_world * world_from_vehicle.rotation).normalized(),
-                             frame.ToTile(geo::Wgs84{p.latitude_deg, p.longitude_deg, p.altitude_m}));
+    truth[id] =
+        geo::Rigid3d((tile_from_world * world_from_vehicle.rotation).normalized(),
+                     frame.ToTile(geo::Wgs84{p.latitude_deg, p.longitude_deg, p.altitude_m}));
   }
   return truth;
 }
 
 std::string ErrorStats::ToString() const {
-  return absl::StrFormat("n %d mean %.4f median %.4f p95 %.4f max %.4f m", count, mean_m, median_m, p95_m, max_m);
+  return absl::StrFormat(
+      "n %d mean %.4f median %.4f p95 %.4f max %.4f m", count, mean_m, median_m, p95_m, max_m);
 }
 
 ErrorStats Stats(std::vector<double> errors_m) {
@@ -146,19 +154,22 @@ ErrorStats Stats(std::vector<double> errors_m) {
 
 PoseMap AlignedPoses(const MergeResult& result) {
   PoseMap poses;
-  for (const AlignedKeyframe& keyframe : result.keyframes) poses[keyframe.id] = keyframe.tile_from_vehicle;
+  for (const AlignedKeyframe& keyframe : result.keyframes)
+    poses[keyframe.id] = keyframe.tile_from_vehicle;
   return poses;
 }
 
 PoseMap InitialPoses(const MergeResult& result) {
   PoseMap poses;
-  for (const AlignedKeyframe& keyframe : result.keyframes) poses[keyframe.id] = keyframe.initial_tile_from_vehicle;
+  for (const AlignedKeyframe& keyframe : result.keyframes)
+    poses[keyframe.id] = keyframe.initial_tile_from_vehicle;
   return poses;
 }
 
 std::map<KeyframeId, std::string> SessionOf(const MergeResult& result) {
   std::map<KeyframeId, std::string> sessions;
-  for (const AlignedKeyframe& keyframe : result.keyframes) sessions[keyframe.id] = keyframe.session_id;
+  for (const AlignedKeyframe& keyframe : result.keyframes)
+    sessions[keyframe.id] = keyframe.session_id;
   return sessions;
 }
 
@@ -168,7 +179,9 @@ ErrorStats RelativeError(const PoseMap& estimated,
                          const std::string& session_a,
                          const std::string& session_b,
                          double max_baseline_m,
-                         bool horizontal) {
+                         bool horizontal,
+                         const std::map<KeyframeId, int>* observations,
+                         int min_observations) {
   std::vector<KeyframeId> in_a;
   std::vector<KeyframeId> in_b;
   for (const auto& [id, session] : session_of) {
@@ -184,22 +197,38 @@ ErrorStats RelativeError(const PoseMap& estimated,
     for (const KeyframeId& a : in_a) {
       const geo::Rigid3d& true_a = truth.at(a);
       const double d = (true_a.translation - true_b.translation).norm();
-      if (d <= nearest_m && true_a.rotation.angularDistance(true_b.rotation) < 30.0 * M_PI / 180.0) {
+      if (d <= nearest_m &&
+          true_a.rotation.angularDistance(true_b.rotation) < 30.0 * M_PI / 180.0) {
         nearest_m = d;
         nearest = &a;
       }
     }
     if (nearest == nullptr) continue;
+    if (observations != nullptr &&
+        (observations->at(b) < min_observations || observations->at(*nearest) < min_observations)) {
+      continue;
+    }
     Eigen::Vector3d error = (estimated.at(b).translation - estimated.at(*nearest).translation) -
                             (true_b.translation - truth.at(*nearest).translation);
     if (horizontal) error.z() = 0.0;
-    if (std::getenv("MERGE_DEBUG")) std::fprintf(stderr, "pair %s %s d %.1f err %.3f %.3f %.3f\n", b.ToString().c_str(), nearest->ToString().c_str(), nearest_m, error.x(), error.y(), error.z());
     errors.push_back(error.norm());
   }
   return Stats(errors);
 }
 
-ErrorStats AbsoluteError(const PoseMap& estimated, const std::map<KeyframeId, geo::Rigid3d>& truth) {
+std::map<KeyframeId, int> ObservationCounts(const Recording& recording) {
+  std::map<KeyframeId, int> counts;
+  for (const submap::Submap& submap : recording.submaps) {
+    for (size_t k = 0; k < submap.keyframes.size(); ++k) {
+      counts[KeyframeId{submap.submap_id, static_cast<int>(k)}] =
+          static_cast<int>(submap.keyframes[k].observations.size());
+    }
+  }
+  return counts;
+}
+
+ErrorStats AbsoluteError(const PoseMap& estimated,
+                         const std::map<KeyframeId, geo::Rigid3d>& truth) {
   std::vector<double> errors;
   for (const auto& [id, pose] : estimated) {
     const auto it = truth.find(id);

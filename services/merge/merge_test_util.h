@@ -41,7 +41,8 @@ absl::StatusOr<Recording> LoadRecording(const std::string& dir);
 void Append(Recording other, Recording* recording);
 
 // The submaps of the given sessions (all when empty), for a MergeRequest.
-std::vector<const submap::Submap*> SubmapsOf(const Recording& recording, const std::vector<std::string>& sessions = {});
+std::vector<const submap::Submap*> SubmapsOf(const Recording& recording,
+                                             const std::vector<std::string>& sessions = {});
 
 // The true poses in the tile frame (the world's ENU frame converted through WGS84).
 std::map<KeyframeId, geo::Rigid3d> TruthInTile(const Recording& recording,
@@ -65,14 +66,20 @@ PoseMap InitialPoses(const MergeResult& result);
 
 // Relative error between two sessions: for each keyframe of session b, the truly nearest
 // keyframe of session a within max_baseline_m (and 30 deg); the error of the estimated
-// offset between the two against the true one (horizontal, or 3D).
+// offset between the two against the true one (horizontal, or 3D). With
+// `observations` given, only pairs of keyframes with at least min_observations each.
 ErrorStats RelativeError(const PoseMap& estimated,
                          const std::map<KeyframeId, geo::Rigid3d>& truth,
                          const std::map<KeyframeId, std::string>& session_of,
                          const std::string& session_a,
                          const std::string& session_b,
                          double max_baseline_m,
-                         bool horizontal);
+                         bool horizontal,
+                         const std::map<KeyframeId, int>* observations = nullptr,
+                         int min_observations = 0);
+
+// Landmark observations per keyframe.
+std::map<KeyframeId, int> ObservationCounts(const Recording& recording);
 
 // Horizontal position error of every estimated keyframe.
 ErrorStats AbsoluteError(const PoseMap& estimated, const std::map<KeyframeId, geo::Rigid3d>& truth);

@@ -34,7 +34,9 @@ class TileFrame {
   const geo::Wgs84& origin() const { return local_.origin(); }
 
   Eigen::Vector3d ToTile(const geo::Wgs84& position) const { return local_.ToEnu(position); }
-  geo::Wgs84 ToWgs84(const Eigen::Vector3d& point_in_tile) const { return local_.ToWgs84(point_in_tile); }
+  geo::Wgs84 ToWgs84(const Eigen::Vector3d& point_in_tile) const {
+    return local_.ToWgs84(point_in_tile);
+  }
 
   // Rotation from the ENU frame tangent at `position` to the tile frame (they differ by the
   // angle between the two ellipsoid normals, about 1.6e-7 rad per metre apart).

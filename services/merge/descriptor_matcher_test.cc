@@ -1,0 +1,94 @@
+#include "services/merge/descriptor_matcher.h"
+
+#include <random>
+
+#include <gtest/gtest.h>
+
+namespace semedge::merge {
+namespace {
+
+submap::Descriptor RandomDescriptor(std::mt19937* random) {
+  submap::Descriptor descriptor;
+  for (uint8_t& byte : descriptor) byte = static_cast<uint8_t>((*random)() & 0xff);
+  return descriptor;
+}
+
+submap::Descriptor Flipped(submap::Descriptor descriptor, int bits) {
+  for (int bit = 0; bit < bits; ++bit)
+    descriptor[(bit * 7) % 32] ^= static_cast<uint8_t>(1 << (bit % 8));
+  return descriptor;
+}
+
+TEST(HammingDistance, CountsDifferingBits) {
+  std::mt19937 random(1);
+  const submap::Descriptor a = RandomDescriptor(&random);
+  EXPECT_EQ(HammingDistance(a, a), 0);
+  EXPECT_EQ(HammingDistance(a, Flipped(a, 5)), 5);
+  submap::Descriptor b = a;
+  for (uint8_t& byte : b) byte = static_cast<uint8_t>(~byte);
+  EXPECT_EQ(HammingDistance(a, b), 256);
+}
+
+TEST(DescriptorMatcher, MatchesNoisyCopies) {
+  std::mt19937 random(2);
+  std::vector<submap::Descriptor> reference(50);
+  for (submap::Descriptor& d : reference) d = RandomDescriptor(&random);
+  std::vector<submap::Descriptor> query = {
+      Flipped(reference[7], 10), Flipped(reference[30], 20), RandomDescriptor(&random)};
+  std::vector<const submap::Descriptor*> query_pointers;
+  std::vector<const submap::Descriptor*> reference_pointers;
+  for (const submap::Descriptor& d : query) query_pointers.push_back(&d);
+  for (const submap::Descriptor& d : reference) reference_pointers.push_back(&d);
+  const std::vector<DescriptorMatch> matches =
+      DescriptorMatcher::Match(query_pointers, reference_pointers, DescriptorMatcher::Options());
+  ASSERT_EQ(matches.size(), 2u);  // the unrelated one is too far from all
+  EXPECT_EQ(matches[0].query_index, 0);
+  EXPECT_EQ(matches[0].reference_index, 7);
+  EXPECT_EQ(matches[0].distance_bits, 10);
+  EXPECT_EQ(matches[1].query_index, 1);
+  EXPECT_EQ(matches[1].reference_index, 30);
+}
+
+TEST(DescriptorMatcher, RatioTestDropsAmbiguousMatches) {
+  std::mt19937 random(3);
+  const submap::Descriptor base = RandomDescriptor(&random);
+  // Two references almost equally close to the query.
+  const std::vector<submap::Descriptor> reference = {Flipped(base, 10), Flipped(base, 11)};
+  const submap::Descriptor query = base;
+  const std::vector<const submap::Descriptor*> query_pointers = {&query};
+  const std::vector<const submap::Descriptor*> reference_pointers = {&reference[0], &reference[1]};
+  DescriptorMatcher::Options options;
+  EXPECT_TRUE(DescriptorMatcher::Match(query_pointers, reference_pointers, options).empty());
+  options.max_ratio = 1.0;
+  EXPECT_EQ(DescriptorMatcher::Match(query_pointers, reference_pointers, options).size(), 1u);
+}
+
+TEST(DescriptorMatcher, MutualCheckDropsOneSidedMatches) {
+  std::mt19937 random(4);
+  const submap::Descriptor base = RandomDescriptor(&random);
+  // Both queries are nearest to the one reference; only the nearer of them is its nearest.
+  const std::vector<submap::Descriptor> query = {Flipped(base, 4), Flipped(base, 30)};
+  const submap::Descriptor reference = base;
+  const std::vector<const submap::Descriptor*> query_pointers = {&query[0], &query[1]};
+  const std::vector<const submap::Descriptor*> reference_pointers = {&reference};
+  DescriptorMatcher::Options options;
+  const std::vector<DescriptorMatch> matches =
+      DescriptorMatcher::Match(query_pointers, reference_pointers, options);
+  ASSERT_EQ(matches.size(), 1u);
+  EXPECT_EQ(matches[0].query_index, 0);
+  options.mutual_check = false;
+  EXPECT_EQ(DescriptorMatcher::Match(query_pointers, reference_pointers, options).size(), 2u);
+}
+
+TEST(DescriptorMatcher, ValidatesOptions) {
+  DescriptorMatcher::Options options;
+  EXPECT_TRUE(options.Validate().ok());
+  options.max_distance_bits = 300;
+  EXPECT_FALSE(options.Validate().ok());
+  options = DescriptorMatcher::Options();
+  options.max_ratio = 0.0;
+  EXPECT_FALSE(options.Validate().ok());
+}
+
+}  // namespace
+}  // namespace semedge::merge

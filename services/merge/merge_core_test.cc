@@ -1,0 +1,604 @@
+// The merge core on drives recorded with the vehicle simulator in the built-in town: sessions
+// pulled together, wrong closures rejected, absolute error against GPS averaging,
+// determinism, warm start, region, speed.
+
+#include "services/merge/merge_core.h"
+
+#include <unistd.h>
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <random>
+#include <set>
+
+#include <gtest/gtest.h>
+
+#include "absl/strings/str_cat.h"
+#include "clients/vehicle_sim/app/world_spec.h"
+#include "common/submap/random_submap.h"
+#include "services/merge/merge_test_util.h"
+
+namespace semedge::merge {
+namespace {
+
+namespace fs = std::filesystem;
+
+// Sessions that drive the same roads of the built-in town (world seed 1): the recorder's
+// seeds 28, 266 and 207 each give two 0.6 km drives that share 30-80 % of their keyframes
+// with the others (found by simulating routes only). s28-0 and s28-1 form the pair.
+constexpr uint64_t kRecorderSeeds[] = {28, 266, 207};
+constexpr double kKmPerSession = 0.6;
+const char* const kSessionA = "s28-0";
+const char* const kSessionB = "s28-1";
+
+// Keyframes of a session with a keyframe of another within this distance (truth) are
+// compared, m.
+constexpr double kMaxBaselineM = 3.5;
+// "Well observed": both keyframes of a pair see at least this many landmarks.
+constexpr int kWellObserved = 15;
+
+class MergeCoreSimTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    absl::StatusOr<vehicle_sim::World> world = vehicle_sim::BuildWorld(vehicle_sim::WorldSpec{});
+    ASSERT_TRUE(world.ok()) << world.status();
+    world_ = new vehicle_sim::World(std::move(*world));
+    root_ = new fs::path(fs::temp_directory_path() / absl::StrCat("semedge-merge-", getpid()));
+    recording_ = new testing::Recording();
+    for (uint64_t seed : kRecorderSeeds) {
+      absl::StatusOr<testing::Recording> recorded = testing::RecordSessions(
+          *world_, seed, 2, kKmPerSession, (*root_ / absl::StrCat("seed", seed)).string());
+      ASSERT_TRUE(recorded.ok()) << recorded.status();
+      testing::Append(std::move(*recorded), recording_);
+    }
+    const vehicle_sim::GeodeticPoint origin = world_->frame().origin();
+    tile_ = new geo::TileKey(
+        geo::TileContaining(origin.longitude_deg, origin.latitude_deg, geo::kProcessingZoom));
+    frame_ = new TileFrame(TileFrame::ForTile(*tile_));
+    truth_ =
+        new std::map<KeyframeId, geo::Rigid3d>(testing::TruthInTile(*recording_, *world_, *frame_));
+    observations_ = new std::map<KeyframeId, int>(testing::ObservationCounts(*recording_));
+  }
+
+  static void TearDownTestSuite() {
+    fs::remove_all(*root_);
+    delete observations_;
+    delete truth_;
+    delete frame_;
+    delete tile_;
+    delete recording_;
+    delete root_;
+    delete world_;
+  }
+
+  static MergeRequest Request(const std::vector<const submap::Submap*>& submaps) {
+    MergeRequest request;
+    request.frame_origin = frame_->origin();
+    request.submaps = submaps;
+    return request;
+  }
+
+  static MergeRequest SessionsRequest(const std::vector<std::string>& sessions) {
+    return Request(testing::SubmapsOf(*recording_, sessions));
+  }
+
+  // The relative error of session b against session a.
+  static testing::ErrorStats Relative(const MergeResult& result,
+                                      const testing::PoseMap& poses,
+                                      const std::string& a,
+                                      const std::string& b,
+                                      bool well_observed_only) {
+    return testing::RelativeError(poses,
+                                  *truth_,
+                                  testing::SessionOf(result),
+                                  a,
+                                  b,
+                                  kMaxBaselineM,
+                                  /*horizontal=*/true,
+                                  well_observed_only ? observations_ : nullptr,
+                                  kWellObserved);
+  }
+
+  // Copies of a session's submaps with anchor and GPS fixes moved by offset_in_tile.
+  static std::vector<submap::Submap> Shifted(const std::string& session,
+                                             const Eigen::Vector3d& offset_in_tile) {
+    std::vector<submap::Submap> shifted;
+    auto move = [&](double* latitude_deg, double* longitude_deg, double* altitude_m) {
+      const geo::Wgs84 moved = frame_->ToWgs84(
+          frame_->ToTile({*latitude_deg, *longitude_deg, *altitude_m}) + offset_in_tile);
+      *latitude_deg = moved.latitude_deg;
+      *longitude_deg = moved.longitude_deg;
+      *altitude_m = moved.altitude_m;
+    };
+    for (const submap::Submap* original : testing::SubmapsOf(*recording_, {session})) {
+      submap::Submap submap = *original;
+      move(&submap.anchor.latitude_deg, &submap.anchor.longitude_deg, &submap.anchor.altitude_m);
+      for (submap::Keyframe& keyframe : submap.keyframes) {
+        if (keyframe.gps.has_value()) {
+          move(
+              &keyframe.gps->latitude_deg, &keyframe.gps->longitude_deg, &keyframe.gps->altitude_m);
+        }
+      }
+      shifted.push_back(std::move(submap));
+    }
+    return shifted;
+  }
+
+  // The merge of all sessions, computed once (the GPS-averaging and speed tests share it).
+  static const MergeResult& AllSessions() {
+    static const MergeResult* result = [] {
+      absl::StatusOr<MergeResult> merged =
+          MergeCore(MergeCore::Options{}).Merge(SessionsRequest({}));
+      EXPECT_TRUE(merged.ok()) << merged.status();
+      return new MergeResult(merged.ok() ? std::move(*merged) : MergeResult{});
+    }();
+    return *result;
+  }
+
+  static vehicle_sim::World* world_;
+  static fs::path* root_;
+  static testing::Recording* recording_;
+  static geo::TileKey* tile_;
+  static TileFrame* frame_;
+  static std::map<KeyframeId, geo::Rigid3d>* truth_;
+  static std::map<KeyframeId, int>* observations_;
+};
+
+vehicle_sim::World* MergeCoreSimTest::world_ = nullptr;
+fs::path* MergeCoreSimTest::root_ = nullptr;
+testing::Recording* MergeCoreSimTest::recording_ = nullptr;
+geo::TileKey* MergeCoreSimTest::tile_ = nullptr;
+TileFrame* MergeCoreSimTest::frame_ = nullptr;
+std::map<KeyframeId, geo::Rigid3d>* MergeCoreSimTest::truth_ = nullptr;
+std::map<KeyframeId, int>* MergeCoreSimTest::observations_ = nullptr;
+
+TEST_F(MergeCoreSimTest, RecordingHasOverlappingSessions) {
+  ASSERT_EQ(recording_->submaps.size(), 12u);
+  const std::vector<const submap::Submap*> submaps =
+      testing::SubmapsOf(*recording_, {kSessionA, kSessionB});
+  ASSERT_EQ(submaps.size(), 4u);
+  // The pair shares most of its road: many keyframes of B have one of A near.
+  MergeCore::Options options;
+  options.bundle_adjustment = false;
+  absl::StatusOr<MergeResult> result =
+      MergeCore(options).Merge(SessionsRequest({kSessionA, kSessionB}));
+  ASSERT_TRUE(result.ok()) << result.status();
+  EXPECT_GE(Relative(*result, testing::InitialPoses(*result), kSessionA, kSessionB, false).count,
+            60);
+}
+
+TEST_F(MergeCoreSimTest, PullsTwoSessionsWithAKnownOffsetTogether) {
+  // Session B's anchors and GPS fixes moved by (2.0, -1.5) m on top of its own GPS error.
+  const std::vector<submap::Submap> shifted = Shifted(kSessionB, Eigen::Vector3d(2.0, -1.5, 0.0));
+  std::vector<const submap::Submap*> submaps = testing::SubmapsOf(*recording_, {kSessionA});
+  for (const submap::Submap& submap : shifted) submaps.push_back(&submap);
+  absl::StatusOr<MergeResult> result = MergeCore(MergeCore::Options{}).Merge(Request(submaps));
+  ASSERT_TRUE(result.ok()) << result.status();
+  const MergeSummary& summary = result->summary;
+  std::printf("%s\n", summary.BriefReport().c_str());
+  ASSERT_TRUE(summary.success) << summary.reason;
+
+  const testing::ErrorStats before =
+      Relative(*result, testing::InitialPoses(*result), kSessionA, kSessionB, false);
+  const testing::ErrorStats after =
+      Relative(*result, testing::AlignedPoses(*result), kSessionA, kSessionB, false);
+  const testing::ErrorStats well_observed =
+      Relative(*result, testing::AlignedPoses(*result), kSessionA, kSessionB, true);
+  std::printf(
+      "relative error B vs A, horizontal: before %s\n  after %s\n  well observed (>= %d landmarks "
+      "each): %s\n",
+      before.ToString().c_str(),
+      after.ToString().c_str(),
+      kWellObserved,
+      well_observed.ToString().c_str());
+  EXPECT_GT(before.mean_m, 1.0);
+  ASSERT_GE(after.count, 60);
+  ASSERT_GE(well_observed.count, 30);
+  // Measured: well observed mean 1.8 cm, median 1.8 cm, p95 3.4 cm; all pairs mean 2.4 cm,
+  // median 1.9 cm, p95 4.8 cm (keyframes near the submap ends see few uploaded landmarks
+  // and keep much of the frontend's error). The 2 cm target holds only narrowly, so the
+  // bounds leave room for frontend changes.
+  EXPECT_LT(well_observed.mean_m, 0.025);
+  EXPECT_LT(well_observed.median_m, 0.025);
+  EXPECT_LT(after.median_m, 0.03);
+  EXPECT_LT(after.mean_m, 0.04);
+
+  // Both sessions registered, their pair mostly.
+  bool found_pair = false;
+  for (const SessionPairSummary& pair : summary.session_pairs) {
+    if (pair.session_a == kSessionA && pair.session_b == kSessionB) {
+      found_pair = true;
+      EXPECT_GT(pair.num_accepted, 30);
+      EXPECT_GT(pair.success_rate(), 0.3);
+    }
+  }
+  EXPECT_TRUE(found_pair);
+  EXPECT_GT(summary.num_inter_session_observations, 1000);
+}
+
+TEST_F(MergeCoreSimTest, RejectsInjectedWrongClosures) {
+  const MergeRequest request = SessionsRequest({kSessionA, kSessionB});
+  const MergeCore core(MergeCore::Options{});
+  absl::StatusOr<LoopClosureSet> clean = core.FindLoopClosures(request);
+  ASSERT_TRUE(clean.ok()) << clean.status();
+  ASSERT_GE(clean->closures.size(), 40u);
+
+  // Every fifth closure (20 %) made wrong: half at a random pose (up to 10 m away, any
+  // heading), half aliased (moved 1.5-4 m along the road); their landmark pairs scrambled.
+  LoopClosureSet corrupted = *clean;
+  std::mt19937 random(7);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  std::set<size_t> wrong;
+  std::map<std::string, const submap::Submap*> by_id;
+  for (const submap::Submap* submap : request.submaps) by_id[submap->submap_id] = submap;
+  for (size_t c = 0; c < corrupted.closures.size(); c += 5) {
+    LoopClosure& closure = corrupted.closures[c];
+    wrong.insert(c);
+    if ((c / 5) % 2 == 0) {
+      const double yaw = M_PI * (2.0 * unit(random) - 1.0);
+      closure.reference_from_query = geo::Rigid3d(
+          Eigen::Quaterniond(Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ())),
+          Eigen::Vector3d(
+              20.0 * unit(random) - 10.0, 20.0 * unit(random) - 10.0, 2.0 * unit(random) - 1.0));
+    } else {
+      const double shift_m = (1.5 + 2.5 * unit(random)) * (unit(random) < 0.5 ? -1.0 : 1.0);
+      closure.reference_from_query =
+          closure.reference_from_query *
+          geo::Rigid3d(Eigen::Quaterniond::Identity(), Eigen::Vector3d(shift_m, 0, 0));
+    }
+    const size_t num_query = by_id.at(closure.query.submap_id)->landmarks.size();
+    const size_t num_reference = by_id.at(closure.reference.submap_id)->landmarks.size();
+    for (auto& [query_landmark, reference_landmark] : closure.landmark_pairs) {
+      query_landmark = static_cast<uint32_t>(random() % num_query);
+      reference_landmark = static_cast<uint32_t>(random() % num_reference);
+    }
+  }
+
+  absl::StatusOr<MergeResult> reference_result = core.Optimize(request, *clean);
+  absl::StatusOr<MergeResult> result = core.Optimize(request, corrupted);
+  ASSERT_TRUE(reference_result.ok()) << reference_result.status();
+  ASSERT_TRUE(result.ok()) << result.status();
+  std::printf("%s\n", result->summary.BriefReport().c_str());
+  ASSERT_TRUE(result->summary.success) << result->summary.reason;
+
+  int wrong_accepted = 0;
+  int right_accepted = 0;
+  int right_accepted_clean = 0;
+  for (size_t c = 0; c < corrupted.closures.size(); ++c) {
+    const bool accepted = result->closure_status[c] == ClosureStatus::kAccepted;
+    if (wrong.count(c) != 0) {
+      wrong_accepted += accepted ? 1 : 0;
+    } else {
+      right_accepted += accepted ? 1 : 0;
+      right_accepted_clean +=
+          reference_result->closure_status[c] == ClosureStatus::kAccepted ? 1 : 0;
+    }
+  }
+  std::printf(
+      "wrong closures: %zu injected, %d accepted; right closures accepted: %d (clean run: %d)\n",
+      wrong.size(),
+      wrong_accepted,
+      right_accepted,
+      right_accepted_clean);
+  EXPECT_EQ(wrong_accepted, 0);
+  EXPECT_GE(right_accepted, 0.9 * right_accepted_clean);
+
+  // The map holds: the same accuracy as without the wrong closures.
+  const testing::ErrorStats clean_error = Relative(
+      *reference_result, testing::AlignedPoses(*reference_result), kSessionA, kSessionB, false);
+  const testing::ErrorStats error =
+      Relative(*result, testing::AlignedPoses(*result), kSessionA, kSessionB, false);
+  const testing::ErrorStats well_observed =
+      Relative(*result, testing::AlignedPoses(*result), kSessionA, kSessionB, true);
+  std::printf("relative error: clean %s\n  with wrong closures %s\n  well observed %s\n",
+              clean_error.ToString().c_str(),
+              error.ToString().c_str(),
+              well_observed.ToString().c_str());
+  EXPECT_LT(well_observed.mean_m, 0.025);
+  EXPECT_LT(error.mean_m, clean_error.mean_m + 0.005);
+  double largest_move_m = 0.0;
+  for (const AlignedKeyframe& keyframe : result->keyframes) {
+    const AlignedKeyframe* clean_keyframe = reference_result->Find(keyframe.id);
+    ASSERT_NE(clean_keyframe, nullptr);
+    largest_move_m = std::max(
+        largest_move_m,
+        (keyframe.tile_from_vehicle.translation - clean_keyframe->tile_from_vehicle.translation)
+            .norm());
+  }
+  std::printf("largest keyframe move against the clean run: %.4f m\n", largest_move_m);
+  EXPECT_LT(largest_move_m, 0.05);
+}
+
+TEST_F(MergeCoreSimTest, AbsoluteErrorIsNoWorseThanGpsAveraging) {
+  const MergeResult& result = AllSessions();
+  ASSERT_TRUE(result.summary.success) << result.summary.reason;
+  std::printf("%s\n", result.summary.BriefReport().c_str());
+  const double sigma_bias_m = MergeCore::Options{}.gps_bias_sigma_m;
+
+  // Per merged keyframe: the sessions that drove there (a keyframe within 5 m and 45 deg,
+  // truth), their GPS error around there (mean over their fixes within 20 m), and the
+  // averaging of those.
+  struct Sample {
+    Eigen::Vector3d position;
+    Eigen::Quaterniond rotation;
+    std::string session;
+    Eigen::Vector2d gps_error = Eigen::Vector2d::Zero();
+  };
+  std::vector<Sample> samples;
+  std::map<std::string, const submap::Submap*> by_id;
+  for (const submap::Submap& submap : recording_->submaps) by_id[submap.submap_id] = &submap;
+  for (const AlignedKeyframe& keyframe : result.keyframes) {
+    const geo::Rigid3d& truth = truth_->at(keyframe.id);
+    const submap::Keyframe& data =
+        by_id.at(keyframe.id.submap_id)->keyframes[keyframe.id.keyframe_index];
+    ASSERT_TRUE(data.gps.has_value());
+    const Eigen::Vector3d fix =
+        frame_->ToTile({data.gps->latitude_deg, data.gps->longitude_deg, data.gps->altitude_m});
+    samples.push_back({truth.translation,
+                       truth.rotation,
+                       keyframe.session_id,
+                       (fix - truth.translation).head<2>()});
+  }
+  std::vector<double> merged_errors;
+  std::vector<double> initial_errors;
+  double realized_sum_m = 0.0;
+  double bound_sum_m = 0.0;
+  double sessions_sum = 0.0;
+  for (size_t i = 0; i < result.keyframes.size(); ++i) {
+    const AlignedKeyframe& keyframe = result.keyframes[i];
+    std::map<std::string, std::pair<Eigen::Vector2d, int>> near;  // session -> GPS error sum, count
+    std::set<std::string> seen;
+    for (const Sample& other : samples) {
+      const double distance_m = (other.position - samples[i].position).norm();
+      if (distance_m > 20.0 || other.rotation.angularDistance(samples[i].rotation) > M_PI / 4)
+        continue;
+      auto& entry = near[other.session];
+      if (entry.second == 0) entry.first.setZero();
+      entry.first += other.gps_error;
+      ++entry.second;
+      if (distance_m <= 5.0) seen.insert(other.session);
+    }
+    Eigen::Vector2d average = Eigen::Vector2d::Zero();
+    for (const std::string& session : seen) average += near[session].first / near[session].second;
+    average /= static_cast<double>(seen.size());
+    realized_sum_m += average.norm();
+    bound_sum_m +=
+        std::sqrt(M_PI / 2.0) * sigma_bias_m / std::sqrt(static_cast<double>(seen.size()));
+    sessions_sum += seen.size();
+    merged_errors.push_back(
+        (keyframe.tile_from_vehicle.translation - samples[i].position).head<2>().norm());
+    initial_errors.push_back(
+        (keyframe.initial_tile_from_vehicle.translation - samples[i].position).head<2>().norm());
+  }
+  const double n = static_cast<double>(result.keyframes.size());
+  const testing::ErrorStats merged = testing::Stats(merged_errors);
+  const testing::ErrorStats initial = testing::Stats(initial_errors);
+  const double realized_m = realized_sum_m / n;
+  const double bound_m = bound_sum_m / n;
+  std::printf(
+      "absolute horizontal error: frontend %s\n  merged %s\n  GPS averaging of the sessions there: "
+      "realized %.3f m, "
+      "expected sqrt(pi/2) sigma/sqrt(n) %.3f m (mean n %.2f sessions)\n",
+      initial.ToString().c_str(),
+      merged.ToString().c_str(),
+      realized_m,
+      bound_m,
+      sessions_sum / n);
+  EXPECT_LT(merged.mean_m, initial.mean_m);
+  EXPECT_LE(merged.mean_m, 1.1 * realized_m + 0.05);
+}
+
+TEST_F(MergeCoreSimTest, SameInputGivesTheSameOutput) {
+  MergeRequest request = SessionsRequest({kSessionA, kSessionB, "s266-0"});
+  const MergeCore core(MergeCore::Options{});
+  absl::StatusOr<MergeResult> first = core.Merge(request);
+  std::reverse(request.submaps.begin(), request.submaps.end());  // order must not matter
+  absl::StatusOr<MergeResult> second = core.Merge(request);
+  ASSERT_TRUE(first.ok()) << first.status();
+  ASSERT_TRUE(second.ok()) << second.status();
+  ASSERT_EQ(first->keyframes.size(), second->keyframes.size());
+  for (size_t k = 0; k < first->keyframes.size(); ++k) {
+    const AlignedKeyframe& a = first->keyframes[k];
+    const AlignedKeyframe& b = second->keyframes[k];
+    ASSERT_EQ(a.id, b.id);
+    EXPECT_EQ(a.tile_from_vehicle.translation, b.tile_from_vehicle.translation) << a.id.ToString();
+    EXPECT_EQ(a.tile_from_vehicle.rotation.coeffs(), b.tile_from_vehicle.rotation.coeffs())
+        << a.id.ToString();
+  }
+  EXPECT_EQ(first->closure_status, second->closure_status);
+  EXPECT_EQ(first->summary.num_closures_accepted, second->summary.num_closures_accepted);
+  EXPECT_EQ(first->summary.num_landmarks_merged, second->summary.num_landmarks_merged);
+  EXPECT_EQ(first->summary.bundle_final_cost, second->summary.bundle_final_cost);
+}
+
+TEST_F(MergeCoreSimTest, WarmStartsFromThePreviousSolution) {
+  const MergeCore core(MergeCore::Options{});
+  absl::StatusOr<MergeResult> previous = core.Merge(SessionsRequest({kSessionA, kSessionB}));
+  ASSERT_TRUE(previous.ok()) << previous.status();
+  // A new session arrives: the tile is merged again, starting from the last solution.
+  MergeRequest request = SessionsRequest({kSessionA, kSessionB, "s266-0"});
+  request.previous = previous->GlobalPoses();
+  absl::StatusOr<MergeResult> warm = core.Merge(request);
+  ASSERT_TRUE(warm.ok()) << warm.status();
+  std::printf("%s\n", warm->summary.BriefReport().c_str());
+  ASSERT_TRUE(warm->summary.success) << warm->summary.reason;
+  EXPECT_EQ(warm->summary.num_keyframes_warm_started, static_cast<int>(previous->keyframes.size()));
+  for (const AlignedKeyframe& keyframe : warm->keyframes) {
+    if (keyframe.session_id == "s266-0") continue;
+    // Started where the previous solution left it.
+    const AlignedKeyframe* last = previous->Find(keyframe.id);
+    ASSERT_NE(last, nullptr);
+    EXPECT_LT((keyframe.initial_tile_from_vehicle.translation - last->tile_from_vehicle.translation)
+                  .norm(),
+              1e-6);
+  }
+  for (const char* session : {kSessionB, "s266-0"}) {
+    const testing::ErrorStats error =
+        Relative(*warm, testing::AlignedPoses(*warm), kSessionA, session, true);
+    std::printf(
+        "warm start, %s vs %s well observed: %s\n", session, kSessionA, error.ToString().c_str());
+    EXPECT_LT(error.mean_m, 0.025);
+  }
+}
+
+TEST_F(MergeCoreSimTest, IncrementalMergeHoldsThePreviousSolution) {
+  const MergeCore cold(MergeCore::Options{});
+  absl::StatusOr<MergeResult> previous = cold.Merge(SessionsRequest({kSessionA, kSessionB}));
+  ASSERT_TRUE(previous.ok()) << previous.status();
+  MergeCore::Options options;
+  options.hold_warm_started = true;
+  MergeRequest request = SessionsRequest({kSessionA, kSessionB, "s266-0"});
+  request.previous = previous->GlobalPoses();
+  absl::StatusOr<MergeResult> incremental = MergeCore(options).Merge(request);
+  ASSERT_TRUE(incremental.ok()) << incremental.status();
+  std::printf("%s\n", incremental->summary.BriefReport().c_str());
+  ASSERT_TRUE(incremental->summary.success) << incremental->summary.reason;
+  int num_held = 0;
+  for (const AlignedKeyframe& keyframe : incremental->keyframes) {
+    if (keyframe.session_id == "s266-0") continue;
+    ++num_held;
+    EXPECT_EQ(keyframe.tile_from_vehicle.translation,
+              keyframe.initial_tile_from_vehicle.translation);
+  }
+  EXPECT_EQ(num_held, static_cast<int>(previous->keyframes.size()));
+  const testing::ErrorStats error =
+      Relative(*incremental, testing::AlignedPoses(*incremental), kSessionA, "s266-0", true);
+  std::printf("incremental, s266-0 vs %s well observed: %s\n", kSessionA, error.ToString().c_str());
+  EXPECT_LT(error.mean_m, 0.025);
+}
+
+TEST_F(MergeCoreSimTest, LeavesOutKeyframesOutsideTheRegion) {
+  MergeRequest request = SessionsRequest({kSessionA, kSessionB});
+  // A 200 m square around the middle of session A's drive.
+  Eigen::Vector3d center = Eigen::Vector3d::Zero();
+  int count = 0;
+  for (const auto& [id, pose] : *truth_) {
+    if (id.submap_id.rfind(std::string(kSessionA) + ":", 0) != 0) continue;
+    center += pose.translation;
+    ++count;
+  }
+  center /= count;
+  const geo::Wgs84 south_west = frame_->ToWgs84(center - Eigen::Vector3d(100.0, 100.0, 0.0));
+  const geo::Wgs84 north_east = frame_->ToWgs84(center + Eigen::Vector3d(100.0, 100.0, 0.0));
+  const geo::LonLatBox region{south_west.longitude_deg,
+                              south_west.latitude_deg,
+                              north_east.longitude_deg,
+                              north_east.latitude_deg};
+  request.region = region;
+  absl::StatusOr<MergeResult> result = MergeCore(MergeCore::Options{}).Merge(request);
+  ASSERT_TRUE(result.ok()) << result.status();
+  std::printf("region: %d keyframes merged, %d outside\n",
+              result->summary.num_keyframes,
+              result->summary.num_keyframes_outside_region);
+  EXPECT_GT(result->summary.num_keyframes_outside_region, 0);
+  EXPECT_GT(result->summary.num_keyframes, 0);
+  EXPECT_GT(result->summary.num_closures_accepted, 0);
+  for (const AlignedKeyframe& keyframe : result->keyframes) {
+    const geo::Wgs84 rough = frame_->ToWgs84(keyframe.initial_tile_from_vehicle.translation);
+    EXPECT_GE(rough.longitude_deg, region.min_longitude_deg);
+    EXPECT_LE(rough.longitude_deg, region.max_longitude_deg);
+    EXPECT_GE(rough.latitude_deg, region.min_latitude_deg);
+    EXPECT_LE(rough.latitude_deg, region.max_latitude_deg);
+  }
+}
+
+TEST_F(MergeCoreSimTest, MeasuresSpeed) {
+  const MergeResult& result = AllSessions();
+  const MergeSummary& summary = result.summary;
+  std::printf(
+      "speed: %d sessions, %d keyframes in %.2f s: %.0f keyframes/s on one core "
+      "(matching %.2f s, pose graph %.2f s, bundle %.2f s)\n",
+      summary.num_sessions,
+      summary.num_keyframes,
+      summary.total_seconds,
+      summary.keyframes_per_second(),
+      summary.matching_seconds,
+      summary.pose_graph_seconds,
+      summary.bundle_seconds);
+  EXPECT_EQ(summary.num_sessions, 6);
+  // Loose: the machine may be shared (measured about 500 keyframes/s).
+  EXPECT_GT(summary.keyframes_per_second(), 100.0);
+}
+
+TEST(MergeCore, RejectsInvalidOptions) {
+  MergeCore::Options options;
+  EXPECT_TRUE(options.Validate().ok());
+  options.keypoint_sigma_px = 0.0;
+  EXPECT_FALSE(options.Validate().ok());
+  options = MergeCore::Options();
+  options.min_pnp_inliers = 3;
+  EXPECT_FALSE(options.Validate().ok());
+  options = MergeCore::Options();
+  options.matching.max_ratio = 1.5;
+  const absl::Status status = options.Validate();
+  EXPECT_EQ(status.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(status.message().find("matching.max_ratio"), std::string::npos) << status;
+  // Merge refuses to run with them.
+  EXPECT_FALSE(MergeCore(options).Merge(MergeRequest()).ok());
+}
+
+TEST(MergeCore, RejectsInvalidRequests) {
+  const MergeCore core(MergeCore::Options{});
+  MergeRequest request;
+  request.frame_origin = {47.14, 9.52, 0.0};
+  request.submaps.push_back(nullptr);
+  absl::StatusOr<MergeResult> result = core.Merge(request);
+  EXPECT_EQ(result.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(result.status().message().find("submaps[0]"), std::string::npos) << result.status();
+
+  request.frame_origin = {147.14, 9.52, 0.0};
+  request.submaps.clear();
+  EXPECT_EQ(core.Merge(request).status().code(), absl::StatusCode::kInvalidArgument);
+}
+
+TEST(MergeCore, RejectsSubmapsGivenTwice) {
+  submap::RandomSubmapOptions random_options;
+  const submap::Submap submap = submap::RandomSubmap(random_options);
+  MergeRequest request;
+  request.frame_origin = {47.14, 9.52, 0.0};
+  request.submaps = {&submap, &submap};
+  absl::StatusOr<MergeResult> result = MergeCore(MergeCore::Options{}).Merge(request);
+  EXPECT_EQ(result.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(result.status().message().find("given twice"), std::string::npos) << result.status();
+}
+
+TEST(MergeCore, MergesSubmapsWithoutGps) {
+  // Random (not simulated) content: nothing to register, but the merge must hold together.
+  std::vector<submap::Submap> submaps;
+  for (int i = 0; i < 2; ++i) {
+    submap::RandomSubmapOptions random_options;
+    random_options.seed = 10 + i;
+    random_options.session_id = absl::StrCat("session-", i);
+    random_options.length_m = 100.0;
+    submaps.push_back(submap::RandomSubmap(random_options));
+    for (submap::Keyframe& keyframe : submaps.back().keyframes) keyframe.gps.reset();
+  }
+  MergeRequest request;
+  request.frame_origin = {47.14, 9.52, 455.0};
+  for (const submap::Submap& submap : submaps) request.submaps.push_back(&submap);
+  absl::StatusOr<MergeResult> result = MergeCore(MergeCore::Options{}).Merge(request);
+  ASSERT_TRUE(result.ok()) << result.status();
+  EXPECT_TRUE(result->summary.success) << result->summary.reason;
+  ASSERT_EQ(result->keyframes.size(), submaps[0].keyframes.size() + submaps[1].keyframes.size());
+  for (const AlignedKeyframe& keyframe : result->keyframes) {
+    EXPECT_TRUE(keyframe.tile_from_vehicle.translation.allFinite());
+    // Without GPS and without closures a submap stays about where its anchor puts it.
+    EXPECT_LT(
+        (keyframe.tile_from_vehicle.translation - keyframe.initial_tile_from_vehicle.translation)
+            .norm(),
+        1.0);
+  }
+}
+
+TEST(MergeCore, MergesNothingToNothing) {
+  MergeRequest request;
+  request.frame_origin = {47.14, 9.52, 0.0};
+  absl::StatusOr<MergeResult> result = MergeCore(MergeCore::Options{}).Merge(request);
+  ASSERT_TRUE(result.ok()) << result.status();
+  EXPECT_TRUE(result->keyframes.empty());
+  EXPECT_EQ(result->summary.num_keyframes, 0);
+}
+
+}  // namespace
+}  // namespace semedge::merge
