@@ -62,7 +62,7 @@ class MergeCoreSimTest : public ::testing::Test {
   }
 
   static void TearDownTestSuite() {
-    fs::remove_all(*root_);
+    if (root_ != nullptr) fs::remove_all(*root_);
     delete observations_;
     delete truth_;
     delete frame_;
@@ -71,6 +71,9 @@ class MergeCoreSimTest : public ::testing::Test {
     delete root_;
     delete world_;
   }
+
+  // The suite's setup recorded the drives (else every test fails here).
+  void SetUp() override { ASSERT_NE(observations_, nullptr) << "no recording"; }
 
   static MergeRequest Request(const std::vector<const submap::Submap*>& submaps) {
     MergeRequest request;
