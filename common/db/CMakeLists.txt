@@ -15,6 +15,7 @@ configure_file(migrations_data.cc.in ${CMAKE_CURRENT_BINARY_DIR}/migrations_data
 
 semedge_add_library(NAME db
   SRCS
+    arrays.cc
     connection.cc
     embedded_postgis.cc
     migrations.cc
@@ -36,6 +37,7 @@ semedge_add_library(NAME db_testing
 
 semedge_add_test(NAME db_test
   SRCS
+    arrays_test.cc
     connection_test.cc
     migrations_test.cc
   LINK

@@ -181,4 +181,12 @@ void ConnectionPool::Release(std::unique_ptr<Connection> conn) {
   released_.notify_one();
 }
 
+absl::Status InTransaction(Connection& conn, const std::function<absl::Status()>& body) {
+  if (absl::Status begin = conn.ExecScript("BEGIN"); !begin.ok()) return begin;
+  absl::Status status = body();
+  if (status.ok()) status = conn.ExecScript("COMMIT");
+  if (!status.ok()) (void)conn.ExecScript("ROLLBACK");
+  return status;
+}
+
 }  // namespace semedge::db

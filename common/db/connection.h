@@ -1,6 +1,7 @@
 #pragma once
 
 #include <chrono>
+#include <functional>
 #include <condition_variable>
 #include <cstdint>
 #include <memory>
@@ -99,6 +100,15 @@ class Connection {
 
   pg_conn* conn_;
 };
+
+// Runs `body` on `conn` between BEGIN and COMMIT; an error of `body` (or of the commit) rolls
+// back and is returned.
+//
+//   SEMEDGE_RETURN_IF_ERROR(InTransaction(conn, [&]() -> absl::Status {
+//     SEMEDGE_RETURN_IF_ERROR(conn.Exec("UPDATE ...").status());
+//     return conn.Exec("INSERT ...").status();
+//   }));
+absl::Status InTransaction(Connection& conn, const std::function<absl::Status()>& body);
 
 // A bounded pool of connections to one database. Broken connections are dropped when handed
 // back, so that the pool reconnects by itself once the database is reachable again.

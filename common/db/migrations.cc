@@ -1,5 +1,8 @@
 #include "common/db/migrations.h"
 
+#include <algorithm>
+#include <thread>
+
 #include "absl/strings/str_cat.h"
 
 namespace semedge::db {
@@ -47,6 +50,28 @@ absl::StatusOr<MigrationSummary> ApplyMigrations(Connection& conn) {
   absl::StatusOr<MigrationSummary> summary = ApplyLocked(conn);
   (void)conn.ExecScript(absl::StrCat("SELECT pg_advisory_unlock(", kMigrationLockKey, ")"));
   return summary;
+}
+
+absl::StatusOr<MigrationSummary> AwaitSchema(const std::string& conninfo,
+                                             std::chrono::seconds wait,
+                                             const std::function<void(const absl::Status&)>& on_retry) {
+  const auto give_up = std::chrono::steady_clock::now() + wait;
+  auto pause = std::chrono::milliseconds(200);
+  while (true) {
+    absl::StatusOr<Connection> conn = Connection::Open(conninfo);
+    absl::Status status = conn.status();
+    if (conn.ok()) {
+      absl::StatusOr<MigrationSummary> summary = ApplyMigrations(*conn);
+      if (summary.ok()) return summary;
+      status = summary.status();
+    }
+    if (status.code() != absl::StatusCode::kUnavailable || std::chrono::steady_clock::now() + pause > give_up) {
+      return status;
+    }
+    if (on_retry) on_retry(status);
+    std::this_thread::sleep_for(pause);
+    pause = std::min(pause * 2, std::chrono::milliseconds(5000));
+  }
 }
 
 }  // namespace semedge::db

@@ -1,5 +1,7 @@
 #pragma once
 
+#include <chrono>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -27,5 +29,16 @@ struct MigrationSummary {
 // serialize on an advisory lock and each migration runs in its own transaction, recorded in
 // schema_migrations. Fails if the database has a newer schema than this program knows.
 absl::StatusOr<MigrationSummary> ApplyMigrations(Connection& conn);
+
+// What a service does at start-up: connects to `conninfo` and applies the migrations, trying
+// again with a growing pause (200 ms to 5 s) while the database is UNAVAILABLE (it may start
+// after the service), for at most `wait`. `on_retry` (may be empty) hears of each failed try,
+// for a log line. Errors other than UNAVAILABLE end the wait at once.
+//
+//   absl::StatusOr<MigrationSummary> schema = AwaitSchema(url, std::chrono::seconds(120),
+//       [&](const absl::Status& s) { logger->warn("database_waiting error=\"{}\"", s.message()); });
+absl::StatusOr<MigrationSummary> AwaitSchema(const std::string& conninfo,
+                                             std::chrono::seconds wait,
+                                             const std::function<void(const absl::Status&)>& on_retry);
 
 }  // namespace semedge::db

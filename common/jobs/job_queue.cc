@@ -54,18 +54,6 @@ auto WithRetries(Fn fn) -> decltype(fn()) {
   return result;
 }
 
-// Runs `body` between BEGIN and COMMIT; any error of `body` rolls back.
-template <typename Body>
-absl::Status InTransaction(db::Connection& conn, Body body) {
-  SEMEDGE_RETURN_IF_ERROR(conn.ExecScript("BEGIN"));
-  absl::Status status = body();
-  if (!status.ok()) {
-    (void)conn.ExecScript("ROLLBACK");
-    return status;
-  }
-  return conn.ExecScript("COMMIT");
-}
-
 // A pooled connection that died with a database restart fails at BEGIN, before anything ran:
 // then one more try on a fresh one (the pool drops the dead one).
 absl::StatusOr<db::ConnectionPool::Lease> BeginOnLiveConnection(db::ConnectionPool& pool) {
@@ -153,7 +141,7 @@ absl::StatusOr<ClaimResult> JobQueue::ClaimOnce(JobKind kind,
                                                 std::chrono::milliseconds lease) {
   SEMEDGE_ASSIGN_OR_RETURN(db::ConnectionPool::Lease conn, pool_->Acquire());
   ClaimResult result;
-  absl::Status status = InTransaction(*conn, [&]() -> absl::Status {
+  absl::Status status = db::InTransaction(*conn, [&]() -> absl::Status {
     while (true) {
       // The oldest job that nobody works on, of a tile that no other running job holds. A job
       // locked by a concurrent claim is skipped, not waited for; its tile then counts as held
@@ -280,7 +268,7 @@ absl::Status JobQueue::Release(const Job& job) {
 absl::StatusOr<FailOutcome> JobQueue::EndAttempt(const Job& job, std::optional<std::string_view> error) {
   SEMEDGE_ASSIGN_OR_RETURN(db::ConnectionPool::Lease conn, pool_->Acquire());
   FailOutcome outcome = FailOutcome::kRetry;
-  absl::Status status = InTransaction(*conn, [&]() -> absl::Status {
+  absl::Status status = db::InTransaction(*conn, [&]() -> absl::Status {
     SEMEDGE_ASSIGN_OR_RETURN(
         db::Result fenced,
         conn->Exec(absl::StrCat("SELECT attempts >= max_attempts, EXISTS (SELECT 1 FROM jobs p WHERE p.kind = j.kind"

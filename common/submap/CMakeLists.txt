@@ -2,6 +2,7 @@ semedge_add_library(NAME submap
   SRCS
     codec.cc
     random_submap.cc
+    semantic_class.cc
     submap_geometry.cc
     validate.cc
   PUBLIC_LINK
@@ -16,6 +17,7 @@ semedge_add_library(NAME submap
 semedge_add_test(NAME submap_test
   SRCS
     codec_test.cc
+    semantic_class_test.cc
     submap_geometry_test.cc
     validate_test.cc
   LINK

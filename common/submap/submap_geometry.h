@@ -17,6 +17,11 @@ geo::Rigid3d EnuFromAnchor(const Submap& submap);
 // WGS84 positions of the keyframes (the vehicle origins) by the submap's own poses.
 std::vector<geo::Wgs84> KeyframeTrack(const Submap& submap);
 
+// How far from its keyframes a submap's camera sees (its contours reach 20 m ahead, and the
+// margin covers the GPS error of the track), m: the default radius of the stored footprint
+// and of the tiles a submap touches.
+inline constexpr double kFootprintRadiusM = 40.0;
+
 // Processing tiles of zoom `z` within `radius_m` of any keyframe: the tiles whose content the
 // submap can have observed. Sorted, unique.
 std::vector<geo::TileKey> TilesTouched(const Submap& submap, int z, double radius_m);

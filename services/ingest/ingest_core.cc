@@ -6,6 +6,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
+#include "common/db/arrays.h"
 #include "common/submap/submap_geometry.h"
 #include "common/util/sha256.h"
 #include "common/util/status_macros.h"
@@ -42,19 +43,7 @@ std::string IntArray(const std::vector<geo::TileKey>& tiles, int64_t (*field)(co
   std::vector<int64_t> values;
   values.reserve(tiles.size());
   for (const geo::TileKey& tile : tiles) values.push_back(field(tile));
-  return absl::StrCat("{", absl::StrJoin(values, ","), "}");
-}
-
-// Runs `body` inside BEGIN/COMMIT, rolling back on any error.
-template <typename Body>
-absl::Status InTransaction(db::Connection& conn, Body body) {
-  SEMEDGE_RETURN_IF_ERROR(conn.ExecScript("BEGIN"));
-  absl::Status status = body();
-  if (!status.ok()) {
-    (void)conn.ExecScript("ROLLBACK");
-    return status;
-  }
-  return absl::OkStatus();
+  return db::ArrayLiteral(values);
 }
 
 }  // namespace
@@ -153,7 +142,7 @@ absl::StatusOr<IngestOutcome> IngestCore::Store(const UploadMeta& meta,
   outcome.submap_id = meta.submap_id;
   outcome.stored_bytes = blob.size();
 
-  absl::Status status = InTransaction(*conn, [&]() -> absl::Status {
+  absl::Status status = db::InTransaction(*conn, [&]() -> absl::Status {
     SEMEDGE_ASSIGN_OR_RETURN(
         db::Result inserted,
         conn->Exec(
@@ -216,7 +205,7 @@ absl::StatusOr<IngestOutcome> IngestCore::Store(const UploadMeta& meta,
     if (std::chrono::system_clock::now() > deadline) {
       return absl::DeadlineExceededError("deadline passed before the submap was committed");
     }
-    return conn->ExecScript("COMMIT");
+    return absl::OkStatus();
   });
   if (outcome.duplicate) return outcome;
   if (!status.ok()) return status;

@@ -13,6 +13,7 @@
 #include "common/db/connection.h"
 #include "common/geo/tile_math.h"
 #include "common/submap/codec.h"
+#include "common/submap/submap_geometry.h"
 #include "common/submap/validate.h"
 #include "spdlog/logger.h"
 
@@ -51,7 +52,7 @@ class IngestCore {
     uint64_t max_upload_bytes = 16u << 20;
     // Radius around the keyframe track that the camera sees, metres: the footprint's buffer
     // and the reach of tile membership.
-    double footprint_radius_m = 40.0;
+    double footprint_radius_m = submap::kFootprintRadiusM;
     // Zoom of the processing tiles.
     int processing_zoom = geo::kProcessingZoom;
     submap::CodecOptions codec;

@@ -19,6 +19,7 @@
 #include "common/auth/token.h"
 #include "common/db/connection.h"
 #include "common/db/migrations.h"
+#include "common/util/env.h"
 #include "common/util/logging.h"
 #include "services/ingest/ingest_core.h"
 #include "services/ingest/ingest_service.h"
@@ -36,11 +37,7 @@ ABSL_FLAG(std::string, log_level, "", "trace, debug, info, warn or error (defaul
 
 namespace {
 
-std::string FlagOrEnv(const std::string& flag, const char* env, const std::string& fallback) {
-  if (!flag.empty()) return flag;
-  const char* value = std::getenv(env);
-  return value != nullptr && value[0] != '\0' ? value : fallback;
-}
+using semedge::util::FlagOrEnv;
 
 absl::StatusOr<std::string> LoadSecret() {
   const std::string file = FlagOrEnv(absl::GetFlag(FLAGS_token_secret_file), "SEMEDGE_TOKEN_SECRET_FILE", "");
@@ -84,27 +81,14 @@ int main(int argc, char** argv) {
   pthread_sigmask(SIG_BLOCK, &stop_signals, nullptr);
 
   // Wait for the database (it may start after us), then bring the schema up to date.
-  const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(absl::GetFlag(FLAGS_db_wait_s));
-  auto backoff = std::chrono::milliseconds(200);
-  while (true) {
-    absl::StatusOr<semedge::db::Connection> conn = semedge::db::Connection::Open(db_url);
-    absl::Status status = conn.status();
-    if (conn.ok()) {
-      absl::StatusOr<semedge::db::MigrationSummary> summary = semedge::db::ApplyMigrations(*conn);
-      status = summary.status();
-      if (summary.ok()) {
-        logger->info("schema_ready version={} applied={}", summary->schema_version, summary->applied);
-        break;
-      }
-    }
-    if (status.code() != absl::StatusCode::kUnavailable || std::chrono::steady_clock::now() > give_up) {
-      logger->error("database_error error=\"{}\"", status.message());
-      return 1;
-    }
-    logger->warn("database_waiting error=\"{}\"", status.message());
-    std::this_thread::sleep_for(backoff);
-    backoff = std::min(backoff * 2, std::chrono::milliseconds(5000));
+  absl::StatusOr<semedge::db::MigrationSummary> schema = semedge::db::AwaitSchema(
+      db_url, std::chrono::seconds(absl::GetFlag(FLAGS_db_wait_s)),
+      [&](const absl::Status& status) { logger->warn("database_waiting error=\"{}\"", status.message()); });
+  if (!schema.ok()) {
+    logger->error("database_error error=\"{}\"", schema.status().message());
+    return 1;
   }
+  logger->info("schema_ready version={} applied={}", schema->schema_version, schema->applied);
 
   semedge::db::ConnectionPool pool(db_url, absl::GetFlag(FLAGS_db_connections));
   semedge::ingest::IngestCore::Options core_options;

@@ -16,17 +16,62 @@ semedge_add_library(NAME merge_core
     OpenCV::opencv
 )
 
-# merge_test_util.cc records simulated drives for the tests (vehicle simulator).
+# Simulated drives for the tests, recorded with the vehicle simulator, with their truth.
+semedge_add_library(NAME merge_testing
+  SRCS merge_test_util.cc
+  PUBLIC_LINK
+    semedge::merge_core
+    semedge::sim_app
+    semedge::submap
+)
+
 semedge_add_test(NAME merge_core_test
   SRCS
     descriptor_matcher_test.cc
     merge_core_test.cc
     merge_cost_functors_test.cc
-    merge_test_util.cc
     tile_frame_test.cc
   LINK
-    semedge::merge_core
-    semedge::sim_app
-    semedge::submap
+    semedge::merge_testing
   TIMEOUT 120
 )
+
+# The worker's database side: the tile's submaps and poses, and the job handler.
+semedge_add_library(NAME merge_worker
+  SRCS
+    tile_merger.cc
+    tile_store.cc
+  PUBLIC_LINK
+    semedge::merge_core
+    semedge::db
+    semedge::jobs
+    semedge::submap
+    spdlog::spdlog
+  PRIVATE_LINK
+    semedge::util
+    nlohmann_json::nlohmann_json
+)
+
+semedge_add_executable(NAME semedge-merge
+  SRCS main.cc
+  LINK
+    semedge::merge_worker
+    semedge::util
+    absl::flags
+    absl::flags_parse
+    absl::flags_usage
+)
+
+semedge_add_test(NAME tile_merger_test
+  SRCS tile_merger_test.cc
+  LINK
+    semedge::merge_worker
+    semedge::merge_testing
+    semedge::ingest_core
+    semedge::eval_scenario
+    semedge::db_testing
+    semedge::util
+  TIMEOUT 300
+)
+target_compile_definitions(tile_merger_test PRIVATE SEMEDGE_BIN_DIR="${CMAKE_BINARY_DIR}/bin")
+add_dependencies(tile_merger_test semedge-merge)

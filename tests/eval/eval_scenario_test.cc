@@ -103,12 +103,24 @@ TEST_F(EvalScenarioTest, ServicesAndInprocReportTheSameData) {
   EXPECT_FALSE(inproc["peak_rss_mib"].contains("ingest"));
   EXPECT_TRUE(services["runtime_s"].contains("total"));
   EXPECT_TRUE(services["runtime_s"].contains("ingest"));
+  // The merge ran in both modes, on the same inputs, to the same poses.
+  EXPECT_FALSE(services["stages"]["missing"].contains("merge"));
+  const nlohmann::json& merged = services["trajectory"];
+  EXPECT_EQ(merged["ate_merged_m"], inproc["trajectory"]["ate_merged_m"]);
+  EXPECT_EQ(merged["registration_success"], inproc["trajectory"]["registration_success"]);
+  EXPECT_EQ(merged["tiles_merged"], inproc["trajectory"]["tiles_merged"]);
+  EXPECT_GE(merged["tiles_merged"].get<int>(), 1);
+  EXPECT_LT(merged["ate_merged_m"].get<double>(), ate);
+  EXPECT_GT(merged["inter_session_pairs_tried"].get<int>(), 0);
+  EXPECT_GT(merged["registration_success"].get<double>(), 0.0);
+  EXPECT_LE(merged["registration_success"].get<double>(), 1.0);
+  EXPECT_GT(services["peak_rss_mib"]["merge-0"].get<double>(), 1.0);
   // Stages the backend lacks are reported as missing, their figures null.
   EXPECT_TRUE(services["accuracy"]["absolute"].is_null());
-  EXPECT_TRUE(services["stages"]["missing"].contains("merge"));
+  EXPECT_TRUE(services["stages"]["missing"].contains("reconstruct"));
 
-  for (const char* file : {"report.md", "map.png", "keyframe_error_histogram.png", "trajectories/truth.tum",
-                           "trajectories/frontend.tum"}) {
+  for (const char* file : {"report.md", "map.png", "keyframe_error_histogram.png", "merged_keyframe_error_histogram.png",
+                           "trajectories/truth.tum", "trajectories/frontend.tum", "trajectories/merged.tum"}) {
     EXPECT_TRUE(fs::exists(*root_ / "services" / file)) << file;
     EXPECT_GT(fs::file_size(*root_ / "services" / file), 100u) << file;
   }

@@ -19,4 +19,13 @@ if(TARGET semedge_sim_app)
       absl::flags_parse
   )
   target_compile_definitions(semedge-bench-sim PRIVATE SEMEDGE_SHARED_DIR_DEFAULT="${SEMEDGE_SHARED_DIR}")
+
+  semedge_add_executable(NAME semedge-bench-merge
+    SRCS merge_bench.cc
+    LINK
+      semedge::merge_worker
+      semedge::merge_testing
+      absl::flags
+      absl::flags_parse
+  )
 endif()

@@ -29,6 +29,7 @@ ABSL_FLAG(std::string, db_url, "", "use this database instead of a throwaway Pos
 ABSL_FLAG(std::string, bin_dir, "", "where the service programs are (default: beside this program)");
 ABSL_FLAG(int, vehicles, 4, "vehicles uploading at once");
 ABSL_FLAG(int, threads, 2, "drives recorded in parallel");
+ABSL_FLAG(int, merge_workers, 2, "semedge-merge processes (services mode)");
 ABSL_FLAG(bool, serve, false, "keep the services up after the report until interrupted (services mode)");
 ABSL_FLAG(std::string, out, "", "output directory (report.json, report.md, pictures)");
 
@@ -68,6 +69,7 @@ int Main(const char* argv0) {
   options.inproc = absl::GetFlag(FLAGS_inproc);
   options.db_url = absl::GetFlag(FLAGS_db_url);
   options.vehicles = absl::GetFlag(FLAGS_vehicles);
+  options.merge_workers = absl::GetFlag(FLAGS_merge_workers);
   options.bin_dir = absl::GetFlag(FLAGS_bin_dir);
   options.keep_serving = absl::GetFlag(FLAGS_serve) && !options.inproc;
   if (options.bin_dir.empty()) {

@@ -104,7 +104,6 @@ absl::Status DriveSimulator::Options::Validate() const {
 absl::StatusOr<Drive> DriveSimulator::Simulate(const World& world, std::mt19937_64& rng) const {
   if (absl::Status valid = options_.Validate(); !valid.ok()) return valid;
   std::uniform_real_distribution<double> unit(0.0, 1.0);
-  std::normal_distribution<double> normal(0.0, 1.0);
 
   // A route from a random road lane; some lanes lead into dead ends, so try several.
   std::vector<LaneId> starts;
@@ -168,12 +167,21 @@ absl::StatusOr<Drive> DriveSimulator::Simulate(const World& world, std::mt19937_
       offset_m[i] += side * lane.width_m * (out - in);
     }
   }
-  // Wander: low-pass filtered noise, correlation length about 50 m.
-  double wander = 0.0;
-  const double keep = std::exp(-kStepM / 50.0);
+  // Wander: a driver's slow weave inside the lane, smooth as steering is: a few sinusoids of
+  // wavelengths between 40 and 160 m with random phases, together of standard deviation
+  // lateral_wander_m (their curvature stays below 0.004 1/m at the default).
+  constexpr int kWanderWaves = 3;
+  double wavelength_m[kWanderWaves];
+  double phase_rad[kWanderWaves];
+  for (int k = 0; k < kWanderWaves; ++k) {
+    wavelength_m[k] = 40.0 * std::pow(4.0, unit(rng));
+    phase_rad[k] = 2.0 * M_PI * unit(rng);
+  }
+  const double amplitude_m = options_.lateral_wander_m * std::sqrt(2.0 / kWanderWaves);
   for (int i = 0; i < samples; ++i) {
-    wander = keep * wander + std::sqrt(1.0 - keep * keep) * options_.lateral_wander_m * normal(rng);
-    offset_m[i] += wander;
+    for (int k = 0; k < kWanderWaves; ++k) {
+      offset_m[i] += amplitude_m * std::sin(2.0 * M_PI * i * kStepM / wavelength_m[k] + phase_rad[k]);
+    }
   }
   auto offset_at = [&](double s_m) {
     const double x = std::clamp(s_m / kStepM, 0.0, static_cast<double>(samples - 1));

@@ -15,6 +15,7 @@ semedge_add_library(NAME eval_scenario
     absl::statusor
   PRIVATE_LINK
     semedge::db
+    semedge::merge_worker
     semedge::submap
     semedge::geo
     semedge::uploader

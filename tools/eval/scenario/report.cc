@@ -4,6 +4,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
@@ -99,6 +100,14 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
   if (absl::Status s = WriteTum((out / "trajectories" / "frontend.tum").string(), frontend); !s.ok()) return s;
   absl::StatusOr<AteResult> ate = ComputeAte(truth, frontend, AteOptions());
   if (!ate.ok()) return ate.status();
+  std::optional<AteResult> merged_ate;
+  if (!result.merged.empty()) {
+    const Trajectory merged = ToTrajectory(result.merged);
+    if (absl::Status s = WriteTum((out / "trajectories" / "merged.tum").string(), merged); !s.ok()) return s;
+    absl::StatusOr<AteResult> computed = ComputeAte(truth, merged, AteOptions());
+    if (!computed.ok()) return computed.status();
+    merged_ate = std::move(*computed);
+  }
 
   // report.json
   nlohmann::json& j = report.json;
@@ -120,8 +129,15 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
   j["gps_bound_m"] = gps_bound.ok() ? nlohmann::json(*gps_bound) : nlohmann::json();
   j["trajectory"] = {{"ate_frontend_m", ate->unaligned.rmse_m},
                      {"ate_frontend_aligned_m", ate->has_alignment ? nlohmann::json(ate->aligned.rmse_m) : nlohmann::json()},
-                     {"ate_merged_m", nullptr},
-                     {"registration_success", nullptr}};
+                     {"ate_merged_m", merged_ate ? nlohmann::json(merged_ate->unaligned.rmse_m) : nlohmann::json()},
+                     {"ate_merged_aligned_m", merged_ate && merged_ate->has_alignment
+                                                  ? nlohmann::json(merged_ate->aligned.rmse_m)
+                                                  : nlohmann::json()},
+                     {"registration_success", merged_ate ? nlohmann::json(result.registration_success())
+                                                         : nlohmann::json()},
+                     {"tiles_merged", result.tiles_merged},
+                     {"inter_session_pairs_tried", result.inter_session_pairs_tried},
+                     {"inter_session_closures_accepted", result.inter_session_closures_accepted}};
   const double km = std::max(result.record.km, 1e-9);
   j["bandwidth"] = {{"bytes_per_km", result.bytes_stored / km},
                     {"parts",
@@ -161,12 +177,15 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
     canvas.Polyline(points, boundary ? cv::Scalar(120, 120, 120) : cv::Scalar(200, 170, 150), 1, edge.closed);
   }
   constexpr double kErrorScaleM = 3.0;
-  for (size_t i = 0; i < ate->unaligned_errors_m.size() && i < result.frontend.size(); ++i) {
-    canvas.Dot(result.frontend[i].position.head<2>(), ErrorColour(ate->unaligned_errors_m[i], kErrorScaleM), 2);
+  // The keyframes as the backend has them: merged where the merge ran, else the frontend's.
+  const std::vector<KeyframePose>& shown = merged_ate ? result.merged : result.frontend;
+  const AteResult& shown_ate = merged_ate ? *merged_ate : *ate;
+  for (size_t i = 0; i < shown_ate.unaligned_errors_m.size() && i < shown.size(); ++i) {
+    canvas.Dot(shown[i].position.head<2>(), ErrorColour(shown_ate.unaligned_errors_m[i], kErrorScaleM), 2);
   }
-  canvas.Title(absl::StrFormat("%s: %d sessions, %.1f km; frontend keyframes coloured by position error "
-                               "(ATE %.2f m)",
-                               options.world.kind, options.record.sessions, result.record.km, ate->unaligned.rmse_m));
+  canvas.Title(absl::StrFormat("%s: %d sessions, %.1f km; %s keyframes coloured by position error (ATE %.2f m)",
+                               options.world.kind, options.record.sessions, result.record.km,
+                               merged_ate ? "merged" : "frontend", shown_ate.unaligned.rmse_m));
   canvas.Legend({{"ground truth: drivable-area boundary", cv::Scalar(120, 120, 120)},
                  {"ground truth: markings", cv::Scalar(200, 170, 150)}});
   canvas.ErrorScale(kErrorScaleM, "keyframe position error");
@@ -180,6 +199,15 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
     return s;
   }
   report.pictures.push_back(hist_png);
+  if (merged_ate) {
+    const std::string merged_png = (out / "merged_keyframe_error_histogram.png").string();
+    if (absl::Status s = SaveHistogram(merged_ate->unaligned_errors_m, kErrorScaleM, 30,
+                                       "merged keyframe position error (after merge)", "error, m", merged_png);
+        !s.ok()) {
+      return s;
+    }
+    report.pictures.push_back(merged_png);
+  }
 
   // Summary table and report.md.
   std::string& t = report.summary_table;
@@ -191,6 +219,14 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
                         result.frontend.size(), result.submaps_stored);
   absl::StrAppendFormat(&t, "  %-34s %.2f m (aligned %.2f m)\n", "keyframe ATE, frontend", ate->unaligned.rmse_m,
                         ate->has_alignment ? ate->aligned.rmse_m : NAN);
+  if (merged_ate) {
+    absl::StrAppendFormat(&t, "  %-34s %.2f m (aligned %.2f m), %d tiles\n", "keyframe ATE, merged",
+                          merged_ate->unaligned.rmse_m, merged_ate->has_alignment ? merged_ate->aligned.rmse_m : NAN,
+                          result.tiles_merged);
+    absl::StrAppendFormat(&t, "  %-34s %.3f (%d of %d keyframe pairs between sessions)\n", "registration success",
+                          result.registration_success(), result.inter_session_closures_accepted,
+                          result.inter_session_pairs_tried);
+  }
   absl::StrAppendFormat(&t, "  %-34s %.3f m\n", "GPS-averaging bound", gps_bound.ok() ? *gps_bound : NAN);
   absl::StrAppendFormat(&t, "  %-34s %.1f KB/km (contours %.1f, landmarks %.1f, observations %.1f)\n", "bandwidth",
                         result.bytes_stored / km / 1e3, result.record.bytes_contours / km / 1e3,
@@ -206,7 +242,9 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
   std::ofstream md(out / "report.md");
   md << "# semedge evaluation\n\n```\n" << t << "```\n\n";
   md << "![map](map.png)\n\n![keyframe errors](keyframe_error_histogram.png)\n\n";
-  md << "Trajectories (TUM): `trajectories/truth.tum`, `trajectories/frontend.tum`. Figures: `report.json`.\n";
+  if (merged_ate) md << "![merged keyframe errors](merged_keyframe_error_histogram.png)\n\n";
+  md << "Trajectories (TUM): `trajectories/truth.tum`, `trajectories/frontend.tum`"
+     << (merged_ate ? ", `trajectories/merged.tum`" : "") << ". Figures: `report.json`.\n";
   if (!md) return absl::InternalError((out / "report.md").string() + ": cannot write");
   return report;
 }

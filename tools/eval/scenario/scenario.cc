@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <set>
 #include <sstream>
 #include <thread>
 
@@ -20,9 +21,14 @@
 #include "common/db/embedded_postgis.h"
 #include "common/db/migrations.h"
 #include "common/geo/local_frame.h"
+#include "common/geo/tile_math.h"
 #include "common/submap/codec.h"
+#include "common/submap/submap_geometry.h"
 #include "common/submap/validate.h"
 #include "common/util/hex.h"
+#include "nlohmann/json.hpp"
+#include "services/merge/tile_merger.h"
+#include "services/merge/tile_store.h"
 #include "tools/eval/scenario/service_process.h"
 
 namespace semedge::eval {
@@ -127,6 +133,128 @@ absl::StatusOr<std::vector<std::string>> StoredBlobs(db::Connection& conn) {
   return blobs;
 }
 
+using TilePoses = std::map<geo::TileKey, std::map<merge::KeyframeId, merge::GlobalPose>>;
+
+// Adds a tile's merge figures (tiles.merge_stats, TileMerger::Outcome::StatsJson).
+absl::Status AddMergeStats(const std::string& stats_json, ScenarioResult* result) {
+  const nlohmann::json stats = nlohmann::json::parse(stats_json, nullptr, /*allow_exceptions=*/false);
+  if (!stats.is_object()) return absl::DataLossError(absl::StrCat("tiles.merge_stats: not a JSON object: ", stats_json));
+  ++result->tiles_merged;
+  result->inter_session_pairs_tried += stats.value("inter_session_pairs_tried", int64_t{0});
+  result->inter_session_closures_accepted += stats.value("inter_session_closures_accepted", int64_t{0});
+  return absl::OkStatus();
+}
+
+// Starts the merge workers, waits until no merge job is pending or running, stops them.
+absl::Status RunMergeWorkers(const ScenarioOptions& options,
+                             const std::string& db_url,
+                             const fs::path& logs,
+                             ScenarioResult* result,
+                             std::vector<std::unique_ptr<ServiceProcess>>* workers) {
+  for (int i = 0; i < options.merge_workers; ++i) {
+    const std::string name = absl::StrCat("merge-", i);
+    absl::StatusOr<std::unique_ptr<ServiceProcess>> worker = ServiceProcess::Start(
+        name, (fs::path(options.bin_dir) / "semedge-merge").string(),
+        {absl::StrCat("--db_url=", db_url), absl::StrCat("--worker_id=eval-", name), "--poll_ms=500",
+         absl::StrCat("--margin_m=", options.merge_margin_m)},
+        (logs / (name + ".log")).string());
+    if (!worker.ok()) return worker.status();
+    workers->push_back(std::move(*worker));
+  }
+  absl::StatusOr<db::Connection> conn = db::Connection::Open(db_url);
+  if (!conn.ok()) return conn.status();
+  int64_t last_left = -1;
+  while (true) {
+    absl::StatusOr<db::Result> jobs = conn->Exec(
+        "SELECT count(*) FILTER (WHERE state IN ('pending', 'running')), count(*) FILTER (WHERE state = 'failed'),"
+        " count(*) FROM jobs WHERE kind = 'merge'");
+    if (!jobs.ok()) return jobs.status();
+    const int64_t left = jobs->GetInt64(0, 0);
+    if (left != last_left) {
+      Say(options, absl::StrCat("merge: ", jobs->GetInt64(0, 2) - left, " of ", jobs->GetInt64(0, 2), " tiles done",
+                                jobs->GetInt64(0, 1) > 0 ? absl::StrCat(", ", jobs->GetInt64(0, 1), " parked") : ""));
+      last_left = left;
+    }
+    if (left == 0) break;
+    for (auto& worker : *workers) {
+      if (!worker->Running()) {
+        return absl::InternalError(absl::StrCat(worker->name(), " exited:\n", worker->LogTail()));
+      }
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  }
+  for (auto& worker : *workers) {
+    result->peak_rss_mib[worker->name()] = worker->PeakRssMib();
+  }
+  return absl::OkStatus();
+}
+
+// The aligned poses and merge figures of every merged tile.
+absl::StatusOr<TilePoses> ReadMergedTiles(db::Connection& conn, ScenarioResult* result) {
+  absl::StatusOr<db::Result> tiles =
+      conn.Exec("SELECT z, x, y, merge_stats::text FROM tiles WHERE merge_version > 0 ORDER BY z, x, y");
+  if (!tiles.ok()) return tiles.status();
+  TilePoses poses;
+  for (int r = 0; r < tiles->rows(); ++r) {
+    const geo::TileKey tile{static_cast<int>(tiles->GetInt64(r, 0)), tiles->GetInt64(r, 1), tiles->GetInt64(r, 2)};
+    if (absl::Status added = AddMergeStats(std::string(tiles->Get(r, 3)), result); !added.ok()) return added;
+    absl::StatusOr<merge::StoredPoses> stored = merge::LoadAlignedPoses(conn, tile);
+    if (!stored.ok()) return stored.status();
+    poses[tile] = std::move(stored->poses);
+  }
+  return poses;
+}
+
+// The merge of every tile that the submaps touch, as the workers do it.
+absl::StatusOr<TilePoses> MergeInProcess(const ScenarioOptions& options,
+                                         const std::vector<submap::Submap>& submaps,
+                                         ScenarioResult* result) {
+  std::set<geo::TileKey> tiles;
+  for (const submap::Submap& submap : submaps) {
+    for (const geo::TileKey& tile : submap::TilesTouched(submap, geo::kProcessingZoom, submap::kFootprintRadiusM)) {
+      tiles.insert(tile);
+    }
+  }
+  std::vector<const submap::Submap*> pointers;
+  for (const submap::Submap& submap : submaps) pointers.push_back(&submap);
+  const merge::MergeCore core{merge::MergeCore::Options()};
+  TilePoses poses;
+  int done = 0;
+  for (const geo::TileKey& tile : tiles) {
+    merge::TileMerger::Outcome outcome;
+    absl::StatusOr<merge::MergeResult> merged =
+        merge::MergeTileInputs(core, tile, options.merge_margin_m, pointers, {});
+    if (!merged.ok()) return merged.status();
+    if (!merged->summary.success) {
+      return absl::InternalError(absl::StrCat("merge of tile ", tile.ToString(), " failed: ", merged->summary.reason));
+    }
+    outcome.summary = merged->summary;
+    if (absl::Status added = AddMergeStats(outcome.StatsJson(), result); !added.ok()) return added;
+    poses[tile] = merged->GlobalPoses();
+    Say(options, absl::StrCat("merge: ", ++done, " of ", tiles.size(), " tiles done"));
+  }
+  return poses;
+}
+
+// Per keyframe, its pose from the tile that contains it, else from any tile that merged it.
+std::map<std::pair<std::string, int>, merge::GlobalPose> PickKeyframePoses(const TilePoses& tiles) {
+  std::map<std::pair<std::string, int>, merge::GlobalPose> picked;
+  std::set<std::pair<std::string, int>> from_own_tile;
+  for (const auto& [tile, poses] : tiles) {
+    for (const auto& [id, pose] : poses) {
+      const std::pair<std::string, int> key{id.submap_id, id.keyframe_index};
+      const bool own = geo::TileContaining(pose.position.longitude_deg, pose.position.latitude_deg, tile.z) == tile;
+      if (own) {
+        picked[key] = pose;
+        from_own_tile.insert(key);
+      } else if (!from_own_tile.count(key)) {
+        picked.emplace(key, pose);
+      }
+    }
+  }
+  return picked;
+}
+
 }  // namespace
 
 absl::StatusOr<ScenarioResult> RunScenario(const ScenarioOptions& options, const vehicle_sim::World& world) {
@@ -154,6 +282,8 @@ absl::StatusOr<ScenarioResult> RunScenario(const ScenarioOptions& options, const
   std::vector<std::string> blobs;
   std::unique_ptr<db::EmbeddedPostgis> embedded;
   std::unique_ptr<ServiceProcess> ingest;
+  std::vector<std::unique_ptr<ServiceProcess>> merge_workers;
+  TilePoses tile_poses;
   auto stack = std::make_shared<ServiceStack>();
   if (options.inproc) {
     absl::StatusOr<std::vector<vehicle_sim::RecordedSubmap>> files = vehicle_sim::ListRecordedSubmaps(recording.string());
@@ -226,6 +356,12 @@ absl::StatusOr<ScenarioResult> RunScenario(const ScenarioOptions& options, const
     }
     timer.Done("ingest");
 
+    Say(options, absl::StrCat("merging with ", options.merge_workers, " semedge-merge workers"));
+    if (absl::Status merged = RunMergeWorkers(options, db_url, out / "logs", &result, &merge_workers); !merged.ok()) {
+      return merged;
+    }
+    timer.Done("merge");
+
     absl::StatusOr<db::Connection> conn = db::Connection::Open(db_url);
     if (!conn.ok()) return conn.status();
     absl::StatusOr<db::Result> jobs = conn->Exec("SELECT kind || ':' || state, count(*) FROM jobs GROUP BY 1 ORDER BY 1");
@@ -234,27 +370,52 @@ absl::StatusOr<ScenarioResult> RunScenario(const ScenarioOptions& options, const
     absl::StatusOr<std::vector<std::string>> stored = StoredBlobs(*conn);
     if (!stored.ok()) return stored.status();
     blobs = std::move(*stored);
+    absl::StatusOr<TilePoses> poses = ReadMergedTiles(*conn, &result);
+    if (!poses.ok()) return poses.status();
+    tile_poses = std::move(*poses);
     timer.Done("read_back");
   }
-  result.stages_missing["merge"] = "no merge worker yet: keyframes keep their frontend poses";
   result.stages_missing["reconstruct"] = "no reconstruct worker yet: no map edges to evaluate";
   result.stages_missing["serve"] = "no tile server yet";
 
   // What was stored, against the truth.
   absl::StatusOr<std::map<std::pair<std::string, int>, KeyframePose>> truth = ReadTruth(recording.string());
   if (!truth.ok()) return truth.status();
+  std::vector<submap::Submap> submaps;
   for (const std::string& blob : blobs) {
     absl::StatusOr<submap::Submap> submap = submap::DecodeCompressed(blob);
     if (!submap.ok()) return submap.status();
     if (absl::Status valid = submap::Validate(*submap); !valid.ok()) return valid;
     ++result.submaps_stored;
     result.bytes_stored += blob.size();
+    submaps.push_back(std::move(*submap));
+  }
+  std::sort(submaps.begin(), submaps.end(),
+            [](const submap::Submap& a, const submap::Submap& b) { return a.submap_id < b.submap_id; });
+  if (options.inproc) {
+    absl::StatusOr<TilePoses> poses = MergeInProcess(options, submaps, &result);
+    if (!poses.ok()) return poses.status();
+    tile_poses = std::move(*poses);
+    timer.Done("merge");
+  }
+  const std::map<std::pair<std::string, int>, merge::GlobalPose> merged_poses = PickKeyframePoses(tile_poses);
+  for (const submap::Submap* submap = submaps.data(); submap != submaps.data() + submaps.size(); ++submap) {
     for (const KeyframePose& pose : KeyframesInWorld(*submap, world)) {
       const auto true_pose = truth->find({pose.submap_id, pose.keyframe_index});
       if (true_pose == truth->end()) {
         return absl::DataLossError(absl::StrCat("no truth for ", pose.submap_id, " keyframe ", pose.keyframe_index));
       }
+      const auto merged = merged_poses.find({pose.submap_id, pose.keyframe_index});
+      if (merged == merged_poses.end()) {
+        return absl::DataLossError(absl::StrCat("no tile merged ", pose.submap_id, " keyframe ", pose.keyframe_index));
+      }
+      KeyframePose merged_pose = pose;
+      const geo::Wgs84& p = merged->second.position;
+      merged_pose.position = world.frame().ToEnu(p.latitude_deg, p.longitude_deg, p.altitude_m);
+      // The ENU frames at the keyframe and at the world's origin differ by microradians here.
+      merged_pose.rotation = merged->second.enu_from_vehicle;
       result.frontend.push_back(pose);
+      result.merged.push_back(merged_pose);
       result.truth.push_back(true_pose->second);
       result.keyframes_by_session[submap->session_id].push_back(pose.position);
     }
@@ -263,12 +424,14 @@ absl::StatusOr<ScenarioResult> RunScenario(const ScenarioOptions& options, const
   for (size_t i = 0; i < order.size(); ++i) order[i] = i;
   std::sort(order.begin(), order.end(),
             [&](size_t a, size_t b) { return result.frontend[a].stamp_ns < result.frontend[b].stamp_ns; });
-  std::vector<KeyframePose> frontend, truth_sorted;
+  std::vector<KeyframePose> frontend, merged_sorted, truth_sorted;
   for (size_t i : order) {
     frontend.push_back(result.frontend[i]);
+    merged_sorted.push_back(result.merged[i]);
     truth_sorted.push_back(result.truth[i]);
   }
   result.frontend = std::move(frontend);
+  result.merged = std::move(merged_sorted);
   result.truth = std::move(truth_sorted);
   timer.Done("evaluate_inputs");
 
@@ -277,9 +440,13 @@ absl::StatusOr<ScenarioResult> RunScenario(const ScenarioOptions& options, const
     if (options.keep_serving) {
       stack->database = std::move(embedded);
       stack->ingest = std::move(ingest);
+      stack->merge = std::move(merge_workers);
       result.stack = stack;
-    } else if (absl::Status stopped = ingest->Stop(); !stopped.ok()) {
-      return stopped;
+    } else {
+      for (auto& worker : merge_workers) {
+        if (absl::Status stopped = worker->Stop(); !stopped.ok()) return stopped;
+      }
+      if (absl::Status stopped = ingest->Stop(); !stopped.ok()) return stopped;
     }
   }
   result.peak_rss_mib["eval"] = SelfPeakRssMib();

@@ -48,6 +48,11 @@ struct ScenarioOptions {
   bool progress = true;
   // Leave the services running when done (services mode): ScenarioResult::stack holds them.
   bool keep_serving = false;
+  // semedge-merge processes (services mode); they start once every submap is stored, so
+  // that each tile is merged once, as --inproc does.
+  int merge_workers = 2;
+  // The workers' --margin_m.
+  double merge_margin_m = 40.0;
 };
 
 // The services of a services-mode run, kept up for browsing when asked; they stop when
@@ -55,6 +60,7 @@ struct ScenarioOptions {
 struct ServiceStack {
   std::unique_ptr<db::EmbeddedPostgis> database;  // null with --db_url
   std::unique_ptr<ServiceProcess> ingest;
+  std::vector<std::unique_ptr<ServiceProcess>> merge;
   std::string db_url;
   std::string ingest_target;
   std::string token_secret_file;
@@ -88,6 +94,19 @@ struct ScenarioResult {
   // frame) and the truth, in the same order, sorted by time.
   std::vector<KeyframePose> frontend;
   std::vector<KeyframePose> truth;
+  // After merge, in the same order (empty when the merge did not run). A keyframe merged in
+  // several tiles (the tiles' margins overlap) takes the pose of the tile that contains it.
+  std::vector<KeyframePose> merged;
+  // Merge figures summed over the tiles.
+  int tiles_merged = 0;
+  int64_t inter_session_pairs_tried = 0;
+  int64_t inter_session_closures_accepted = 0;
+  // Accepted closures between sessions per keyframe pair tried (DESIGN.md, Evaluation).
+  double registration_success() const {
+    return inter_session_pairs_tried > 0
+               ? static_cast<double>(inter_session_closures_accepted) / inter_session_pairs_tried
+               : 0.0;
+  }
   // Camera centres of the keyframes, world frame, by session (for coverage).
   std::map<std::string, std::vector<Eigen::Vector3d>> keyframes_by_session;
   // With ScenarioOptions::keep_serving, the running services.

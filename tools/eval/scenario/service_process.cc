@@ -100,6 +100,13 @@ absl::Status ServiceProcess::Stop(std::chrono::milliseconds grace) {
                                           "; log ", log_path_, ":\n", LogTail()));
 }
 
+void ServiceProcess::Kill() {
+  if (!Running()) return;
+  kill(pid_, SIGKILL);
+  waitpid(pid_, &exit_status_, 0);
+  exited_ = true;
+}
+
 std::string ServiceProcess::LogTail(int lines) const {
   std::ifstream log(log_path_);
   std::deque<std::string> tail;

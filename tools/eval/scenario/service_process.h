@@ -37,6 +37,8 @@ class ServiceProcess {
   double PeakRssMib();
   // SIGTERM, then SIGKILL after `grace`; OK if it exited with status 0 or by SIGTERM.
   absl::Status Stop(std::chrono::milliseconds grace = std::chrono::seconds(10));
+  // SIGKILL at once, as a crash would end it (fault tests); waits until it is gone.
+  void Kill();
 
   const std::string& name() const { return name_; }
   const std::string& log_path() const { return log_path_; }

@@ -1,0 +1,227 @@
+// semedge-bench-merge: how the per-tile merge scales with the sessions in a tile.
+//
+// Records drives through the built-in town, picks the processing tile that the most sessions
+// cross, and merges it with the first 1, 5, 10, 20 and 50 of its sessions (as many as
+// there are) exactly as semedge-merge does (MergeTileInputs, one thread), then once more
+// incrementally: the previous solution of all but the last session held, the last one
+// added. Prints seconds per tile, keyframes per second, peak memory per merge and the
+// growth against the one-session merge of the same run: the cost per keyframe relative to it
+// (1.0 is linear growth) and the exponent between neighbouring session counts.
+// Figures also go to --out as JSON.
+
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <set>
+#include <string>
+#include <vector>
+
+#include "absl/flags/flag.h"
+#include "absl/flags/parse.h"
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
+#include "absl/strings/str_split.h"
+#include "clients/vehicle_sim/app/world_spec.h"
+#include "common/submap/submap_geometry.h"
+#include "services/merge/merge_test_util.h"
+#include "services/merge/tile_merger.h"
+#include "tools/bench/bench_report.h"
+
+ABSL_FLAG(int, sessions, 50, "drives recorded");
+ABSL_FLAG(double, km_per_session, 0.6, "route length per drive, km");
+ABSL_FLAG(std::string, counts, "1,5,10,20,50", "session counts to merge");
+ABSL_FLAG(uint64_t, seed, 3, "seed of the drives");
+ABSL_FLAG(double, margin_m, 40.0, "tile margin, as semedge-merge --margin_m");
+ABSL_FLAG(std::string, out, "build/bench/merge.json", "JSON figures");
+
+namespace semedge::merge {
+namespace {
+
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+
+// Resets the peak resident set (VmHWM) of this process, so that the next reading is the peak
+// of what follows; false where the kernel does not allow it.
+bool ResetPeakRss() {
+  std::ofstream clear("/proc/self/clear_refs");
+  clear << "5";
+  return static_cast<bool>(clear);
+}
+
+double ReadProcStatusMib(const std::string& field) {
+  std::ifstream status("/proc/self/status");
+  std::string line;
+  while (std::getline(status, line)) {
+    if (line.rfind(field + ":", 0) == 0) return std::stod(line.substr(field.size() + 1)) / 1024.0;
+  }
+  return 0.0;
+}
+
+struct Run {
+  int sessions = 0;
+  int keyframes = 0;
+  double seconds = 0.0;
+  double peak_mib = 0.0;
+  // Above the resident set before the merge.
+  double added_mib = 0.0;
+  int closures = 0;
+  bool success = false;
+};
+
+Run Merge(const MergeCore& core,
+          const geo::TileKey& tile,
+          const std::vector<const submap::Submap*>& submaps,
+          std::map<KeyframeId, GlobalPose> previous,
+          int sessions,
+          MergeResult* kept) {
+  Run run;
+  run.sessions = sessions;
+  ResetPeakRss();
+  const double before = ReadProcStatusMib("VmRSS");
+  const Clock::time_point start = Clock::now();
+  absl::StatusOr<MergeResult> result = MergeTileInputs(core, tile, absl::GetFlag(FLAGS_margin_m), submaps,
+                                                       std::move(previous));
+  run.seconds = std::chrono::duration<double>(Clock::now() - start).count();
+  run.peak_mib = ReadProcStatusMib("VmHWM");
+  run.added_mib = std::max(0.0, run.peak_mib - before);
+  if (!result.ok()) {
+    std::fprintf(stderr, "merge failed: %s\n", std::string(result.status().message()).c_str());
+    return run;
+  }
+  run.keyframes = result->summary.num_keyframes;
+  run.closures = result->summary.num_closures_accepted;
+  run.success = result->summary.success;
+  if (kept != nullptr) *kept = std::move(*result);
+  return run;
+}
+
+int Main() {
+  absl::StatusOr<vehicle_sim::World> world = vehicle_sim::BuildWorld(vehicle_sim::WorldSpec{});
+  if (!world.ok()) {
+    std::fprintf(stderr, "world: %s\n", std::string(world.status().message()).c_str());
+    return 1;
+  }
+  const fs::path dir = fs::temp_directory_path() / absl::StrCat("semedge-bench-merge-", getpid());
+  std::fprintf(stderr, "recording %d drives of %.1f km ...\n", absl::GetFlag(FLAGS_sessions),
+               absl::GetFlag(FLAGS_km_per_session));
+  absl::StatusOr<testing::Recording> recording = testing::RecordSessions(
+      *world, absl::GetFlag(FLAGS_seed), absl::GetFlag(FLAGS_sessions), absl::GetFlag(FLAGS_km_per_session),
+      dir.string());
+  fs::remove_all(dir);
+  if (!recording.ok()) {
+    std::fprintf(stderr, "record: %s\n", std::string(recording.status().message()).c_str());
+    return 1;
+  }
+
+  // The tile most sessions touch, and its sessions in order of their id.
+  std::map<geo::TileKey, std::set<std::string>> sessions_of_tile;
+  for (const submap::Submap& s : recording->submaps) {
+    for (const geo::TileKey& tile : submap::TilesTouched(s, geo::kProcessingZoom, submap::kFootprintRadiusM)) {
+      sessions_of_tile[tile].insert(s.session_id);
+    }
+  }
+  geo::TileKey tile;
+  size_t most = 0;
+  for (const auto& [key, sessions] : sessions_of_tile) {
+    if (sessions.size() > most) {
+      most = sessions.size();
+      tile = key;
+    }
+  }
+  const std::vector<std::string> sessions(sessions_of_tile[tile].begin(), sessions_of_tile[tile].end());
+  std::fprintf(stderr, "tile %s: %zu sessions\n", tile.ToString().c_str(), sessions.size());
+
+  std::vector<int> counts;
+  for (absl::string_view part : absl::StrSplit(absl::GetFlag(FLAGS_counts), ',')) {
+    int n = 0;
+    if (absl::SimpleAtoi(part, &n) && n >= 1 && n <= static_cast<int>(sessions.size())) counts.push_back(n);
+  }
+  if (counts.empty() || counts.back() != static_cast<int>(sessions.size())) {
+    if (counts.empty() || counts.back() < static_cast<int>(sessions.size())) {
+      counts.push_back(static_cast<int>(sessions.size()));
+    }
+  }
+
+  const MergeCore full{MergeCore::Options()};
+  std::vector<Run> runs;
+  MergeResult before_last;
+  for (int n : counts) {
+    const std::vector<std::string> subset(sessions.begin(), sessions.begin() + n);
+    std::fprintf(stderr, "merging %d sessions ...\n", n);
+    runs.push_back(Merge(full, tile, testing::SubmapsOf(*recording, subset), {}, n, nullptr));
+  }
+  // Incremental: the solution of all but the last session, held; the last one added.
+  const int all = static_cast<int>(sessions.size());
+  Run incremental;
+  if (all >= 2) {
+    const std::vector<std::string> first(sessions.begin(), sessions.end() - 1);
+    Merge(full, tile, testing::SubmapsOf(*recording, first), {}, all - 1, &before_last);
+    MergeCore::Options hold;
+    hold.hold_warm_started = true;
+    const MergeCore held(hold);
+    std::fprintf(stderr, "adding session %d to the merged %d ...\n", all, all - 1);
+    incremental = Merge(held, tile, testing::SubmapsOf(*recording, sessions), before_last.GlobalPoses(), all, nullptr);
+  }
+
+  const Run& base = runs.front();
+  const double base_s_per_kf = base.seconds / std::max(base.keyframes, 1);
+  std::printf("\nmerge of one tile (%s), one thread; baseline: the 1-session merge of this run\n",
+              tile.ToString().c_str());
+  std::printf("  %8s %9s %9s %10s %12s %12s %9s %10s\n", "sessions", "keyframes", "seconds", "kf/s", "cost/kf vs 1",
+              "exponent", "closures", "peak MiB");
+  bench::JsonReport report;
+  std::vector<std::string> rows;
+  for (size_t i = 0; i < runs.size(); ++i) {
+    const Run& r = runs[i];
+    const double per_kf_ratio = (r.seconds / std::max(r.keyframes, 1)) / base_s_per_kf;
+    const double exponent =
+        i == 0 ? NAN : std::log(r.seconds / runs[i - 1].seconds) / std::log(double(r.sessions) / runs[i - 1].sessions);
+    std::printf("  %8d %9d %9.3f %10.0f %12.2f %12.2f %9d %10.0f%s\n", r.sessions, r.keyframes, r.seconds,
+                r.keyframes / r.seconds, per_kf_ratio, exponent, r.closures, r.peak_mib, r.success ? "" : "  FAILED");
+    rows.push_back(absl::StrFormat(
+        "{\"sessions\": %d, \"keyframes\": %d, \"seconds\": %.4f, \"keyframes_per_second\": %.1f, "
+        "\"cost_per_keyframe_vs_one_session\": %.3f, \"peak_rss_mib\": %.1f, \"added_rss_mib\": %.1f, "
+        "\"closures\": %d, \"success\": %s}",
+        r.sessions, r.keyframes, r.seconds, r.keyframes / r.seconds, per_kf_ratio, r.peak_mib, r.added_mib,
+        r.closures, r.success ? "true" : "false"));
+  }
+  const Run& last = runs.back();
+  const double growth = std::log(last.seconds / base.seconds) / std::log(double(last.sessions) / base.sessions);
+  std::printf("  growth: seconds ~ sessions^%.2f from %d to %d sessions (target: near 1); "
+              "%.0f keyframes/s per core at %d sessions (target >= 500)\n",
+              growth, base.sessions, last.sessions, last.keyframes / last.seconds, last.sessions);
+  if (all >= 2) {
+    std::printf("  incremental: session %d added to the held solution of %d: %.3f s, %.0f keyframes/s "
+                "(%.2fx the full merge's time)\n",
+                all, all - 1, incremental.seconds, incremental.keyframes / incremental.seconds,
+                incremental.seconds / last.seconds);
+  }
+  report.AddString("tile", tile.ToString());
+  report.AddRaw("runs", "[" + absl::StrJoin(rows, ", ") + "]");
+  report.Add("growth_exponent", growth);
+  report.Add("keyframes_per_second_at_most_sessions", last.keyframes / last.seconds);
+  report.Add("incremental_seconds", incremental.seconds);
+  report.Add("incremental_vs_full", incremental.seconds / last.seconds);
+  const std::string out = absl::GetFlag(FLAGS_out);
+  if (!report.Write(out)) {
+    std::fprintf(stderr, "cannot write %s\n", out.c_str());
+    return 1;
+  }
+  std::printf("figures: %s\n", out.c_str());
+  return 0;
+}
+
+}  // namespace
+}  // namespace semedge::merge
+
+int main(int argc, char** argv) {
+  absl::ParseCommandLine(argc, argv);
+  return semedge::merge::Main();
+}
