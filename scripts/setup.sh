@@ -23,6 +23,8 @@ PACKAGES=(
   debootstrap
   # tools used by the tests
   python3 python3-grpcio python3-protobuf curl procps
+  # the tile server's viewer and the real clients of its tests
+  libjs-leaflet gdal-bin python3-grpc-tools chromium
 )
 
 missing=()

@@ -1,2 +1,3 @@
 add_subdirectory(ingest)
 add_subdirectory(merge)
+add_subdirectory(tiles)

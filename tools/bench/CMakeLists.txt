@@ -29,3 +29,19 @@ if(TARGET semedge_sim_app)
       absl::flags_parse
   )
 endif()
+
+# --- semedge-bench-tiles: the tile server against the raw ST_AsMVT query (scripts/bench.sh tiles).
+semedge_add_executable(NAME semedge-bench-tiles
+  SRCS tiles_bench.cc
+  LINK
+    semedge::tiles_http
+    semedge::tiles_testing
+    semedge::db
+    semedge::util
+    fmt::fmt
+    nlohmann_json::nlohmann_json
+    PkgConfig::CPP_HTTPLIB
+    absl::flags
+    absl::flags_parse
+    Threads::Threads
+)
