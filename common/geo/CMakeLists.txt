@@ -1,5 +1,6 @@
 semedge_add_library(NAME geo
   SRCS
+    douglas_peucker.cc
     local_frame.cc
     tile_math.cc
   PUBLIC_LINK
@@ -10,4 +11,4 @@ semedge_add_library(NAME geo
   PRIVATE_LINK
     PkgConfig::GEOGRAPHICLIB
 )
-semedge_add_test(NAME geo_test SRCS local_frame_test.cc tile_math_test.cc LINK semedge::geo)
+semedge_add_test(NAME geo_test SRCS douglas_peucker_test.cc local_frame_test.cc tile_math_test.cc LINK semedge::geo)

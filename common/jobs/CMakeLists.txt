@@ -2,6 +2,7 @@ semedge_add_library(NAME jobs
   SRCS
     job_queue.cc
     worker.cc
+    worker_program.cc
   PUBLIC_LINK
     semedge::db
     semedge::geo

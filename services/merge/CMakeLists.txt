@@ -62,13 +62,25 @@ semedge_add_executable(NAME semedge-merge
     absl::flags_usage
 )
 
+# The worker tests' database side: recorded drives stored as uploads, jobs, killing workers.
+semedge_add_library(NAME worker_testing
+  SRCS worker_test_util.cc
+  PUBLIC_LINK
+    semedge::db
+    semedge::geo
+    semedge::eval_scenario
+  PRIVATE_LINK
+    semedge::ingest_core
+    semedge::submap
+    semedge::util
+)
+
 semedge_add_test(NAME tile_merger_test
   SRCS tile_merger_test.cc
   LINK
     semedge::merge_worker
     semedge::merge_testing
-    semedge::ingest_core
-    semedge::eval_scenario
+    semedge::worker_testing
     semedge::db_testing
     semedge::util
   TIMEOUT 300

@@ -7,8 +7,6 @@
 
 #include <chrono>
 #include <filesystem>
-#include <fstream>
-#include <sstream>
 #include <thread>
 
 #include <gtest/gtest.h>
@@ -19,12 +17,10 @@
 #include "common/jobs/job_queue.h"
 #include "common/jobs/worker.h"
 #include "common/util/logging.h"
-#include "common/submap/codec.h"
-#include "common/util/sha256.h"
-#include "services/ingest/ingest_core.h"
 #include "services/merge/merge_test_util.h"
 #include "services/merge/tile_frame.h"
 #include "services/merge/tile_store.h"
+#include "services/merge/worker_test_util.h"
 #include "tools/eval/scenario/service_process.h"
 
 namespace semedge::merge {
@@ -168,40 +164,13 @@ class TileMergerTest : public ::testing::Test {
 
   // Stores every recorded submap as an upload would; returns the tiles that got merge jobs.
   static std::set<geo::TileKey> IngestAll(db::ConnectionPool* pool) {
-    ingest::IngestCore core(ingest::IngestCore::Options(), pool, util::NullLogger());
-    std::set<geo::TileKey> tiles;
-    for (const auto& entry : fs::recursive_directory_iterator(*root_)) {
-      if (entry.path().extension() != ".submap") continue;
-      std::ifstream in(entry.path(), std::ios::binary);
-      std::stringstream bytes;
-      bytes << in.rdbuf();
-      const std::string blob = bytes.str();
-      absl::StatusOr<submap::Submap> submap = submap::DecodeCompressed(blob);
-      EXPECT_TRUE(submap.ok()) << entry.path() << ": " << submap.status();
-      if (!submap.ok()) continue;
-      ingest::UploadMeta meta{submap->submap_id, submap->vehicle_id, util::Sha256Hex(blob), blob.size()};
-      absl::StatusOr<ingest::IngestOutcome> outcome =
-          core.Ingest(meta, blob, std::chrono::system_clock::now() + std::chrono::seconds(30));
-      EXPECT_TRUE(outcome.ok()) << outcome.status();
-      if (outcome.ok()) tiles.insert(outcome->tiles.begin(), outcome->tiles.end());
-    }
-    return tiles;
+    absl::StatusOr<std::set<geo::TileKey>> tiles = testing::IngestRecordedSubmaps(pool, root_->string());
+    EXPECT_TRUE(tiles.ok()) << tiles.status();
+    return tiles.ok() ? *tiles : std::set<geo::TileKey>();
   }
 
-  static int64_t CountJobs(db::Connection& conn, const std::string& where) {
-    absl::StatusOr<db::Result> rows = conn.Exec("SELECT count(*) FROM jobs WHERE " + where);
-    EXPECT_TRUE(rows.ok()) << rows.status();
-    return rows.ok() ? rows->GetInt64(0, 0) : -1;
-  }
-
-  // Waits until no merge job is pending or running; false on timeout.
   static bool WaitForMerges(db::Connection& conn, std::chrono::seconds timeout) {
-    const auto deadline = std::chrono::steady_clock::now() + timeout;
-    while (std::chrono::steady_clock::now() < deadline) {
-      if (CountJobs(conn, "kind = 'merge' AND state IN ('pending', 'running')") == 0) return true;
-      std::this_thread::sleep_for(std::chrono::milliseconds(50));
-    }
-    return false;
+    return testing::WaitForJobs(conn, "merge", timeout);
   }
 
   static std::map<geo::TileKey, StoredPoses> AllPoses(db::Connection& conn, const std::set<geo::TileKey>& tiles) {
@@ -276,8 +245,8 @@ TEST_F(TileMergerTest, WorkersMergeEveryTileAndEnqueueItsReconstruction) {
   int64_t completed = 0;
   for (auto& worker : workers) completed += worker->Stop(jobs::Worker::StopMode::kFinish).completed;
   EXPECT_EQ(completed, static_cast<int64_t>(tiles.size()));
-  EXPECT_EQ(CountJobs(*conn, "kind = 'merge' AND state = 'failed'"), 0);
-  EXPECT_EQ(CountJobs(*conn, "kind = 'reconstruct' AND state = 'pending'"), static_cast<int64_t>(tiles.size()));
+  EXPECT_EQ(testing::CountJobs(*conn, "kind = 'merge' AND state = 'failed'"), 0);
+  EXPECT_EQ(testing::CountJobs(*conn, "kind = 'reconstruct' AND state = 'pending'"), static_cast<int64_t>(tiles.size()));
 
   std::vector<double> merged_errors, initial_errors;
   for (const auto& [tile, stored] : AllPoses(*conn, tiles)) {
@@ -348,20 +317,10 @@ TEST_F(TileMergerTest, AKilledWorkersJobIsFinishedByAnotherWithTheSameResult) {
   ASSERT_TRUE(conn.ok());
   std::unique_ptr<eval::ServiceProcess> victim = start_worker("victim");
   ASSERT_NE(victim, nullptr);
-  int64_t killed_job = 0;
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
-  while (killed_job == 0 && std::chrono::steady_clock::now() < deadline) {
-    absl::StatusOr<db::Result> held =
-        conn->Exec("SELECT job_id FROM jobs WHERE kind = 'merge' AND state = 'running' AND lease_owner = 'victim'");
-    ASSERT_TRUE(held.ok()) << held.status();
-    if (held->rows() > 0) {
-      victim->Kill();
-      killed_job = held->GetInt64(0, 0);
-    } else {
-      std::this_thread::sleep_for(std::chrono::milliseconds(2));
-    }
-  }
-  ASSERT_NE(killed_job, 0) << "the victim never held a job:\n" << victim->LogTail();
+  absl::StatusOr<int64_t> killed =
+      testing::KillWhileHoldingJob(*conn, "merge", "victim", victim.get(), std::chrono::seconds(60));
+  ASSERT_TRUE(killed.ok()) << killed.status();
+  const int64_t killed_job = *killed;
   absl::StatusOr<db::Result> state =
       conn->Exec("SELECT state FROM jobs WHERE job_id = $1", {db::Param::Text(absl::StrCat(killed_job))});
   ASSERT_TRUE(state.ok());
@@ -378,8 +337,8 @@ TEST_F(TileMergerTest, AKilledWorkersJobIsFinishedByAnotherWithTheSameResult) {
   EXPECT_EQ(state->Get(0, 0), "done");
   EXPECT_EQ(state->GetInt64(0, 1), 2) << "taken again after the lease ran out";
   EXPECT_EQ(state->Get(0, 2), "rescuer");
-  EXPECT_EQ(CountJobs(*conn, "kind = 'merge' AND state <> 'done'"), 0);
-  EXPECT_EQ(CountJobs(*conn, "kind = 'reconstruct'"), static_cast<int64_t>(tiles.size())) << "one per tile, none twice";
+  EXPECT_EQ(testing::CountJobs(*conn, "kind = 'merge' AND state <> 'done'"), 0);
+  EXPECT_EQ(testing::CountJobs(*conn, "kind = 'reconstruct'"), static_cast<int64_t>(tiles.size())) << "one per tile, none twice";
   const std::map<geo::TileKey, StoredPoses> recovered = AllPoses(*conn, tiles);
   for (const geo::TileKey& tile : tiles) {
     EXPECT_EQ(recovered.at(tile).merge_version, 1) << tile.ToString();

@@ -39,6 +39,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "common/db/channels.h"
 #include "common/db/connection.h"
 #include "common/geo/tile_math.h"
 #include "services/tiles/metrics.h"
@@ -48,7 +49,7 @@
 namespace semedge::tiles {
 
 // NOTIFY channel of publications; payload "z/x/y/version" of the processing tile.
-inline constexpr char kPublishChannel[] = "semedge_publish";
+using db::kPublishChannel;
 
 // The semantic classes the map knows (the `edges.semantic_class` values); MVT layer names.
 const std::vector<std::string>& KnownClasses();

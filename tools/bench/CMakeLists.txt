@@ -30,6 +30,19 @@ if(TARGET semedge_sim_app)
   )
 endif()
 
+# Reconstruct core on drives recorded in the built-in town (true poses): accuracy against the
+# world's ground truth, ms per keyframe, memory. Uses the merge tests' recording helper.
+if(TARGET semedge_sim_app)
+  semedge_add_executable(NAME semedge-bench-reconstruct
+    SRCS
+      reconstruct_bench.cc
+    LINK
+      semedge::reconstruct_testing
+      absl::flags
+      absl::flags_parse
+  )
+endif()
+
 # --- semedge-bench-tiles: the tile server against the raw ST_AsMVT query (scripts/bench.sh tiles).
 semedge_add_executable(NAME semedge-bench-tiles
   SRCS tiles_bench.cc

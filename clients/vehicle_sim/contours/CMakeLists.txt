@@ -2,7 +2,6 @@ semedge_add_library(
   NAME sim_contours
   SRCS
     contour_extractor.cc
-    douglas_peucker.cc
   PUBLIC_LINK
     semedge::submap
     semedge::sim_sensors
@@ -19,7 +18,6 @@ semedge_add_test(
   NAME sim_contours_test
   SRCS
     contour_extractor_test.cc
-    douglas_peucker_test.cc
     rendered_marking_test.cc
   LINK
     semedge::sim_contours

@@ -9,7 +9,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "absl/strings/str_format.h"
-#include "clients/vehicle_sim/contours/douglas_peucker.h"
+#include "common/geo/douglas_peucker.h"
 #include "clients/vehicle_sim/sensors/label_renderer.h"
 #include "clients/vehicle_sim/world/geometry.h"
 
@@ -288,7 +288,7 @@ absl::StatusOr<ContourSet> ContourExtractor::Extract(const cv::Mat& labels) cons
         submap::Contour contour;
         contour.semantic_class = spec.semantic_class;
         contour.closed = true;
-        contour.points_px = SimplifyRing(ring, options_.simplify_epsilon_px);
+        contour.points_px = geo::SimplifyRing(ring, options_.simplify_epsilon_px);
         for (Point& p : contour.points_px) p.y() += first_row;
         set.contours.push_back(std::move(contour));
         ++set.num_closed;
@@ -300,7 +300,7 @@ absl::StatusOr<ContourSet> ContourExtractor::Extract(const cv::Mat& labels) cons
       std::vector<Point> piece;
       auto flush = [&]() {
         if (piece.empty()) return;
-        std::vector<Point> simple = SimplifyPolyline(piece, options_.simplify_epsilon_px);
+        std::vector<Point> simple = geo::SimplifyPolyline(piece, options_.simplify_epsilon_px);
         piece.clear();
         if (simple.size() < 2 || PolylineLength(simple) < options_.min_open_length_px) {
           ++set.num_short_pieces;

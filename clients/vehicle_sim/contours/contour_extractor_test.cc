@@ -6,7 +6,7 @@
 #include <gtest/gtest.h>
 #include <opencv2/imgproc.hpp>
 
-#include "clients/vehicle_sim/contours/douglas_peucker.h"
+#include "common/geo/douglas_peucker.h"
 #include "clients/vehicle_sim/sensors/label_renderer.h"
 
 namespace semedge::vehicle_sim {

@@ -8,7 +8,7 @@
 #include <gtest/gtest.h>
 
 #include "clients/vehicle_sim/contours/contour_extractor.h"
-#include "clients/vehicle_sim/contours/douglas_peucker.h"
+#include "common/geo/douglas_peucker.h"
 #include "clients/vehicle_sim/sensors/label_renderer.h"
 #include "clients/vehicle_sim/world/built_in_world.h"
 
@@ -104,7 +104,7 @@ TEST(RenderedMarking, DashComesBackAsItsProjectedPolygon) {
     for (const Point& p : found->points_px) {
       double distance = INFINITY;
       for (size_t i = 0; i < n; ++i) {
-        distance = std::min(distance, PointToSegmentDistance(p, corners[i], corners[(i + 1) % n]));
+        distance = std::min(distance, geo::PointToSegmentDistance(p, corners[i], corners[(i + 1) % n]));
       }
       EXPECT_LT(distance, 0.5) << p.transpose();
     }

@@ -1,4 +1,4 @@
-#include "clients/vehicle_sim/contours/douglas_peucker.h"
+#include "common/geo/douglas_peucker.h"
 
 #include <cmath>
 #include <random>
@@ -6,7 +6,7 @@
 
 #include <gtest/gtest.h>
 
-namespace semedge::vehicle_sim {
+namespace semedge::geo {
 namespace {
 
 using Point = Eigen::Vector2d;
@@ -114,4 +114,4 @@ TEST(SimplifyRing, SliverKeepsThreePoints) {
 }
 
 }  // namespace
-}  // namespace semedge::vehicle_sim
+}  // namespace semedge::geo

@@ -1,4 +1,4 @@
-// Douglas-Peucker simplification of image polylines (paper section IV.A): keeps the
+// Douglas-Peucker simplification of polylines (image contours, paper IV.A; map edges): keeps the
 // fewest of the input points such that no dropped point lies farther than epsilon from
 // the simplified polyline. Points are floating point; the kept points are input points.
 //
@@ -6,14 +6,14 @@
 //   std::vector<Eigen::Vector2d> simple = SimplifyPolyline(points_px, /*epsilon_px=*/0.7);
 //   std::vector<Eigen::Vector2d> simple_ring = SimplifyRing(ring_px, 0.7);
 
-#ifndef SEMEDGE_CLIENTS_VEHICLE_SIM_CONTOURS_DOUGLAS_PEUCKER_H_
-#define SEMEDGE_CLIENTS_VEHICLE_SIM_CONTOURS_DOUGLAS_PEUCKER_H_
+#ifndef SEMEDGE_COMMON_GEO_DOUGLAS_PEUCKER_H_
+#define SEMEDGE_COMMON_GEO_DOUGLAS_PEUCKER_H_
 
 #include <vector>
 
 #include <Eigen/Core>
 
-namespace semedge::vehicle_sim {
+namespace semedge::geo {
 
 // Distance from `point` to the segment [a, b] (to `a` when the segment is a point).
 double PointToSegmentDistance(const Eigen::Vector2d& point, const Eigen::Vector2d& a, const Eigen::Vector2d& b);
@@ -28,6 +28,6 @@ std::vector<Eigen::Vector2d> SimplifyPolyline(const std::vector<Eigen::Vector2d>
 // points (a sliver keeps the point farthest from its chord).
 std::vector<Eigen::Vector2d> SimplifyRing(const std::vector<Eigen::Vector2d>& ring, double epsilon);
 
-}  // namespace semedge::vehicle_sim
+}  // namespace semedge::geo
 
-#endif  // SEMEDGE_CLIENTS_VEHICLE_SIM_CONTOURS_DOUGLAS_PEUCKER_H_
+#endif  // SEMEDGE_COMMON_GEO_DOUGLAS_PEUCKER_H_

@@ -1,10 +1,10 @@
-#include "clients/vehicle_sim/contours/douglas_peucker.h"
+#include "common/geo/douglas_peucker.h"
 
 #include <algorithm>
 #include <cstddef>
 #include <utility>
 
-namespace semedge::vehicle_sim {
+namespace semedge::geo {
 namespace {
 
 // Marks the points of points[first..last] that Douglas-Peucker keeps (the ends are
@@ -138,4 +138,4 @@ std::vector<Eigen::Vector2d> SimplifyRing(const std::vector<Eigen::Vector2d>& ri
   return simple;
 }
 
-}  // namespace semedge::vehicle_sim
+}  // namespace semedge::geo

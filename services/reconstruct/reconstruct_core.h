@@ -1,0 +1,127 @@
+#pragma once
+
+// Per-tile reconstruction of 3D semantic edges (../shared/DESIGN.md "Reconstruct"; paper
+// section IV.B onwards, our design). Transport-free: no database, no gRPC; the worker loads
+// the submaps and the merge's aligned poses of a tile (plus margin) and stores the result.
+//
+//  1. Ground surface: GroundMesh through the keyframes' ground points (camera centre minus
+//     the calibrated height along the vehicle's up axis), widened to the road width along the
+//     crossfall.
+//  2. Lift: every contour point's viewing ray meets the mesh; far (Options::max_range_m) and
+//     grazing rays are dropped, and the contour is cut there.
+//  3. Fuse, a visual hull on the ground: per class a sparse grid of Options::cell_m cells
+//     (allocated only near lifted contours, so memory follows the marked area, not the tile).
+//     Per keyframe, every cell within Options::band_m of that keyframe's lifted contours of
+//     the class takes the side of its nearest contour segment as an inside or outside vote;
+//     cells beyond a cut end (the image border or an occluder hid what lies there) take none.
+//     Marking classes also count every keyframe whose view footprint (the ground below the
+//     horizon within range) held the cell without a contour nearby as an outside vote, which
+//     removes false blobs. A cell is inside when it has Options::min_inside_votes and its
+//     inside ratio reaches Options::inside_ratio. Outlines come from cv::findContours on the
+//     mask, simplified with Douglas-Peucker (common/geo/douglas_peucker.h).
+//     The drivable area keeps only the parts of its outline that face cells voted outside:
+//     its output is the road edges (class DRIVABLE_AREA, type "boundary"), open polylines.
+//  4. Refine: the vertices (kept on the mesh) move so that their projections fit the observed
+//     contour points of the keyframes that saw them (Ceres, Huber loss, point-to-segment
+//     residuals, a smoothness term and a weak prior; refine_cost_functors.h).
+//  5. Clip to the core box. Seam rule: every edge is cut exactly where it crosses the box
+//     (the crossing found on the segment in WGS84), and only the part inside is kept. A
+//     closed outline that crosses the box becomes open pieces (in the outline's order) that
+//     end on the box; the neighbouring tile keeps the complementary pieces, so the two meet at
+//     the seam without gap or overlap, and no edge is emitted by both tiles.
+//
+// Deterministic: the same request gives the same result (single-threaded Ceres, sorted
+// iteration).
+//
+//   ReconstructCore core(ReconstructCore::Options{});
+//   const merge::TileFrame frame = merge::TileFrame::ForTile(tile);
+//   ReconstructRequest request;
+//   request.frame_origin = frame.origin();
+//   for (const submap::Submap& s : submaps) request.submaps.push_back(&s);
+//   for (const auto& [id, pose] : aligned) request.tile_from_vehicle[id] = frame.FromGlobal(pose);
+//   request.core = geo::TileBounds(tile);
+//   absl::StatusOr<ReconstructResult> result = core.Reconstruct(request);
+//   if (!result.ok()) return result.status();      // invalid input
+//   LOG(INFO) << result->summary.BriefReport();
+//   for (const ReconstructedEdge& edge : result->edges) Store(edge, frame);
+
+#include <cstdint>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "services/reconstruct/ground_mesh.h"
+#include "services/reconstruct/reconstruct_types.h"
+
+namespace semedge::reconstruct {
+
+class ReconstructCore {
+ public:
+  struct Options {
+    GroundMesh::Options mesh;
+    // Contour points whose ground point lies farther than this from the camera (horizontally)
+    // are dropped, and the view footprint ends there, m. The recorder extracts contours only
+    // below the image row of flat ground 20 m ahead of the vehicle (18.5 m ahead of its
+    // camera); beyond it a view has seen nothing and must not vote.
+    double max_range_m = 18.0;
+    // Rays meeting the ground at a smaller angle than this are dropped, degrees.
+    double min_grazing_deg = 2.0;
+    // Image segments of contours are split to at most this length before lifting, px.
+    double densify_px = 12.0;
+    // Side of a fusion grid cell, m.
+    double cell_m = 0.05;
+    // Half-width of the band around a keyframe's lifted contours in which it votes, m.
+    double band_m = 0.3;
+    // A cell is inside with at least this many inside votes ...
+    int min_inside_votes = 1;
+    // ... and at least this share of inside votes among its votes (occluders that the
+    // footprint does not know about cost a marking some votes, hence below one half).
+    double inside_ratio = 0.35;
+    // Douglas-Peucker tolerance of the extracted outlines, m.
+    double simplify_epsilon_m = 0.02;
+    // Marking regions smaller than this are dropped, m^2.
+    double min_marking_area_m2 = 0.04;
+    // Drivable-area boundary pieces shorter than this are dropped, m.
+    double min_boundary_length_m = 1.0;
+    // Lane-marking outlines whose longer side is at most this are "dash", others "solid", m.
+    double max_dash_length_m = 6.0;
+    // The fusion is restricted to the core box widened by this, m (with a core).
+    double core_margin_m = 8.0;
+    // Largest dense mask for the outline extraction of one class, cells
+    // (RESOURCE_EXHAUSTED beyond it).
+    int64_t max_mask_cells = int64_t{1} << 28;
+
+    // Step 4.
+    bool refine = true;
+    int refine_iterations = 10;
+    // Huber scale of the point-to-segment residuals, px.
+    double huber_px = 1.0;
+    // Observed contour points farther than this from the projected edge are not associated, px.
+    double association_gate_px = 3.0;
+    // ... nor those whose contour runs at more than this angle to the projected segment, deg ...
+    double max_direction_deg = 25.0;
+    // ... nor those closer than this to a vertex of their observed contour, px.
+    double corner_skip_px = 1.5;
+    // Observed contours are sampled this densely for the residuals, px.
+    double sample_spacing_px = 8.0;
+    // Weight of the change of the second difference of neighbouring vertices, px per m.
+    double smoothness_px_per_m = 5.0;
+    // Weight of the prior on each vertex' fused position, px per m.
+    double prior_px_per_m = 1.0;
+
+    absl::Status Validate() const;
+  };
+
+  explicit ReconstructCore(Options options) : options_(std::move(options)) {}
+
+  // INVALID_ARGUMENT for bad options, a null submap or a request without any posed keyframe;
+  // FAILED_PRECONDITION when no ground mesh can be built; RESOURCE_EXHAUSTED when a class'
+  // mask would exceed Options::max_mask_cells.
+  absl::StatusOr<ReconstructResult> Reconstruct(const ReconstructRequest& request) const;
+
+  const Options& options() const { return options_; }
+
+ private:
+  Options options_;
+};
+
+}  // namespace semedge::reconstruct

@@ -1,0 +1,180 @@
+#include "services/reconstruct/reconstruct_core.h"
+
+#include <cmath>
+
+#include <gtest/gtest.h>
+
+#include "common/geo/douglas_peucker.h"
+#include "services/merge/tile_frame.h"
+#include "services/reconstruct/reconstruct_test_util.h"
+
+namespace semedge::reconstruct {
+namespace {
+
+const geo::Wgs84 kOrigin{47.14, 9.52, 450.0};
+
+// A dash of 3 m x 0.15 m on a gently sloped road, seen by two drives passing it.
+struct DashScene {
+  testing::PlaneScene scene;
+  std::vector<submap::Submap> submaps;
+  ReconstructRequest request;
+
+  DashScene() {
+    scene.plane = Eigen::Vector3d(0.2, 0.01, 0.015);
+    scene.rectangles.push_back({{10.02, 1.62}, {13.02, 1.62}, {13.02, 1.77}, {10.02, 1.77}});
+    for (int drive = 0; drive < 2; ++drive) {
+      std::vector<Eigen::Vector2d> positions;
+      for (double x = -16.0 + 0.7 * drive; x <= 24.0; x += 1.5) positions.emplace_back(x, -0.4 * drive);
+      submaps.push_back(
+          testing::MakeSubmap(scene, "drive" + std::to_string(drive), positions, 20.0, &request.tile_from_vehicle));
+    }
+    request.frame_origin = kOrigin;
+    for (const submap::Submap& submap : submaps) request.submaps.push_back(&submap);
+  }
+};
+
+double DistanceToRing(const Eigen::Vector2d& p, const std::vector<Eigen::Vector2d>& ring) {
+  double best = std::numeric_limits<double>::infinity();
+  for (size_t i = 0; i < ring.size(); ++i) {
+    best = std::min(best, geo::PointToSegmentDistance(p, ring[i], ring[(i + 1) % ring.size()]));
+  }
+  return best;
+}
+
+double Length(const ReconstructedEdge& edge) {
+  double length = 0.0;
+  const size_t n = edge.points_in_tile.size();
+  for (size_t i = 0; i + 1 < n; ++i) length += (edge.points_in_tile[i + 1] - edge.points_in_tile[i]).norm();
+  if (edge.closed && n > 2) length += (edge.points_in_tile[0] - edge.points_in_tile[n - 1]).norm();
+  return length;
+}
+
+TEST(ReconstructCore, RectangleCornersWithinTwoCentimetres) {
+  DashScene dash;
+  absl::StatusOr<ReconstructResult> result = ReconstructCore(ReconstructCore::Options()).Reconstruct(dash.request);
+  ASSERT_TRUE(result.ok()) << result.status();
+  std::cout << result->summary.BriefReport() << "\n";
+  ASSERT_EQ(result->edges.size(), 1u);
+  const ReconstructedEdge& edge = result->edges[0];
+  EXPECT_EQ(edge.semantic_class, v1::SEMANTIC_CLASS_LANE_MARKING);
+  EXPECT_EQ(edge.type, "dash");
+  EXPECT_TRUE(edge.closed);
+  EXPECT_GE(edge.observation_count, 6);
+  EXPECT_EQ(edge.session_count, 2);
+  EXPECT_LT(edge.residual_px, 1.0);
+  EXPECT_GT(edge.confidence, 0.5);
+  const std::vector<Eigen::Vector2d>& truth = dash.scene.rectangles[0];
+  for (const Eigen::Vector2d& corner : truth) {
+    double nearest = std::numeric_limits<double>::infinity();
+    for (const Eigen::Vector3d& p : edge.points_in_tile) nearest = std::min(nearest, (p.head<2>() - corner).norm());
+    EXPECT_LT(nearest, 0.02) << "corner " << corner.transpose();
+  }
+  for (const Eigen::Vector3d& p : edge.points_in_tile) {
+    EXPECT_LT(DistanceToRing(p.head<2>(), truth), 0.02) << p.transpose();
+    EXPECT_NEAR(p.z(), dash.scene.Height(p.head<2>()), 0.01);
+  }
+}
+
+TEST(ReconstructCore, WithoutRefinementStillNearTheRectangle) {
+  DashScene dash;
+  ReconstructCore::Options options;
+  options.refine = false;
+  absl::StatusOr<ReconstructResult> result = ReconstructCore(options).Reconstruct(dash.request);
+  ASSERT_TRUE(result.ok()) << result.status();
+  ASSERT_EQ(result->edges.size(), 1u);
+  for (const Eigen::Vector3d& p : result->edges[0].points_in_tile) {
+    EXPECT_LT(DistanceToRing(p.head<2>(), dash.scene.rectangles[0]), 0.05) << p.transpose();
+  }
+}
+
+TEST(ReconstructCore, FalseBlobSeenOnceIsOutvoted) {
+  DashScene dash;
+  // One keyframe of one drive also reports a blob where the others see bare road.
+  submap::Submap& submap = dash.submaps[0];
+  submap::Contour blob;
+  blob.semantic_class = v1::SEMANTIC_CLASS_LANE_MARKING;
+  blob.closed = true;
+  blob.points_px = {{600, 600}, {600, 640}, {660, 640}, {660, 600}};
+  submap.keyframes[10].contours.push_back(blob);
+  submap.keyframes[11].contours.push_back(blob);
+  absl::StatusOr<ReconstructResult> result = ReconstructCore(ReconstructCore::Options()).Reconstruct(dash.request);
+  ASSERT_TRUE(result.ok()) << result.status();
+  EXPECT_EQ(result->edges.size(), 1u);
+}
+
+TEST(ReconstructCore, SeamSplitsOutlineWithoutGapOrDouble) {
+  DashScene dash;
+  const merge::TileFrame frame(kOrigin);
+  const geo::Wgs84 seam = frame.ToWgs84({11.5, 0.0, 0.0});
+  geo::LonLatBox west{seam.longitude_deg - 0.01, kOrigin.latitude_deg - 0.01, seam.longitude_deg,
+                      kOrigin.latitude_deg + 0.01};
+  geo::LonLatBox east{seam.longitude_deg, kOrigin.latitude_deg - 0.01, seam.longitude_deg + 0.01,
+                      kOrigin.latitude_deg + 0.01};
+  const ReconstructCore core{ReconstructCore::Options()};
+  absl::StatusOr<ReconstructResult> whole = core.Reconstruct(dash.request);
+  dash.request.core = west;
+  absl::StatusOr<ReconstructResult> a = core.Reconstruct(dash.request);
+  dash.request.core = east;
+  absl::StatusOr<ReconstructResult> b = core.Reconstruct(dash.request);
+  ASSERT_TRUE(whole.ok() && a.ok() && b.ok());
+  ASSERT_EQ(whole->edges.size(), 1u);
+  ASSERT_FALSE(a->edges.empty());
+  ASSERT_FALSE(b->edges.empty());
+  double length = 0.0;
+  std::vector<Eigen::Vector3d> ends_a;
+  std::vector<Eigen::Vector3d> ends_b;
+  for (const ReconstructedEdge& edge : a->edges) {
+    EXPECT_FALSE(edge.closed);
+    for (const Eigen::Vector3d& p : edge.points_in_tile) EXPECT_LE(p.x(), 11.5 + 1e-4);
+    ends_a.push_back(edge.points_in_tile.front());
+    ends_a.push_back(edge.points_in_tile.back());
+    length += Length(edge);
+  }
+  for (const ReconstructedEdge& edge : b->edges) {
+    EXPECT_FALSE(edge.closed);
+    for (const Eigen::Vector3d& p : edge.points_in_tile) EXPECT_GE(p.x(), 11.5 - 1e-4);
+    ends_b.push_back(edge.points_in_tile.front());
+    ends_b.push_back(edge.points_in_tile.back());
+    length += Length(edge);
+  }
+  // Nothing doubled, nothing lost: the pieces split the outline where it crosses the seam.
+  EXPECT_NEAR(length, Length(whole->edges[0]), 1e-3);
+  EXPECT_EQ(ends_a.size(), 2u);
+  // Every end of one side meets an end of the other on the seam.
+  for (const Eigen::Vector3d& end : ends_a) {
+    EXPECT_NEAR(end.x(), 11.5, 1e-3);
+    double nearest = std::numeric_limits<double>::infinity();
+    for (const Eigen::Vector3d& other : ends_b) nearest = std::min(nearest, (other - end).norm());
+    EXPECT_LT(nearest, 0.05);
+  }
+}
+
+TEST(ReconstructCore, RejectsInvalidRequests) {
+  DashScene dash;
+  const ReconstructCore core{ReconstructCore::Options()};
+  ReconstructRequest no_poses = dash.request;
+  no_poses.tile_from_vehicle.clear();
+  EXPECT_EQ(core.Reconstruct(no_poses).status().code(), absl::StatusCode::kInvalidArgument);
+  ReconstructRequest null_submap = dash.request;
+  null_submap.submaps.push_back(nullptr);
+  EXPECT_EQ(core.Reconstruct(null_submap).status().code(), absl::StatusCode::kInvalidArgument);
+  ReconstructRequest empty_core = dash.request;
+  empty_core.core = geo::LonLatBox{9.0, 47.0, 9.0, 47.1};
+  EXPECT_EQ(core.Reconstruct(empty_core).status().code(), absl::StatusCode::kInvalidArgument);
+  ReconstructCore::Options options;
+  options.cell_m = 0.0;
+  EXPECT_EQ(ReconstructCore(options).Reconstruct(dash.request).status().code(), absl::StatusCode::kInvalidArgument);
+  options = ReconstructCore::Options();
+  options.max_mask_cells = 100;
+  EXPECT_EQ(ReconstructCore(options).Reconstruct(dash.request).status().code(),
+            absl::StatusCode::kResourceExhausted);
+  // Keyframes without a pose are skipped, not fatal.
+  ReconstructRequest partial = dash.request;
+  partial.tile_from_vehicle.erase(partial.tile_from_vehicle.begin());
+  absl::StatusOr<ReconstructResult> result = core.Reconstruct(partial);
+  ASSERT_TRUE(result.ok()) << result.status();
+  EXPECT_EQ(result->summary.num_keyframes_skipped, 1);
+}
+
+}  // namespace
+}  // namespace semedge::reconstruct
