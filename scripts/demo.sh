@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
-# The semedge demo: an evaluation scenario through the system as it stands. A fleet drives
-# the built-in town, records submaps, and uploads them as vehicles over gRPC into
-# semedge-ingest with a throwaway PostGIS; semedge-eval measures what the backend holds
+# The semedge demo: an evaluation scenario through the whole system. A fleet drives the
+# built-in town, records submaps, and uploads them as vehicles over gRPC into semedge-ingest
+# with a throwaway PostGIS; semedge-merge and semedge-reconstruct workers build the map,
+# semedge-tiles serves it; semedge-eval reads it back through the tile server, measures it
 # against the ground truth, prints the summary and where the pictures are, then keeps the
-# services up for browsing until Ctrl-C.
+# services up for browsing (the map viewer's address is printed) until Ctrl-C.
 #
 # Usage: scripts/demo.sh [--no-serve] [--sessions N] [--km K] [--seed S] [--out DIR]
 # SEMEDGE_DB_URL: use this database instead of a throwaway one.

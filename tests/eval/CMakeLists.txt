@@ -5,7 +5,7 @@ semedge_add_test(NAME eval_scenario_test
 )
 target_compile_definitions(eval_scenario_test PRIVATE SEMEDGE_BIN_DIR="${CMAKE_BINARY_DIR}/bin")
 # The services it starts.
-add_dependencies(eval_scenario_test semedge-ingest semedge-merge)
+add_dependencies(eval_scenario_test semedge-ingest semedge-merge semedge-reconstruct semedge-tiles)
 
 # Our ATE against evo's (PyPI); skipped (77) where evo cannot be installed.
 add_test(NAME tests/eval/evo_agreement_test

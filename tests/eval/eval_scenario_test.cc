@@ -115,12 +115,32 @@ TEST_F(EvalScenarioTest, ServicesAndInprocReportTheSameData) {
   EXPECT_GT(merged["registration_success"].get<double>(), 0.0);
   EXPECT_LE(merged["registration_success"].get<double>(), 1.0);
   EXPECT_GT(services["peak_rss_mib"]["merge-0"].get<double>(), 1.0);
-  // Stages the backend lacks are reported as missing, their figures null.
-  EXPECT_TRUE(services["accuracy"]["absolute"].is_null());
-  EXPECT_TRUE(services["stages"]["missing"].contains("reconstruct"));
+  EXPECT_GT(services["peak_rss_mib"]["reconstruct-0"].get<double>(), 1.0);
+  EXPECT_GT(services["peak_rss_mib"]["tiles"].get<double>(), 1.0);
+  EXPECT_TRUE(services["stages"]["missing"].empty());
+
+  // The map read back through the tile server is the one reconstructed in process (to the
+  // WKT precision of the store: 1e-10 degrees, 0.1 mm in height).
+  EXPECT_EQ(services["map"]["edges"], inproc["map"]["edges"]);
+  EXPECT_GT(services["map"]["edges"].get<int>(), 10);
+  for (const char* kind : {"absolute", "relative"}) {
+    const nlohmann::json& a = services["accuracy"][kind]["all"];
+    const nlohmann::json& b = inproc["accuracy"][kind]["all"];
+    ASSERT_TRUE(a.is_object()) << kind;
+    for (const char* key : {"mean_m", "median_m"}) {
+      EXPECT_NEAR(a[key].get<double>(), b[key].get<double>(), 1e-3) << kind << " " << key;
+    }
+    EXPECT_NEAR(a["rec_length_m"].get<double>(), b["rec_length_m"].get<double>(), 0.02) << kind;
+    for (const char* t : {"0.05", "0.1", "0.2", "0.5"}) EXPECT_NEAR(a["f1"][t].get<double>(), b["f1"][t].get<double>(), 2e-3);
+  }
+  // Two sessions: the map lies within decimetres of the truth, its shape closer still.
+  EXPECT_GT(services["accuracy"]["absolute"]["all"]["f1"]["0.5"].get<double>(), 0.4);
+  EXPECT_GT(services["accuracy"]["relative"]["all"]["f1"]["0.2"].get<double>(),
+            services["accuracy"]["absolute"]["all"]["f1"]["0.2"].get<double>());
 
   for (const char* file : {"report.md", "map.png", "keyframe_error_histogram.png", "merged_keyframe_error_histogram.png",
-                           "trajectories/truth.tum", "trajectories/frontend.tum", "trajectories/merged.tum"}) {
+                           "trajectories/truth.tum", "trajectories/frontend.tum", "trajectories/merged.tum", "map_edges.png",
+                           "edge_error_histogram.png", "f1_threshold.png"}) {
     EXPECT_TRUE(fs::exists(*root_ / "services" / file)) << file;
     EXPECT_GT(fs::file_size(*root_ / "services" / file), 100u) << file;
   }

@@ -30,6 +30,7 @@ ABSL_FLAG(std::string, bin_dir, "", "where the service programs are (default: be
 ABSL_FLAG(int, vehicles, 4, "vehicles uploading at once");
 ABSL_FLAG(int, threads, 2, "drives recorded in parallel");
 ABSL_FLAG(int, merge_workers, 2, "semedge-merge processes (services mode)");
+ABSL_FLAG(int, reconstruct_workers, 2, "semedge-reconstruct processes (services mode)");
 ABSL_FLAG(bool, serve, false, "keep the services up after the report until interrupted (services mode)");
 ABSL_FLAG(std::string, out, "", "output directory (report.json, report.md, pictures)");
 
@@ -70,6 +71,7 @@ int Main(const char* argv0) {
   options.db_url = absl::GetFlag(FLAGS_db_url);
   options.vehicles = absl::GetFlag(FLAGS_vehicles);
   options.merge_workers = absl::GetFlag(FLAGS_merge_workers);
+  options.reconstruct_workers = absl::GetFlag(FLAGS_reconstruct_workers);
   options.bin_dir = absl::GetFlag(FLAGS_bin_dir);
   options.keep_serving = absl::GetFlag(FLAGS_serve) && !options.inproc;
   if (options.bin_dir.empty()) {
@@ -102,10 +104,14 @@ int Main(const char* argv0) {
   for (const std::string& picture : report->pictures) std::cout << "picture: " << picture << "\n";
   if (result->stack) {
     std::cout << "\nserving until interrupted (Ctrl-C):\n"
+              << "  map viewer:     " << result->stack->tiles_http_url << "\n"
+              << "  tiles (HTTP):   " << result->stack->tiles_http_url << "tiles/{z}/{x}/{y}.mvt, "
+              << result->stack->tiles_http_url << "tiles.json, " << result->stack->tiles_http_url
+              << "edges.geojson?bbox=lon0,lat0,lon1,lat1\n"
+              << "  map (gRPC):     " << result->stack->tiles_grpc_target << " (semedge.v1.MapService)\n"
               << "  ingest (gRPC):  " << result->stack->ingest_target << "\n"
               << "  database:       " << result->stack->db_url << "\n"
               << "  vehicle tokens: signed with " << result->stack->token_secret_file << "\n"
-              << "  (no map viewer yet: the tile server is not built)\n"
               << std::flush;
     sigset_t signals;
     sigemptyset(&signals);

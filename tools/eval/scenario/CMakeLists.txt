@@ -16,6 +16,8 @@ semedge_add_library(NAME eval_scenario
   PRIVATE_LINK
     semedge::db
     semedge::merge_worker
+    semedge::reconstruct_worker
+    semedge::proto
     semedge::submap
     semedge::geo
     semedge::uploader

@@ -9,6 +9,8 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
+#include "common/geo/tile_math.h"
+#include "tools/eval/metrics/accuracy_json.h"
 #include "tools/eval/metrics/coverage.h"
 #include "tools/eval/metrics/edge.h"
 #include "tools/eval/metrics/edge_accuracy.h"
@@ -46,6 +48,19 @@ std::vector<Eigen::Vector2d> Footprints(const std::vector<KeyframePose>& poses) 
     centres.push_back(pose.position.head<2>() + kFootprintAheadM * forward.head<2>().normalized());
   }
   return centres;
+}
+
+std::vector<Edge> MapEdges(const std::vector<ScenarioResult::MapEdge>& edges) {
+  std::vector<Edge> out;
+  out.reserve(edges.size());
+  for (const ScenarioResult::MapEdge& edge : edges) {
+    Edge e;
+    e.edge_class = edge.edge_class;
+    e.closed = edge.closed;
+    e.points = edge.points;
+    out.push_back(std::move(e));
+  }
+  return out;
 }
 
 Trajectory ToTrajectory(const std::vector<KeyframePose>& poses) {
@@ -92,6 +107,29 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
   if (!gt_only.ok()) return gt_only.status();
   const double gt_seen_length_m = gt_only->all().gt_length_m;
 
+  // Map edges against the ground truth: absolute, and relative (each processing tile
+  // rigidly aligned first: the shape, free of the remaining GPS offset).
+  std::optional<EdgeAccuracy> absolute;
+  std::optional<RelativeAccuracy> relative;
+  if (result.reconstructed) {
+    const std::vector<Edge> reconstructed = MapEdges(result.edges);
+    EdgeEvalOptions eval_options;
+    eval_options.export_sample_errors = true;
+    absl::StatusOr<EdgeAccuracy> computed = EvaluateEdges(ground_truth, reconstructed, *seen, eval_options);
+    if (!computed.ok()) return computed.status();
+    absolute = std::move(*computed);
+    RelativeEvalOptions relative_options;
+    relative_options.tile_of = [&world](const Eigen::Vector2d& point_m) {
+      const vehicle_sim::GeodeticPoint p = world.frame().ToGeodetic(Eigen::Vector3d(point_m.x(), point_m.y(), 0.0));
+      const geo::TileKey tile = geo::TileContaining(p.longitude_deg, p.latitude_deg, geo::kProcessingZoom);
+      return TileId{tile.x * (int64_t{1} << 32) + tile.y};
+    };
+    absl::StatusOr<RelativeAccuracy> aligned =
+        EvaluateEdgesRelative(ground_truth, reconstructed, *seen, relative_options);
+    if (!aligned.ok()) return aligned.status();
+    relative = std::move(*aligned);
+  }
+
   // Trajectories.
   const Trajectory truth = ToTrajectory(result.truth);
   const Trajectory frontend = ToTrajectory(result.frontend);
@@ -124,8 +162,14 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
                    {"gps_sigma_m", sigma_bias_m},
                    {"km_driven", result.record.km},
                    {"keyframes", static_cast<int64_t>(result.frontend.size())}};
-  // No reconstruction yet: the accuracy of map edges is not measured (null), never faked.
-  j["accuracy"] = {{"absolute", nullptr}, {"relative", nullptr}};
+  // Without a reconstruction the accuracy of map edges is not measured (null), never faked.
+  j["accuracy"] = {{"absolute", absolute ? AccuracyToJson(*absolute) : nlohmann::json()},
+                   {"relative", relative ? AccuracyToJson(relative->accuracy) : nlohmann::json()}};
+  if (relative) {
+    j["accuracy"]["relative_tiles"] = {{"aligned", relative->num_tiles_aligned},
+                                       {"unaligned", relative->num_tiles_unaligned}};
+  }
+  j["map"] = {{"edges", result.edges.size()}};
   j["gps_bound_m"] = gps_bound.ok() ? nlohmann::json(*gps_bound) : nlohmann::json();
   j["trajectory"] = {{"ate_frontend_m", ate->unaligned.rmse_m},
                      {"ate_frontend_aligned_m", ate->has_alignment ? nlohmann::json(ate->aligned.rmse_m) : nlohmann::json()},
@@ -208,6 +252,49 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
     }
     report.pictures.push_back(merged_png);
   }
+  if (absolute) {
+    // The map itself: reconstructed samples coloured by their distance to the ground truth.
+    constexpr double kEdgeErrorScaleM = 0.5;
+    MapCanvas edges_canvas(lo, hi, 2400);
+    for (const Edge& edge : ground_truth) {
+      std::vector<Eigen::Vector2d> points;
+      for (const Eigen::Vector3d& p : edge.points) points.push_back(p.head<2>());
+      edges_canvas.Polyline(points, cv::Scalar(200, 200, 200), 1, edge.closed);
+    }
+    std::vector<double> sample_errors;
+    for (const SampleError& sample : absolute->rec_errors) {
+      const double error = std::isfinite(sample.horizontal_m) ? sample.horizontal_m : kEdgeErrorScaleM;
+      edges_canvas.Dot(sample.point_m.head<2>(), ErrorColour(error, kEdgeErrorScaleM), 1);
+      sample_errors.push_back(error);
+    }
+    const ClassAccuracy& all = absolute->all();
+    edges_canvas.Title(absl::StrFormat("map edges (%d) coloured by distance to the ground truth: mean %.3f m, "
+                                       "F1@0.1 m %.3f, F1@0.5 m %.3f",
+                                       result.edges.size(), all.mean_m, all.f1.size() > 1 ? all.f1[1] : NAN,
+                                       all.f1.empty() ? NAN : all.f1.back()));
+    edges_canvas.Legend({{"ground truth", cv::Scalar(200, 200, 200)}});
+    edges_canvas.ErrorScale(kEdgeErrorScaleM, "edge error (absolute)");
+    const std::string edges_png = (out / "map_edges.png").string();
+    if (absl::Status st = edges_canvas.Save(edges_png); !st.ok()) return st;
+    report.pictures.push_back(edges_png);
+    const std::string edge_hist_png = (out / "edge_error_histogram.png").string();
+    if (absl::Status st = SaveHistogram(sample_errors, kEdgeErrorScaleM, 50,
+                                        "map edge error, absolute (samples every 5 cm)", "error, m", edge_hist_png);
+        !st.ok()) {
+      return st;
+    }
+    report.pictures.push_back(edge_hist_png);
+    std::vector<Curve> curves;
+    curves.push_back({"absolute", absolute->thresholds_m, absolute->all().f1, cv::Scalar(200, 80, 30)});
+    curves.push_back({"relative", relative->accuracy.thresholds_m, relative->accuracy.all().f1, cv::Scalar(30, 140, 30)});
+    const std::string f1_png = (out / "f1_threshold.png").string();
+    if (absl::Status st = SaveCurves(curves, 1.0, "F1 of the map edges against the threshold", "threshold, m", "F1",
+                                     f1_png);
+        !st.ok()) {
+      return st;
+    }
+    report.pictures.push_back(f1_png);
+  }
 
   // Summary table and report.md.
   std::string& t = report.summary_table;
@@ -237,12 +324,35 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
   std::string memory;
   for (const auto& [service, mib] : result.peak_rss_mib) absl::StrAppendFormat(&memory, "%s %.0f MiB  ", service, mib);
   absl::StrAppendFormat(&t, "  %-34s %s\n", "peak memory", memory);
-  absl::StrAppendFormat(&t, "  %-34s %s\n", "map edges", "not measured: no reconstruction yet");
+  if (absolute) {
+    auto accuracy_line = [&](const char* name, const ClassAccuracy& a, const std::vector<double>& thresholds) {
+      std::string f1;
+      for (size_t i = 0; i < thresholds.size() && i < a.f1.size(); ++i) {
+        absl::StrAppendFormat(&f1, "%s@%g %.3f", i > 0 ? ", " : "", thresholds[i], a.f1[i]);
+      }
+      absl::StrAppendFormat(&t, "  %-34s F1 %s; mean %.3f m, median %.3f, p95 %.3f, vertical %.3f\n", name, f1,
+                            a.mean_m, a.median_m, a.p95_m, a.mean_vertical_m);
+    };
+    absl::StrAppendFormat(&t, "  %-34s %d edges, %.0f m (ground truth seen %.0f m)\n", "map", result.edges.size(),
+                          absolute->all().rec_length_m, absolute->all().gt_length_m);
+    accuracy_line("map accuracy, absolute", absolute->all(), absolute->thresholds_m);
+    accuracy_line("map accuracy, relative", relative->accuracy.all(), relative->accuracy.thresholds_m);
+    for (const auto& [name, a] : absolute->classes) {
+      if (name == std::string(kAllClasses)) continue;
+      accuracy_line(absl::StrCat("  absolute, ", name).c_str(), a, absolute->thresholds_m);
+    }
+  } else {
+    absl::StrAppendFormat(&t, "  %-34s %s\n", "map edges", "not measured: no reconstruction");
+  }
 
   std::ofstream md(out / "report.md");
   md << "# semedge evaluation\n\n```\n" << t << "```\n\n";
   md << "![map](map.png)\n\n![keyframe errors](keyframe_error_histogram.png)\n\n";
   if (merged_ate) md << "![merged keyframe errors](merged_keyframe_error_histogram.png)\n\n";
+  if (absolute) {
+    md << "![map edges](map_edges.png)\n\n![edge errors](edge_error_histogram.png)\n\n"
+       << "![F1 against threshold](f1_threshold.png)\n\n";
+  }
   md << "Trajectories (TUM): `trajectories/truth.tum`, `trajectories/frontend.tum`"
      << (merged_ate ? ", `trajectories/merged.tum`" : "") << ". Figures: `report.json`.\n";
   if (!md) return absl::InternalError((out / "report.md").string() + ": cannot write");

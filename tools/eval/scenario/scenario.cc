@@ -29,6 +29,9 @@
 #include "nlohmann/json.hpp"
 #include "services/merge/tile_merger.h"
 #include "services/merge/tile_store.h"
+#include "services/reconstruct/tile_reconstructor.h"
+#include "common/submap/semantic_class.h"
+#include "semedge/v1/map.grpc.pb.h"
 #include "tools/eval/scenario/service_process.h"
 
 namespace semedge::eval {
@@ -145,18 +148,23 @@ absl::Status AddMergeStats(const std::string& stats_json, ScenarioResult* result
   return absl::OkStatus();
 }
 
-// Starts the merge workers, waits until no merge job is pending or running, stops them.
-absl::Status RunMergeWorkers(const ScenarioOptions& options,
-                             const std::string& db_url,
-                             const fs::path& logs,
-                             ScenarioResult* result,
-                             std::vector<std::unique_ptr<ServiceProcess>>* workers) {
-  for (int i = 0; i < options.merge_workers; ++i) {
-    const std::string name = absl::StrCat("merge-", i);
+// Starts `count` workers of `program` ("merge" runs semedge-merge), waits until no job of
+// that kind is pending or running; the workers keep running (idle) afterwards.
+absl::Status RunWorkers(const ScenarioOptions& options,
+                        const std::string& kind,
+                        int count,
+                        const std::vector<std::string>& extra_args,
+                        const std::string& db_url,
+                        const fs::path& logs,
+                        ScenarioResult* result,
+                        std::vector<std::unique_ptr<ServiceProcess>>* workers) {
+  for (int i = 0; i < count; ++i) {
+    const std::string name = absl::StrCat(kind, "-", i);
+    std::vector<std::string> args = {absl::StrCat("--db_url=", db_url), absl::StrCat("--worker_id=eval-", name),
+                                     "--poll_ms=500"};
+    args.insert(args.end(), extra_args.begin(), extra_args.end());
     absl::StatusOr<std::unique_ptr<ServiceProcess>> worker = ServiceProcess::Start(
-        name, (fs::path(options.bin_dir) / "semedge-merge").string(),
-        {absl::StrCat("--db_url=", db_url), absl::StrCat("--worker_id=eval-", name), "--poll_ms=500",
-         absl::StrCat("--margin_m=", options.merge_margin_m)},
+        name, (fs::path(options.bin_dir) / absl::StrCat("semedge-", kind)).string(), args,
         (logs / (name + ".log")).string());
     if (!worker.ok()) return worker.status();
     workers->push_back(std::move(*worker));
@@ -167,11 +175,12 @@ absl::Status RunMergeWorkers(const ScenarioOptions& options,
   while (true) {
     absl::StatusOr<db::Result> jobs = conn->Exec(
         "SELECT count(*) FILTER (WHERE state IN ('pending', 'running')), count(*) FILTER (WHERE state = 'failed'),"
-        " count(*) FROM jobs WHERE kind = 'merge'");
+        " count(*) FROM jobs WHERE kind = $1",
+        {db::Param::Text(kind)});
     if (!jobs.ok()) return jobs.status();
     const int64_t left = jobs->GetInt64(0, 0);
     if (left != last_left) {
-      Say(options, absl::StrCat("merge: ", jobs->GetInt64(0, 2) - left, " of ", jobs->GetInt64(0, 2), " tiles done",
+      Say(options, absl::StrCat(kind, ": ", jobs->GetInt64(0, 2) - left, " of ", jobs->GetInt64(0, 2), " tiles done",
                                 jobs->GetInt64(0, 1) > 0 ? absl::StrCat(", ", jobs->GetInt64(0, 1), " parked") : ""));
       last_left = left;
     }
@@ -183,10 +192,104 @@ absl::Status RunMergeWorkers(const ScenarioOptions& options,
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(200));
   }
-  for (auto& worker : *workers) {
-    result->peak_rss_mib[worker->name()] = worker->PeakRssMib();
+  for (auto& worker : *workers) result->peak_rss_mib[worker->name()] = worker->PeakRssMib();
+  return absl::OkStatus();
+}
+
+// Waits until a gRPC server answers its health check.
+absl::Status AwaitHealthy(const std::string& target, ServiceProcess* process) {
+  const Clock::time_point deadline = Clock::now() + std::chrono::seconds(60);
+  // A fresh channel per attempt: a channel that failed to connect backs off for seconds.
+  while (!uploader::CheckHealth(grpc::CreateChannel(target, grpc::InsecureChannelCredentials()), "",
+                                std::chrono::milliseconds(500))
+              .ok()) {
+    if (!process->Running()) {
+      return absl::UnavailableError(absl::StrCat(process->name(), " exited at start:\n", process->LogTail()));
+    }
+    if (Clock::now() > deadline) {
+      return absl::DeadlineExceededError(
+          absl::StrCat(process->name(), " not serving after 60 s:\n", process->LogTail()));
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
   }
   return absl::OkStatus();
+}
+
+// The whole map through the tile server's gRPC API (MapService.GetEdges over the area the
+// keyframes cover), in the world frame.
+absl::StatusOr<std::vector<ScenarioResult::MapEdge>> ReadServedEdges(const std::string& target,
+                                                                      const std::vector<submap::Submap>& submaps,
+                                                                      const vehicle_sim::World& world) {
+  geo::LonLatBox box{180.0, 90.0, -180.0, -90.0};
+  for (const submap::Submap& submap : submaps) {
+    for (const geo::Wgs84& p : submap::KeyframeTrack(submap)) {
+      box.min_longitude_deg = std::min(box.min_longitude_deg, p.longitude_deg - 0.01);
+      box.min_latitude_deg = std::min(box.min_latitude_deg, p.latitude_deg - 0.01);
+      box.max_longitude_deg = std::max(box.max_longitude_deg, p.longitude_deg + 0.01);
+      box.max_latitude_deg = std::max(box.max_latitude_deg, p.latitude_deg + 0.01);
+    }
+  }
+  std::vector<ScenarioResult::MapEdge> edges;
+  if (submaps.empty()) return edges;
+  auto stub = v1::MapService::NewStub(grpc::CreateChannel(target, grpc::InsecureChannelCredentials()));
+  v1::GetEdgesRequest request;
+  request.mutable_bbox()->set_min_longitude_deg(box.min_longitude_deg);
+  request.mutable_bbox()->set_min_latitude_deg(box.min_latitude_deg);
+  request.mutable_bbox()->set_max_longitude_deg(box.max_longitude_deg);
+  request.mutable_bbox()->set_max_latitude_deg(box.max_latitude_deg);
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::minutes(5));
+  std::unique_ptr<grpc::ClientReader<v1::GetEdgesResponse>> reader = stub->GetEdges(&context, request);
+  v1::GetEdgesResponse page;
+  while (reader->Read(&page)) {
+    for (const v1::Edge& edge : page.edges()) {
+      ScenarioResult::MapEdge out;
+      out.edge_class = std::string(submap::SemanticClassName(edge.semantic_class()));
+      out.type = edge.type();
+      out.closed = edge.closed();
+      for (const v1::Point3& p : edge.points()) {
+        out.points.push_back(world.frame().ToEnu(p.latitude_deg(), p.longitude_deg(), p.altitude_m()));
+      }
+      // A closed outline as a line string repeats its first point; the edge model does not.
+      if (out.closed && out.points.size() > 3 && out.points.front() == out.points.back()) out.points.pop_back();
+      edges.push_back(std::move(out));
+    }
+  }
+  const grpc::Status status = reader->Finish();
+  if (!status.ok()) {
+    return absl::Status(static_cast<absl::StatusCode>(status.error_code()),
+                        absl::StrCat("MapService.GetEdges: ", status.error_message()));
+  }
+  return edges;
+}
+
+// The reconstruction of every merged tile, as the workers do it.
+absl::StatusOr<std::vector<ScenarioResult::MapEdge>> ReconstructInProcess(const ScenarioOptions& options,
+                                                                          const std::vector<submap::Submap>& submaps,
+                                                                          const TilePoses& tile_poses,
+                                                                          const vehicle_sim::World& world) {
+  std::vector<const submap::Submap*> pointers;
+  for (const submap::Submap& submap : submaps) pointers.push_back(&submap);
+  const reconstruct::ReconstructCore core{reconstruct::ReconstructCore::Options()};
+  std::vector<ScenarioResult::MapEdge> edges;
+  int done = 0;
+  for (const auto& [tile, poses] : tile_poses) {
+    absl::StatusOr<std::vector<reconstruct::PublishedEdge>> tile_edges =
+        reconstruct::ReconstructTileInputs(core, tile, pointers, poses, nullptr);
+    if (!tile_edges.ok()) return tile_edges.status();
+    for (const reconstruct::PublishedEdge& edge : *tile_edges) {
+      ScenarioResult::MapEdge out;
+      out.edge_class = std::string(submap::SemanticClassName(edge.semantic_class));
+      out.type = edge.type;
+      out.closed = edge.closed;
+      for (const geo::Wgs84& p : edge.points) {
+        out.points.push_back(world.frame().ToEnu(p.latitude_deg, p.longitude_deg, p.altitude_m));
+      }
+      edges.push_back(std::move(out));
+    }
+    Say(options, absl::StrCat("reconstruct: ", ++done, " of ", tile_poses.size(), " tiles done"));
+  }
+  return edges;
 }
 
 // The aligned poses and merge figures of every merged tile.
@@ -283,6 +386,8 @@ absl::StatusOr<ScenarioResult> RunScenario(const ScenarioOptions& options, const
   std::unique_ptr<db::EmbeddedPostgis> embedded;
   std::unique_ptr<ServiceProcess> ingest;
   std::vector<std::unique_ptr<ServiceProcess>> merge_workers;
+  std::vector<std::unique_ptr<ServiceProcess>> reconstruct_workers;
+  std::unique_ptr<ServiceProcess> tiles;
   TilePoses tile_poses;
   auto stack = std::make_shared<ServiceStack>();
   if (options.inproc) {
@@ -324,20 +429,23 @@ absl::StatusOr<ScenarioResult> RunScenario(const ScenarioOptions& options, const
     stack->db_url = db_url;
     stack->ingest_target = target;
     stack->token_secret_file = secret_file.string();
-    // Serving once its health says so.
-    const Clock::time_point deadline = Clock::now() + std::chrono::seconds(60);
-    // A fresh channel per attempt: a channel that failed to connect backs off for seconds.
-    while (!uploader::CheckHealth(grpc::CreateChannel(target, grpc::InsecureChannelCredentials()), "",
-                                  std::chrono::milliseconds(500))
-                .ok()) {
-      if (!ingest->Running()) {
-        return absl::UnavailableError(absl::StrCat("semedge-ingest exited at start:\n", ingest->LogTail()));
-      }
-      if (Clock::now() > deadline) {
-        return absl::DeadlineExceededError(absl::StrCat("semedge-ingest not serving after 60 s:\n", ingest->LogTail()));
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(100));
-    }
+    if (absl::Status healthy = AwaitHealthy(target, ingest.get()); !healthy.ok()) return healthy;
+    absl::StatusOr<int> tiles_grpc_port = PickFreePort();
+    absl::StatusOr<int> tiles_http_port = PickFreePort();
+    if (!tiles_grpc_port.ok()) return tiles_grpc_port.status();
+    if (!tiles_http_port.ok()) return tiles_http_port.status();
+    stack->tiles_grpc_target = absl::StrCat("127.0.0.1:", *tiles_grpc_port);
+    stack->tiles_http_url = absl::StrCat("http://127.0.0.1:", *tiles_http_port, "/");
+    Say(options, absl::StrCat("starting semedge-tiles on ", stack->tiles_grpc_target, " (gRPC) and ",
+                              stack->tiles_http_url, " (HTTP)"));
+    absl::StatusOr<std::unique_ptr<ServiceProcess>> tiles_started = ServiceProcess::Start(
+        "tiles", (fs::path(options.bin_dir) / "semedge-tiles").string(),
+        {absl::StrCat("--db_url=", db_url), absl::StrCat("--grpc_address=", stack->tiles_grpc_target),
+         absl::StrCat("--http_address=127.0.0.1:", *tiles_http_port)},
+        (out / "logs" / "tiles.log").string());
+    if (!tiles_started.ok()) return tiles_started.status();
+    tiles = std::move(*tiles_started);
+    if (absl::Status healthy = AwaitHealthy(stack->tiles_grpc_target, tiles.get()); !healthy.ok()) return healthy;
     timer.Done("start_services");
 
     absl::StatusOr<std::vector<vehicle_sim::RecordedSubmap>> files = vehicle_sim::ListRecordedSubmaps(recording.string());
@@ -357,10 +465,21 @@ absl::StatusOr<ScenarioResult> RunScenario(const ScenarioOptions& options, const
     timer.Done("ingest");
 
     Say(options, absl::StrCat("merging with ", options.merge_workers, " semedge-merge workers"));
-    if (absl::Status merged = RunMergeWorkers(options, db_url, out / "logs", &result, &merge_workers); !merged.ok()) {
+    if (absl::Status merged = RunWorkers(options, "merge", options.merge_workers,
+                                         {absl::StrCat("--margin_m=", options.merge_margin_m)}, db_url, out / "logs",
+                                         &result, &merge_workers);
+        !merged.ok()) {
       return merged;
     }
     timer.Done("merge");
+    Say(options, absl::StrCat("reconstructing with ", options.reconstruct_workers, " semedge-reconstruct workers"));
+    if (absl::Status reconstructed = RunWorkers(options, "reconstruct", options.reconstruct_workers,
+                                                {absl::StrCat("--margin_m=", options.merge_margin_m)}, db_url,
+                                                out / "logs", &result, &reconstruct_workers);
+        !reconstructed.ok()) {
+      return reconstructed;
+    }
+    timer.Done("reconstruct");
 
     absl::StatusOr<db::Connection> conn = db::Connection::Open(db_url);
     if (!conn.ok()) return conn.status();
@@ -375,8 +494,6 @@ absl::StatusOr<ScenarioResult> RunScenario(const ScenarioOptions& options, const
     tile_poses = std::move(*poses);
     timer.Done("read_back");
   }
-  result.stages_missing["reconstruct"] = "no reconstruct worker yet: no map edges to evaluate";
-  result.stages_missing["serve"] = "no tile server yet";
 
   // What was stored, against the truth.
   absl::StatusOr<std::map<std::pair<std::string, int>, KeyframePose>> truth = ReadTruth(recording.string());
@@ -397,7 +514,20 @@ absl::StatusOr<ScenarioResult> RunScenario(const ScenarioOptions& options, const
     if (!poses.ok()) return poses.status();
     tile_poses = std::move(*poses);
     timer.Done("merge");
+    absl::StatusOr<std::vector<ScenarioResult::MapEdge>> edges =
+        ReconstructInProcess(options, submaps, tile_poses, world);
+    if (!edges.ok()) return edges.status();
+    result.edges = std::move(*edges);
+    timer.Done("reconstruct");
+  } else {
+    Say(options, "reading the map back through the tile server (MapService.GetEdges)");
+    absl::StatusOr<std::vector<ScenarioResult::MapEdge>> edges =
+        ReadServedEdges(stack->tiles_grpc_target, submaps, world);
+    if (!edges.ok()) return edges.status();
+    result.edges = std::move(*edges);
+    timer.Done("serve");
   }
+  result.reconstructed = true;
   const std::map<std::pair<std::string, int>, merge::GlobalPose> merged_poses = PickKeyframePoses(tile_poses);
   for (const submap::Submap* submap = submaps.data(); submap != submaps.data() + submaps.size(); ++submap) {
     for (const KeyframePose& pose : KeyframesInWorld(*submap, world)) {
@@ -441,11 +571,17 @@ absl::StatusOr<ScenarioResult> RunScenario(const ScenarioOptions& options, const
       stack->database = std::move(embedded);
       stack->ingest = std::move(ingest);
       stack->merge = std::move(merge_workers);
+      stack->reconstruct = std::move(reconstruct_workers);
+      stack->tiles = std::move(tiles);
       result.stack = stack;
     } else {
-      for (auto& worker : merge_workers) {
-        if (absl::Status stopped = worker->Stop(); !stopped.ok()) return stopped;
+      result.peak_rss_mib["tiles"] = tiles->PeakRssMib();
+      for (auto* workers : {&merge_workers, &reconstruct_workers}) {
+        for (auto& worker : *workers) {
+          if (absl::Status stopped = worker->Stop(); !stopped.ok()) return stopped;
+        }
       }
+      if (absl::Status stopped = tiles->Stop(); !stopped.ok()) return stopped;
       if (absl::Status stopped = ingest->Stop(); !stopped.ok()) return stopped;
     }
   }

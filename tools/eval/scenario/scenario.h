@@ -53,6 +53,8 @@ struct ScenarioOptions {
   int merge_workers = 2;
   // The workers' --margin_m.
   double merge_margin_m = 40.0;
+  // semedge-reconstruct processes (services mode); they start once every tile is merged.
+  int reconstruct_workers = 2;
 };
 
 // The services of a services-mode run, kept up for browsing when asked; they stop when
@@ -61,8 +63,13 @@ struct ServiceStack {
   std::unique_ptr<db::EmbeddedPostgis> database;  // null with --db_url
   std::unique_ptr<ServiceProcess> ingest;
   std::vector<std::unique_ptr<ServiceProcess>> merge;
+  std::vector<std::unique_ptr<ServiceProcess>> reconstruct;
+  std::unique_ptr<ServiceProcess> tiles;
   std::string db_url;
   std::string ingest_target;
+  // The tile server: gRPC MapService, and HTTP (viewer at /, tiles, GeoJSON).
+  std::string tiles_grpc_target;
+  std::string tiles_http_url;
   std::string token_secret_file;
 };
 
@@ -107,6 +114,16 @@ struct ScenarioResult {
                ? static_cast<double>(inter_session_closures_accepted) / inter_session_pairs_tried
                : 0.0;
   }
+  // The map as served (services mode: read back through the tile server's gRPC API) or as
+  // reconstructed (inproc), in the world's ENU frame; empty when reconstruction did not run.
+  struct MapEdge {
+    std::string edge_class;
+    std::string type;
+    bool closed = false;
+    std::vector<Eigen::Vector3d> points;
+  };
+  std::vector<MapEdge> edges;
+  bool reconstructed = false;
   // Camera centres of the keyframes, world frame, by session (for coverage).
   std::map<std::string, std::vector<Eigen::Vector3d>> keyframes_by_session;
   // With ScenarioOptions::keep_serving, the running services.
