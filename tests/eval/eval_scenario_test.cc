@@ -13,6 +13,7 @@
 #include "absl/strings/str_cat.h"
 #include "tools/eval/scenario/report.h"
 #include "tools/eval/scenario/scenario.h"
+#include "tools/eval/scenario/sweep.h"
 
 namespace semedge::eval {
 namespace {
@@ -143,6 +144,26 @@ TEST_F(EvalScenarioTest, ServicesAndInprocReportTheSameData) {
                            "edge_error_histogram.png", "f1_threshold.png"}) {
     EXPECT_TRUE(fs::exists(*root_ / "services" / file)) << file;
     EXPECT_GT(fs::file_size(*root_ / "services" / file), 100u) << file;
+  }
+}
+
+// The sweep over session counts: one run per count, the GPS bound falling with more
+// sessions, the figures and the picture written.
+TEST_F(EvalScenarioTest, SweepsTheNumberOfSessions) {
+  ScenarioOptions options = Options((*root_ / "sweep").string());
+  options.inproc = true;
+  options.record.km_per_session = 0.3;
+  fs::create_directories(options.out_dir);
+  absl::StatusOr<nlohmann::json> sweep = RunSessionSweep(options, *world_, {1, 3});
+  ASSERT_TRUE(sweep.ok()) << sweep.status();
+  ASSERT_EQ(sweep->size(), 2u);
+  EXPECT_EQ((*sweep)[0]["sessions"], 1);
+  EXPECT_EQ((*sweep)[1]["sessions"], 3);
+  EXPECT_GT((*sweep)[1]["keyframes"].get<int>(), (*sweep)[0]["keyframes"].get<int>());
+  EXPECT_LT((*sweep)[1]["gps_bound_m"].get<double>(), (*sweep)[0]["gps_bound_m"].get<double>());
+  EXPECT_TRUE((*sweep)[1]["absolute_mean_m"].is_number());
+  for (const char* file : {"sweep.json", "sweep.png", "sweep/1/report.json", "sweep/3/report.json"}) {
+    EXPECT_TRUE(fs::exists(*root_ / "sweep" / file)) << file;
   }
 }
 

@@ -7,15 +7,21 @@
 #include <pthread.h>
 #include <signal.h>
 
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <iostream>
+#include <vector>
 
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_split.h"
 #include "tools/eval/scenario/report.h"
 #include "tools/eval/scenario/scenario.h"
+#include "tools/eval/scenario/sweep.h"
 
 ABSL_FLAG(std::string, world, "builtin", "'builtin' (a generated town) or 'osm' (with --osm)");
 ABSL_FLAG(std::string, osm, "", "an OpenStreetMap .osm.pbf file to drive in");
@@ -33,6 +39,9 @@ ABSL_FLAG(int, merge_workers, 2, "semedge-merge processes (services mode)");
 ABSL_FLAG(int, reconstruct_workers, 2, "semedge-reconstruct processes (services mode)");
 ABSL_FLAG(bool, serve, false, "keep the services up after the report until interrupted (services mode)");
 ABSL_FLAG(std::string, out, "", "output directory (report.json, report.md, pictures)");
+ABSL_FLAG(std::string, sweep_sessions, "",
+          "e.g. 1,2,5,10,20: also run the scenario with each number of sessions and report accuracy "
+          "against it beside the GPS-averaging bound (DIR/sweep.json, DIR/sweep.png)");
 
 namespace semedge::eval {
 namespace {
@@ -82,6 +91,16 @@ int Main(const char* argv0) {
     return 2;
   }
 
+  std::vector<int> sweep_counts;
+  for (absl::string_view part : absl::StrSplit(absl::GetFlag(FLAGS_sweep_sessions), ',', absl::SkipEmpty())) {
+    int count = 0;
+    if (!absl::SimpleAtoi(part, &count) || count < 1) {
+      std::cerr << "semedge-eval: --sweep_sessions: '" << part << "' is not a positive number\n";
+      return 2;
+    }
+    sweep_counts.push_back(count);
+  }
+
   std::fprintf(stderr, "eval: building the %s world\n", options.world.kind.c_str());
   absl::StatusOr<vehicle_sim::World> world = vehicle_sim::BuildWorld(options.world);
   if (!world.ok()) {
@@ -102,6 +121,28 @@ int Main(const char* argv0) {
   std::cout << report->summary_table << "\nreport: " << options.out_dir << "/report.json, " << options.out_dir
             << "/report.md\n";
   for (const std::string& picture : report->pictures) std::cout << "picture: " << picture << "\n";
+  if (!sweep_counts.empty()) {
+    ScenarioOptions sweep_options = options;
+    sweep_options.keep_serving = false;
+    absl::StatusOr<nlohmann::json> sweep = RunSessionSweep(sweep_options, *world, sweep_counts);
+    if (!sweep.ok()) {
+      std::cerr << "semedge-eval: sweep: " << sweep.status() << "\n";
+      return 1;
+    }
+    nlohmann::json with_sweep = report->json;
+    with_sweep["sweep"] = *sweep;
+    std::ofstream(std::filesystem::path(options.out_dir) / "report.json") << with_sweep.dump(2) << "\n";
+    std::ofstream(std::filesystem::path(options.out_dir) / "report.md", std::ios::app)
+        << "\n## Accuracy against the number of sessions\n\n![sweep](sweep.png)\n\nFigures: `sweep.json`.\n";
+    std::cout << "\nsessions  gps bound  absolute mean  relative mean  F1@0.2 abs  F1@0.2 rel\n";
+    for (const nlohmann::json& row : *sweep) {
+      auto number = [](const nlohmann::json& v) { return v.is_number() ? v.get<double>() : NAN; };
+      std::printf("%8d  %9.3f  %13.3f  %13.3f  %10.3f  %10.3f\n", row["sessions"].get<int>(),
+                  number(row["gps_bound_m"]), number(row["absolute_mean_m"]), number(row["relative_mean_m"]),
+                  number(row["absolute_f1_0.2"]), number(row["relative_f1_0.2"]));
+    }
+    std::cout << "picture: " << options.out_dir << "/sweep.png\n";
+  }
   if (result->stack) {
     std::cout << "\nserving until interrupted (Ctrl-C):\n"
               << "  map viewer:     " << result->stack->tiles_http_url << "\n"

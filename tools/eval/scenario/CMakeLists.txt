@@ -4,6 +4,7 @@ semedge_add_library(NAME eval_scenario
     report.cc
     scenario.cc
     service_process.cc
+    sweep.cc
   PUBLIC_LINK
     semedge::eval_metrics
     semedge::sim_app
