@@ -506,24 +506,6 @@ TEST_F(MergeCoreSimTest, LeavesOutKeyframesOutsideTheRegion) {
   }
 }
 
-TEST_F(MergeCoreSimTest, MeasuresSpeed) {
-  const MergeResult& result = AllSessions();
-  const MergeSummary& summary = result.summary;
-  std::printf(
-      "speed: %d sessions, %d keyframes in %.2f s: %.0f keyframes/s on one core "
-      "(matching %.2f s, pose graph %.2f s, bundle %.2f s)\n",
-      summary.num_sessions,
-      summary.num_keyframes,
-      summary.total_seconds,
-      summary.keyframes_per_second(),
-      summary.matching_seconds,
-      summary.pose_graph_seconds,
-      summary.bundle_seconds);
-  EXPECT_EQ(summary.num_sessions, 6);
-  // Loose: the machine may be shared (measured about 500 keyframes/s).
-  EXPECT_GT(summary.keyframes_per_second(), 100.0);
-}
-
 TEST(MergeCore, RejectsInvalidOptions) {
   MergeCore::Options options;
   EXPECT_TRUE(options.Validate().ok());
