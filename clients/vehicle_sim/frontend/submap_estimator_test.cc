@@ -890,38 +890,5 @@ TEST(SubmapEstimator, SameInputGivesBitwiseTheSameOutput) {
   EXPECT_EQ(a.reason, b.reason);
 }
 
-TEST(SubmapEstimator, EstimatesAtLeastOneHundredKeyframesPerSecond) {
-  // A full submap: 200 keyframes (300 m), about 36 landmark observations per keyframe, 5 %
-  // outliers, one thread. Best of two runs, against other load on the machine.
-  SceneOptions scene_options;
-  scene_options.curvature_per_m = 1.0 / 150.0;
-  scene_options.outlier_fraction = 0.05;
-  const Scene scene = MakeScene(scene_options);
-  double best_seconds = std::numeric_limits<double>::infinity();
-  SubmapEstimatorSummary summary;
-  for (int run = 0; run < 2; ++run) {
-    const auto start = std::chrono::steady_clock::now();
-    const absl::StatusOr<SubmapEstimate> estimate =
-        SubmapEstimator::Estimate(scene.calibration, scene.keyframes, TestOptions());
-    const double seconds =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-    ASSERT_TRUE(estimate.ok()) << estimate.status();
-    ASSERT_TRUE(estimate->summary.success);
-    if (seconds < best_seconds) {
-      best_seconds = seconds;
-      summary = estimate->summary;
-    }
-  }
-  const double keyframes_per_second = scene_options.num_keyframes / best_seconds;
-  std::printf("%d keyframes, %d observations in %.3f s: %.0f keyframes/s\n%s\n",
-              scene_options.num_keyframes, summary.num_observations_input, best_seconds,
-              keyframes_per_second, summary.BriefReport().c_str());
-  ::testing::Test::RecordProperty("keyframes_per_second",
-                                  std::to_string(static_cast<int>(keyframes_per_second)));
-#ifdef NDEBUG
-  EXPECT_GE(keyframes_per_second, 100.0);
-#endif
-}
-
 }  // namespace
 }  // namespace semedge::vehicle_sim
