@@ -12,6 +12,7 @@ set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_SOURCE_DIR}/cmake)
 include(SemedgeHelpers)
+include(SemedgeFuzz)
 
 find_package(Threads REQUIRED)
 find_package(Protobuf REQUIRED)

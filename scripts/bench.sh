@@ -1,18 +1,33 @@
 #!/usr/bin/env bash
 # Runs a benchmark: figures beside a baseline measured in the same run, also written to
 # build/bench/NAME.json.
-# Usage: scripts/bench.sh NAME [args...]     NAME: ingest | sim | merge | reconstruct | tiles
+# Usage: scripts/bench.sh NAME [args...]     NAME: ingest | sim | merge | reconstruct | tiles | load | eval | fuzz
 set -euo pipefail
 cd "$(dirname "$0")/.."
 NAME=${1:-}
-[ -n "$NAME" ] || { echo "usage: scripts/bench.sh NAME   (ingest, sim, merge, reconstruct, tiles)" >&2; exit 2; }
+[ -n "$NAME" ] || { echo "usage: scripts/bench.sh NAME   (ingest, sim, merge, reconstruct, tiles, load, eval, fuzz)" >&2; exit 2; }
 shift
 if [ "$(id -u)" -eq 0 ]; then bash scripts/setup.sh >/dev/null; fi
 bash scripts/build.sh build >/dev/null
 mkdir -p build/bench
 case "$NAME" in
   ingest) exec build/bin/semedge-bench-ingest --out build/bench/ingest.json "$@" ;;
-  sim | merge | reconstruct | tiles)
+  sim | merge | reconstruct | tiles | load)
     exec "build/bin/semedge-bench-$NAME" --out "build/bench/$NAME.json" "$@" ;;
-  *) echo "bench: unknown benchmark '$NAME' (have: ingest, sim, merge, reconstruct, tiles)" >&2; exit 2 ;;
+  # The standard scenario through the services: Vaduz, 20 sessions of 2 km, seed 1, GPS sigma
+  # 1.5 m; the map's accuracy beside the GPS-averaging bound, the frontend's ATE beside the
+  # merged one. The whole report is build/bench/eval/ (report.md, pictures).
+  eval)
+    OSM="${SEMEDGE_SHARED_DIR:-../shared}/data/osm/liechtenstein-2013-08-03.osm.pbf"
+    [ -f "$OSM" ] || { echo "bench eval: $OSM missing (set SEMEDGE_SHARED_DIR)" >&2; exit 2; }
+    OMP_NUM_THREADS=1 build/bin/semedge-eval --osm "$OSM" --bbox 9.51,47.13,9.53,47.15 --sessions 20 \
+      --km_per_session 2 --seed 1 --gps_sigma 1.5 --out build/bench/eval "$@"
+    cp build/bench/eval/report.json build/bench/eval.json
+    echo "written: build/bench/eval.json (report: build/bench/eval/report.md)" ;;
+  # Ten minutes of libFuzzer from the seeds alone (a fresh corpus, so that runs compare),
+  # beside the exec/s of decoding the seeds; scripts/fuzz.sh [--seconds N] [--out DIR].
+  fuzz)
+    rm -rf build/bench/fuzz/corpus
+    exec bash scripts/fuzz.sh --seconds 600 --out build/bench/fuzz --json build/bench/fuzz.json "$@" ;;
+  *) echo "bench: unknown benchmark '$NAME' (have: ingest, sim, merge, reconstruct, tiles, load, eval, fuzz)" >&2; exit 2 ;;
 esac

@@ -359,7 +359,7 @@ elif [ ${#RUNTIME_BINS[@]} -eq 0 ]; then
 else
   CTX="$WORK/runtime-context"
   mkdir -p "$CTX/bin" "$CTX/lib"
-  cp "$IMAGES_DIR/runtime/Dockerfile" "$IMAGES_DIR/runtime/entrypoint.sh" "$CTX/"
+  cp "$IMAGES_DIR/runtime/Dockerfile" "$IMAGES_DIR/runtime/entrypoint.sh" "$IMAGES_DIR/runtime/healthcheck.sh" "$CTX/"
   {
     grep -v '^[[:space:]]*#' "$IMAGES_DIR/runtime/packages.base.txt"
     runtime_packages "$CTX" "${RUNTIME_BINS[@]}"
@@ -378,7 +378,7 @@ fi
 SECRETS_DIR="$REPO_ROOT/deploy/secrets"
 mkdir -p "$SECRETS_DIR"
 chmod 700 "$SECRETS_DIR"
-for s in db_password token_secret; do
+for s in db_password db_password_ingest db_password_merge db_password_reconstruct db_password_tiles token_secret; do
   if [ ! -s "$SECRETS_DIR/$s.txt" ]; then
     # Readable inside the containers (non-root users); the directory keeps others out on the host.
     (umask 022; od -An -N32 -tx1 /dev/urandom | tr -d ' \n' >"$SECRETS_DIR/$s.txt")

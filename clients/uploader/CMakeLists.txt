@@ -6,6 +6,7 @@ semedge_add_library(NAME uploader
     gRPC::grpc++
     absl::status
     absl::statusor
+    absl::strings
   PRIVATE_LINK
     semedge::util
 )

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <thread>
 
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "common/util/sha256.h"
 #include "grpc/health/v1/health.grpc.pb.h"
@@ -23,7 +24,8 @@ Uploader::Uploader(std::shared_ptr<grpc::Channel> channel, std::string token, Op
 grpc::Status Uploader::UploadOnce(const std::string& submap_id,
                                   const std::string& vehicle_id,
                                   std::string_view blob,
-                                  v1::UploadSubmapResponse* response) {
+                                  v1::UploadSubmapResponse* response,
+                                  std::chrono::milliseconds* retry_after) {
   grpc::ClientContext context;
   context.set_deadline(std::chrono::system_clock::now() + options_.attempt_timeout);
   context.AddMetadata("authorization", "Bearer " + token_);
@@ -43,7 +45,18 @@ grpc::Status Uploader::UploadOnce(const std::string& submap_id,
   }
   // A closed stream means the server answered early; Finish brings its status.
   if (open) writer->WritesDone();
-  return writer->Finish();
+  const grpc::Status status = writer->Finish();
+  if (retry_after != nullptr) {
+    *retry_after = std::chrono::milliseconds(0);
+    const auto& trailers = context.GetServerTrailingMetadata();
+    if (const auto it = trailers.find("retry-after-ms"); it != trailers.end()) {
+      int64_t ms = 0;
+      if (absl::SimpleAtoi(absl::string_view(it->second.data(), it->second.size()), &ms) && ms > 0) {
+        *retry_after = std::chrono::milliseconds(std::min<int64_t>(ms, 600000));
+      }
+    }
+  }
+  return status;
 }
 
 absl::StatusOr<UploadReceipt> Uploader::Upload(const std::string& submap_id,
@@ -53,14 +66,17 @@ absl::StatusOr<UploadReceipt> Uploader::Upload(const std::string& submap_id,
   std::chrono::milliseconds backoff = options_.retry.initial_backoff;
   for (receipt.attempts = 1;; ++receipt.attempts) {
     receipt.response.Clear();
-    const grpc::Status status = UploadOnce(submap_id, vehicle_id, blob, &receipt.response);
+    std::chrono::milliseconds retry_after(0);
+    const grpc::Status status = UploadOnce(submap_id, vehicle_id, blob, &receipt.response, &retry_after);
     if (status.ok()) return receipt;
     if (!IsRetryable(status.error_code()) || receipt.attempts >= options_.retry.max_attempts) {
       return absl::Status(static_cast<absl::StatusCode>(status.error_code()),
                           absl::StrCat(status.error_message(), " (after ", receipt.attempts, " attempts)"));
     }
+    if (status.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED) ++receipt.resource_exhausted_retries;
+    if (status.error_code() == grpc::StatusCode::UNAVAILABLE) ++receipt.unavailable_retries;
     std::uniform_int_distribution<int64_t> jitter(backoff.count() / 2, backoff.count());
-    std::this_thread::sleep_for(std::chrono::milliseconds(jitter(rng_)));
+    std::this_thread::sleep_for(std::max(retry_after, std::chrono::milliseconds(jitter(rng_))));
     backoff = std::min(options_.retry.max_backoff,
                        std::chrono::milliseconds(static_cast<int64_t>(backoff.count() * options_.retry.multiplier)));
   }

@@ -26,14 +26,19 @@ struct RetryPolicy {
 
 struct UploadReceipt {
   v1::UploadSubmapResponse response;
-  // Attempts it took (1 without retries).
+  // Attempts it took (1 without retries), and of the retries those after back-pressure
+  // (RESOURCE_EXHAUSTED) and after an unreachable or restarting server (UNAVAILABLE).
   int attempts = 1;
+  int resource_exhausted_retries = 0;
+  int unavailable_retries = 0;
 };
 
 // Uploads compressed submaps to an IngestService: a header, then chunks. Retries
 // UNAVAILABLE, RESOURCE_EXHAUSTED and DEADLINE_EXCEEDED with exponential backoff (an upload
 // is idempotent on its id and hash, so a retry after a lost acknowledgement is answered as a
-// duplicate). Other errors are final and returned as they came.
+// duplicate); a server that names the wait (trailing metadata `retry-after-ms`, sent with a
+// per-vehicle rate limit) is waited for at least that long. Other errors are final and
+// returned as they came.
 //
 //   Uploader uploader(grpc::CreateChannel("127.0.0.1:50051", creds), token, Uploader::Options());
 //   absl::StatusOr<UploadReceipt> receipt = uploader.Upload(id, vehicle, blob);
@@ -51,11 +56,13 @@ class Uploader {
 
   Uploader(std::shared_ptr<grpc::Channel> channel, std::string token, Options options);
 
-  // One attempt, no retries.
+  // One attempt, no retries. `retry_after`, if given, receives the wait the server asked for
+  // (zero where it named none).
   grpc::Status UploadOnce(const std::string& submap_id,
                           const std::string& vehicle_id,
                           std::string_view blob,
-                          v1::UploadSubmapResponse* response);
+                          v1::UploadSubmapResponse* response,
+                          std::chrono::milliseconds* retry_after = nullptr);
 
   // With retries; the final gRPC status on failure, as an absl status with the same code.
   absl::StatusOr<UploadReceipt> Upload(const std::string& submap_id,

@@ -1,9 +1,7 @@
 #include "common/auth/token.h"
 
-#include <fstream>
-#include <sstream>
-
 #include "absl/strings/str_cat.h"
+#include "common/util/file.h"
 #include "common/util/hex.h"
 #include "common/util/sha256.h"
 
@@ -37,18 +35,15 @@ absl::StatusOr<std::string> TokenAuthority::Verify(std::string_view token) const
 }
 
 absl::StatusOr<std::string> ReadSecretFile(const std::string& path) {
-  std::ifstream file(path, std::ios::binary);
-  if (!file) return absl::NotFoundError(absl::StrCat("secret file ", path, ": cannot open"));
-  std::stringstream content;
-  content << file.rdbuf();
-  std::string secret = content.str();
-  while (!secret.empty() && (secret.back() == '\n' || secret.back() == '\r' ||
-                             secret.back() == ' ' || secret.back() == '\t')) {
-    secret.pop_back();
+  absl::StatusOr<std::string> secret = util::ReadFileToString(path);
+  if (!secret.ok()) return absl::NotFoundError(absl::StrCat("secret file ", secret.status().message()));
+  while (!secret->empty() && (secret->back() == '\n' || secret->back() == '\r' ||
+                              secret->back() == ' ' || secret->back() == '\t')) {
+    secret->pop_back();
   }
-  if (secret.size() < 16) {
+  if (secret->size() < 16) {
     return absl::InvalidArgumentError(
-        absl::StrCat("secret file ", path, ": ", secret.size(), " bytes, need at least 16"));
+        absl::StrCat("secret file ", path, ": ", secret->size(), " bytes, need at least 16"));
   }
   return secret;
 }

@@ -2,8 +2,10 @@
 
 #include <poll.h>
 
+#include <array>
 #include <cstdlib>
 #include <cstring>
+#include <utility>
 
 #include <libpq-fe.h>
 
@@ -43,8 +45,32 @@ int64_t Result::AffectedRows() const {
   return tuples[0] == '\0' ? 0 : std::strtoll(tuples, nullptr, 10);
 }
 
+namespace {
+
+// libpq settings for a network that can fail silently (a partition, a peer gone without a
+// FIN): connect within 10 s; probe an idle connection after 10 s, every 5 s, 3 times; give up
+// on data unacknowledged for 20 s. Listed before "dbname", whose expansion overrides them.
+constexpr std::array<std::pair<const char*, const char*>, 6> kNetworkDefaults = {{
+    {"connect_timeout", "10"},
+    {"keepalives", "1"},
+    {"keepalives_idle", "10"},
+    {"keepalives_interval", "5"},
+    {"keepalives_count", "3"},
+    {"tcp_user_timeout", "20000"},
+}};
+
+}  // namespace
+
 absl::StatusOr<Connection> Connection::Open(const std::string& conninfo) {
-  pg_conn* conn = PQconnectdb(conninfo.c_str());
+  std::array<const char*, kNetworkDefaults.size() + 2> keywords{};
+  std::array<const char*, kNetworkDefaults.size() + 2> values{};
+  for (size_t i = 0; i < kNetworkDefaults.size(); ++i) {
+    keywords[i] = kNetworkDefaults[i].first;
+    values[i] = kNetworkDefaults[i].second;
+  }
+  keywords[kNetworkDefaults.size()] = "dbname";
+  values[kNetworkDefaults.size()] = conninfo.c_str();
+  pg_conn* conn = PQconnectdbParams(keywords.data(), values.data(), /*expand_dbname=*/1);
   if (conn == nullptr) return absl::ResourceExhaustedError("database: out of memory");
   if (PQstatus(conn) != CONNECTION_OK) {
     std::string message(absl::StripTrailingAsciiWhitespace(PQerrorMessage(conn)));
@@ -67,6 +93,18 @@ Connection& Connection::operator=(Connection&& other) noexcept {
     other.conn_ = nullptr;
   }
   return *this;
+}
+
+std::optional<std::string> Connection::Option(std::string_view keyword) const {
+  if (conn_ == nullptr) return std::nullopt;
+  PQconninfoOption* options = PQconninfo(conn_);
+  if (options == nullptr) return std::nullopt;
+  std::optional<std::string> value;
+  for (PQconninfoOption* o = options; o->keyword != nullptr; ++o) {
+    if (keyword == o->keyword && o->val != nullptr) value = o->val;
+  }
+  PQconninfoFree(options);
+  return value;
 }
 
 bool Connection::IsHealthy() const { return conn_ != nullptr && PQstatus(conn_) == CONNECTION_OK; }

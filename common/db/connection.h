@@ -70,7 +70,10 @@ class Result {
 //   SEMEDGE_ASSIGN_OR_RETURN(Result r, conn.Exec("SELECT $1::int + 1", {Param::Text("41")}));
 class Connection {
  public:
-  // `conninfo`: a libpq connection string or postgresql:// URL.
+  // `conninfo`: a libpq connection string or postgresql:// URL. Over TCP a lost peer is
+  // noticed within about half a minute, not the kernel's quarter of an hour: the connect
+  // timeout, TCP keepalives and the TCP user timeout have defaults (kNetworkDefaults) that
+  // the conninfo's own settings override.
   static absl::StatusOr<Connection> Open(const std::string& conninfo);
 
   ~Connection();
@@ -86,6 +89,8 @@ class Connection {
 
   // False after the server went away; such a connection is thrown away, not reused.
   bool IsHealthy() const;
+  // A connection setting in effect (libpq keyword, e.g. "keepalives_idle"); unset if unknown.
+  std::optional<std::string> Option(std::string_view keyword) const;
 
   // Waits up to `timeout` for a NOTIFY on a channel this connection LISTENs on; returns the
   // channel names and payloads received (possibly none).

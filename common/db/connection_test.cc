@@ -39,6 +39,24 @@ TEST(Connection, MapsErrorsToCodes) {
   EXPECT_EQ(Connection::Open("host=/nonexistent port=1").status().code(), absl::StatusCode::kUnavailable);
 }
 
+TEST(Connection, HasNetworkTimeoutsThatTheConninfoOverrides) {
+  absl::StatusOr<Connection> conn = Connection::Open(TestDatabase::Get().conninfo());
+  ASSERT_TRUE(conn.ok()) << conn.status();
+  EXPECT_EQ(conn->Option("connect_timeout"), "10");
+  EXPECT_EQ(conn->Option("keepalives_idle"), "10");
+  EXPECT_EQ(conn->Option("tcp_user_timeout"), "20000");
+  EXPECT_FALSE(conn->Option("no_such_option").has_value());
+
+  const std::string base = TestDatabase::Get().conninfo();
+  const bool url = base.rfind("postgres", 0) == 0;
+  const std::string own = url ? base + (base.find('?') == std::string::npos ? "?" : "&") + "keepalives_idle=42"
+                              : base + " keepalives_idle=42";
+  absl::StatusOr<Connection> overridden = Connection::Open(own);
+  ASSERT_TRUE(overridden.ok()) << overridden.status();
+  EXPECT_EQ(overridden->Option("keepalives_idle"), "42");
+  EXPECT_EQ(overridden->Option("keepalives_count"), "3");
+}
+
 TEST(Connection, ReceivesNotifications) {
   absl::StatusOr<Connection> listener = TestDatabase::Get().Connect();
   absl::StatusOr<Connection> sender = TestDatabase::Get().Connect();

@@ -12,6 +12,16 @@ namespace {
 constexpr const char* kMigrationLockKey = "7355608001";
 
 absl::StatusOr<MigrationSummary> ApplyLocked(Connection& conn) {
+  // An up-to-date schema needs no DDL, so roles without CREATE (the services' own roles of
+  // deploy/docker-compose.yml, where a one-shot migration runs as the owner) pass this check.
+  const int newest = Migrations().empty() ? 0 : Migrations().back().version;
+  absl::StatusOr<Result> recorded = conn.Exec("SELECT to_regclass('schema_migrations') IS NOT NULL");
+  if (!recorded.ok()) return recorded.status();
+  if (recorded->Get(0, 0) == "t") {
+    absl::StatusOr<Result> version = conn.Exec("SELECT coalesce(max(version), 0) FROM schema_migrations");
+    if (!version.ok()) return version.status();
+    if (version->GetInt64(0, 0) == newest) return MigrationSummary{newest, 0};
+  }
   absl::Status created = conn.ExecScript(
       "CREATE TABLE IF NOT EXISTS schema_migrations ("
       "  version integer PRIMARY KEY,"
@@ -22,7 +32,6 @@ absl::StatusOr<MigrationSummary> ApplyLocked(Connection& conn) {
   if (!current.ok()) return current.status();
   MigrationSummary summary;
   summary.schema_version = static_cast<int>(current->GetInt64(0, 0));
-  const int newest = Migrations().empty() ? 0 : Migrations().back().version;
   if (summary.schema_version > newest) {
     return absl::FailedPreconditionError(absl::StrCat(
         "database schema is version ", summary.schema_version, ", this program knows up to ", newest));

@@ -5,6 +5,8 @@
 #include <limits>
 
 #include <google/protobuf/arena.h>
+#include <google/protobuf/io/coded_stream.h>
+#include <google/protobuf/wire_format_lite.h>
 #include <zstd.h>
 
 #include "absl/strings/str_cat.h"
@@ -501,8 +503,64 @@ absl::StatusOr<std::string> EncodeCompressed(const Submap& submap, const CodecOp
   return Compress(raw, options.zstd_level);
 }
 
+namespace {
+
+// Counts the keyframes, landmarks and contours of a serialized Submap on the wire (nothing is
+// parsed into memory) and refuses counts above the options' limits.
+absl::Status CheckWireCounts(std::string_view raw, const CodecOptions& options) {
+  using google::protobuf::internal::WireFormatLite;
+  constexpr char kNotASubmap[] = "blob: not a serialized semedge.v1.Submap";
+  google::protobuf::io::CodedInputStream input(reinterpret_cast<const uint8_t*>(raw.data()),
+                                               static_cast<int>(raw.size()));
+  size_t keyframes = 0;
+  size_t landmarks = 0;
+  size_t contours = 0;
+  auto is_message = [](uint32_t tag) {
+    return WireFormatLite::GetTagWireType(tag) == WireFormatLite::WIRETYPE_LENGTH_DELIMITED;
+  };
+  while (const uint32_t tag = input.ReadTag()) {
+    const int field = WireFormatLite::GetTagFieldNumber(tag);
+    if (field == v1::Submap::kKeyframesFieldNumber && is_message(tag)) {
+      ++keyframes;
+      uint32_t length = 0;
+      if (!input.ReadVarint32(&length)) return absl::InvalidArgumentError(kNotASubmap);
+      const auto limit = input.PushLimit(static_cast<int>(length));
+      while (const uint32_t inner = input.ReadTag()) {
+        if (WireFormatLite::GetTagFieldNumber(inner) == v1::Keyframe::kContoursFieldNumber && is_message(inner)) {
+          ++contours;
+        }
+        if (!WireFormatLite::SkipField(&input, inner)) return absl::InvalidArgumentError(kNotASubmap);
+      }
+      if (!input.ConsumedEntireMessage()) return absl::InvalidArgumentError(kNotASubmap);
+      input.PopLimit(limit);
+      continue;
+    }
+    if (field == v1::Submap::kLandmarksFieldNumber && is_message(tag)) ++landmarks;
+    if (!WireFormatLite::SkipField(&input, tag)) return absl::InvalidArgumentError(kNotASubmap);
+  }
+  if (!input.ConsumedEntireMessage() || input.CurrentPosition() != static_cast<int>(raw.size())) {
+    return absl::InvalidArgumentError(kNotASubmap);
+  }
+  if (keyframes > options.max_keyframes) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("keyframes: ", keyframes, " keyframes, at most ", options.max_keyframes));
+  }
+  if (landmarks > options.max_landmarks) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("landmarks: ", landmarks, " landmarks, at most ", options.max_landmarks));
+  }
+  if (contours > options.max_contours) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("keyframes[].contours: ", contours, " contours in all, at most ", options.max_contours));
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
 absl::StatusOr<v1::Submap> DecompressToProto(std::string_view compressed, const CodecOptions& options) {
   SEMEDGE_ASSIGN_OR_RETURN(std::string raw, Decompress(compressed, options.max_decompressed_bytes));
+  SEMEDGE_RETURN_IF_ERROR(CheckWireCounts(raw, options));
   v1::Submap message;
   if (!message.ParseFromString(raw)) {
     return absl::InvalidArgumentError("blob: not a serialized semedge.v1.Submap");
@@ -512,6 +570,7 @@ absl::StatusOr<v1::Submap> DecompressToProto(std::string_view compressed, const 
 
 absl::StatusOr<Submap> DecodeCompressed(std::string_view compressed, const CodecOptions& options) {
   SEMEDGE_ASSIGN_OR_RETURN(std::string raw, Decompress(compressed, options.max_decompressed_bytes));
+  SEMEDGE_RETURN_IF_ERROR(CheckWireCounts(raw, options));
   // An arena makes parsing the many small messages (contours, landmarks) cheap.
   google::protobuf::Arena arena;
   v1::Submap* message = google::protobuf::Arena::CreateMessage<v1::Submap>(&arena);

@@ -23,7 +23,14 @@ struct CodecOptions {
   // zstd compression level (1 fast .. 19 small).
   int zstd_level = 9;
   // Upper bound of the decompressed size, bytes; protects against decompression bombs.
-  size_t max_decompressed_bytes = 128u << 20;
+  size_t max_decompressed_bytes = 32u << 20;
+  // Most repeated messages a decode admits, counted on the wire before anything is parsed:
+  // a parsed message takes up to ~160 times its wire size (an empty keyframe is 2 bytes on
+  // the wire), so a small blob of empty messages would otherwise cost gigabytes. The counts
+  // match ValidationLimits' defaults (per-keyframe contours summed over the submap).
+  size_t max_keyframes = 5000;
+  size_t max_landmarks = 200000;
+  size_t max_contours = 200000;
 };
 
 // Quantizes a submap into its wire message. Fails with INVALID_ARGUMENT (naming the field)

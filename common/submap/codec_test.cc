@@ -2,8 +2,8 @@
 
 #include <gtest/gtest.h>
 
-#include "common/submap/random_submap.h"
 #include "absl/strings/match.h"
+#include "common/submap/random_submap.h"
 #include "common/submap/validate.h"
 
 namespace semedge::submap {
@@ -126,6 +126,35 @@ TEST(Codec, BoundsDecompressedSize) {
   const absl::StatusOr<std::string> raw = Decompress(*bomb, options.max_decompressed_bytes);
   EXPECT_EQ(raw.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_EQ(Decompress(*bomb, 1 << 21).value(), zeros);
+}
+
+TEST(Codec, CountsRepeatedMessagesOnTheWireBeforeParsing) {
+  // Four million empty keyframes: 8 MB on the wire, 720 bytes compressed, over a gigabyte
+  // once parsed. Refused from the wire counts, with the count.
+  std::string raw;
+  for (int i = 0; i < 4000000; ++i) raw += std::string("\x42\x00", 2);
+  const absl::StatusOr<std::string> bomb = Compress(raw, 19);
+  ASSERT_TRUE(bomb.ok());
+  EXPECT_LT(bomb->size(), 4096u);
+  const absl::StatusOr<Submap> decoded = DecodeCompressed(*bomb);
+  EXPECT_EQ(decoded.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(decoded.status().message(), "keyframes: 4000000 keyframes, at most 5000");
+  EXPECT_EQ(DecompressToProto(*bomb).status().message(), "keyframes: 4000000 keyframes, at most 5000");
+
+  // Landmarks (field 9) and contours inside keyframes (field 11 of a keyframe) alike.
+  CodecOptions options;
+  options.max_landmarks = 2;
+  options.max_contours = 3;
+  v1::Submap message = *ToProto(RandomSubmap(RandomSubmapOptions()));
+  std::string wire;
+  message.SerializeToString(&wire);
+  EXPECT_TRUE(absl::StartsWith(DecodeCompressed(*Compress(wire, 3), options).status().message(), "landmarks: "));
+  options.max_landmarks = 1000000;
+  EXPECT_TRUE(absl::StartsWith(DecodeCompressed(*Compress(wire, 3), options).status().message(),
+                               "keyframes[].contours: "));
+  // A truncated wire message is no submap.
+  EXPECT_EQ(DecodeCompressed(*Compress(wire.substr(0, wire.size() - 3), 3)).status().message(),
+            "blob: not a serialized semedge.v1.Submap");
 }
 
 TEST(Codec, NamesStructuralErrorsByPath) {

@@ -1,5 +1,6 @@
 semedge_add_library(NAME util
   SRCS
+    file.cc
     hex.cc
     logging.cc
     sha256.cc

@@ -12,6 +12,7 @@ semedge_add_library(NAME ingest_core
 semedge_add_library(NAME ingest_grpc
   SRCS
     ingest_service.cc
+    rate_limiter.cc
   PUBLIC_LINK
     semedge::auth
     semedge::ingest_core
@@ -38,4 +39,10 @@ semedge_add_test(NAME ingest_core_test
     semedge::ingest_core
     semedge::db_testing
     semedge::util
+)
+
+semedge_add_test(NAME rate_limiter_test
+  SRCS rate_limiter_test.cc
+  LINK
+    semedge::ingest_grpc
 )

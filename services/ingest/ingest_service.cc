@@ -10,6 +10,7 @@ namespace semedge::ingest {
 namespace {
 
 constexpr char kServiceName[] = "semedge.v1.IngestService";
+constexpr char kRetryAfterMetadata[] = "retry-after-ms";
 
 // Holds one of the in-flight slots for the duration of an upload.
 class InFlightSlot {
@@ -49,7 +50,11 @@ IngestServiceImpl::IngestServiceImpl(Options options,
                                      IngestCore* core,
                                      const auth::TokenAuthority* authority,
                                      std::shared_ptr<spdlog::logger> logger)
-    : options_(options), core_(core), authority_(authority), logger_(std::move(logger)) {}
+    : options_(options),
+      core_(core),
+      authority_(authority),
+      logger_(std::move(logger)),
+      rate_limiter_(options.rate_limit) {}
 
 grpc::Status IngestServiceImpl::UploadSubmap(grpc::ServerContext* context,
                                              grpc::ServerReader<v1::UploadSubmapRequest>* reader,
@@ -77,6 +82,13 @@ grpc::Status IngestServiceImpl::Upload(grpc::ServerContext* context,
   if (!token.ok()) return ToGrpcStatus(token.status());
   absl::StatusOr<std::string> caller = authority_->Verify(*token);
   if (!caller.ok()) return ToGrpcStatus(caller.status());
+
+  if (const std::chrono::milliseconds wait = rate_limiter_.TryAcquire(*caller); wait.count() > 0) {
+    context->AddTrailingMetadata(kRetryAfterMetadata, std::to_string(wait.count()));
+    return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                        absl::StrCat("vehicle_id: '", *caller, "' is over its rate of ", options_.rate_limit.rate_per_s,
+                                     " uploads/s; retry in ", wait.count(), " ms"));
+  }
 
   InFlightSlot slot(&in_flight_, options_.max_concurrent_uploads);
   if (!slot.acquired()) {

@@ -14,12 +14,13 @@
 #include "common/auth/token.h"
 #include "semedge/v1/ingest.grpc.pb.h"
 #include "services/ingest/ingest_core.h"
+#include "services/ingest/rate_limiter.h"
 #include "spdlog/logger.h"
 
 namespace semedge::ingest {
 
-// The gRPC adapter of IngestCore: authentication, the upload stream, the in-flight limit and
-// the mapping of absl codes to gRPC codes.
+// The gRPC adapter of IngestCore: authentication, the upload stream, the per-vehicle rate and
+// in-flight limits and the mapping of absl codes to gRPC codes.
 class IngestServiceImpl final : public v1::IngestService::Service {
  public:
   struct Options {
@@ -27,6 +28,9 @@ class IngestServiceImpl final : public v1::IngestService::Service {
     int max_concurrent_uploads = 32;
     // Largest chunk of an upload stream, bytes.
     size_t max_chunk_bytes = 1u << 20;
+    // Uploads per vehicle; over it, RESOURCE_EXHAUSTED with the wait in the trailing
+    // metadata `retry-after-ms` (off by default).
+    VehicleRateLimiter::Options rate_limit;
   };
 
   IngestServiceImpl(Options options,
@@ -50,6 +54,7 @@ class IngestServiceImpl final : public v1::IngestService::Service {
   IngestCore* core_;
   const auth::TokenAuthority* authority_;
   std::shared_ptr<spdlog::logger> logger_;
+  VehicleRateLimiter rate_limiter_;
   std::atomic<int> in_flight_{0};
 };
 

@@ -1,12 +1,14 @@
 #!/usr/bin/env bash
 # End-to-end smoke test of deploy/docker-compose.yml:
-# builds the images, starts PostGIS and ingest under a unique project name, uploads one
-# generated submap from the host and checks that PostGIS stored it; always tears down.
+# builds the images, starts PostGIS and ingest (with the one-shot migration and roles) under a
+# unique project name, uploads one generated submap from the host and checks that PostGIS
+# stored it; always tears down. tests/compose/fleet_test.sh and fault_test.sh run the rest.
 #
 #   tests/compose/smoke_test.sh [BUILD_DIR]     (from the repo root, as root; default build)
 #
 # Exit 0: passed, 1: failed, 77: skipped (no Docker engine, no compose, or not root).
-# Environment: SEMEDGE_INGEST_PORT (default: a free port), SMOKE_TIMEOUT_S (default 180).
+# Environment: SEMEDGE_INGEST_PORT, SEMEDGE_TILES_PORT (default: free ports), SMOKE_TIMEOUT_S
+# (default 180).
 set -euo pipefail
 
 say() { printf 'smoke: %s\n' "$*"; }
@@ -42,6 +44,10 @@ else
   PORT="$(python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])' 2>/dev/null || echo 50051)"
 fi
 export SEMEDGE_INGEST_PORT="$PORT"
+if [ -z "${SEMEDGE_TILES_PORT:-}" ]; then
+  SEMEDGE_TILES_PORT="$(python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])' 2>/dev/null || echo 8080)"
+fi
+export SEMEDGE_TILES_PORT
 compose() { "${COMPOSE[@]}" -f deploy/docker-compose.yml -p "$PROJECT" "$@"; }
 
 cleanup() {
@@ -62,7 +68,7 @@ scripts/images.sh "$BUILD_DIR" || fail "scripts/images.sh failed"
 
 mkdir -p deploy/secrets
 chmod 700 deploy/secrets
-for s in db_password token_secret; do
+for s in db_password db_password_ingest db_password_merge db_password_reconstruct db_password_tiles token_secret; do
   if [ ! -s "deploy/secrets/$s.txt" ]; then
     (umask 022; od -An -N32 -tx1 /dev/urandom | tr -d ' \n' >"deploy/secrets/$s.txt")
     say "wrote deploy/secrets/$s.txt"
@@ -70,8 +76,8 @@ for s in db_password token_secret; do
 done
 
 trap cleanup EXIT
-say "starting project $PROJECT (${COMPOSE[*]} up -d), ingest on 127.0.0.1:$PORT"
-compose up -d --no-build || fail "compose up failed"
+say "starting project $PROJECT (${COMPOSE[*]} up -d ingest), ingest on 127.0.0.1:$PORT"
+compose up -d --no-build ingest || fail "compose up failed"
 
 say "waiting up to ${TIMEOUT_S} s for postgis and ingest to be healthy"
 deadline=$((SECONDS + TIMEOUT_S))

@@ -1,6 +1,10 @@
 // The ingest service over real gRPC on loopback, against a real PostGIS.
 
+#include <unistd.h>
+
 #include <atomic>
+#include <cstdlib>
+#include <filesystem>
 #include <set>
 #include <thread>
 
@@ -12,6 +16,7 @@
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "clients/uploader/uploader.h"
+#include "common/auth/tls.h"
 #include "common/auth/token.h"
 #include "common/db/test_database.h"
 #include "common/submap/codec.h"
@@ -458,6 +463,102 @@ TEST_F(IngestGrpcTest, GracefulShutdownLetsInFlightUploadsFinish) {
   EXPECT_TRUE(status.ok()) << status.error_message();
   stopper.join();
   EXPECT_EQ(Count("SELECT count(*) FROM submaps"), 1);
+}
+
+TEST_F(IngestGrpcTest, PerVehicleRateLimitIsResourceExhaustedWithTheWait) {
+  IngestServer::Options server_options;
+  server_options.service.rate_limit.rate_per_s = 1.0;
+  server_options.service.rate_limit.burst = 2.0;
+  StartServer(IngestCore::Options(), server_options);
+  uploader::Uploader car1 = Client("car-1");
+  v1::UploadSubmapResponse response;
+  std::chrono::milliseconds retry_after(0);
+  ASSERT_TRUE(car1.UploadOnce(SubmapId("car-1", 1), "car-1", Blob("car-1", 1), &response, &retry_after).ok());
+  ASSERT_TRUE(car1.UploadOnce(SubmapId("car-1", 2), "car-1", Blob("car-1", 2), &response, &retry_after).ok());
+  const grpc::Status limited = car1.UploadOnce(SubmapId("car-1", 3), "car-1", Blob("car-1", 3), &response, &retry_after);
+  EXPECT_EQ(limited.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_TRUE(absl::StartsWith(limited.error_message(), "vehicle_id: 'car-1' is over its rate")) << limited.error_message();
+  EXPECT_GT(retry_after.count(), 0);
+  EXPECT_LE(retry_after.count(), 1000);
+  EXPECT_EQ(Count("SELECT count(*) FROM submaps"), 2);
+
+  // Another vehicle is not held back by the first.
+  EXPECT_TRUE(Client("car-2").UploadOnce(SubmapId("car-2", 1), "car-2", Blob("car-2", 1), &response).ok());
+
+  // A retrying client waits as told and gets through.
+  uploader::RetryPolicy retry;
+  retry.initial_backoff = std::chrono::milliseconds(1);
+  absl::StatusOr<uploader::UploadReceipt> receipt =
+      Client("car-1", retry).Upload(SubmapId("car-1", 3), "car-1", Blob("car-1", 3));
+  ASSERT_TRUE(receipt.ok()) << receipt.status();
+  EXPECT_GE(receipt->attempts, 1);
+  EXPECT_EQ(Count("SELECT count(*) FROM submaps"), 4);
+}
+
+// A certificate authority and a server certificate for localhost and 127.0.0.1, made with the
+// openssl command line in a temporary directory.
+class TestCertificates {
+ public:
+  TestCertificates() : dir_(std::filesystem::temp_directory_path() / absl::StrCat("semedge-tls-", getpid())) {
+    std::filesystem::create_directories(dir_);
+    const std::string d = dir_.string();
+    const std::string script = absl::StrCat(
+        "set -e; cd '", d, "'; ",
+        "openssl req -x509 -newkey ec -pkeyopt ec_paramgen_curve:prime256v1 -nodes -days 2 -subj /CN=semedge-test-ca"
+        " -keyout ca.key -out ca.crt; ",
+        "openssl req -x509 -newkey ec -pkeyopt ec_paramgen_curve:prime256v1 -nodes -days 2 -subj /CN=other-ca"
+        " -keyout other.key -out other.crt; ",
+        "openssl req -newkey ec -pkeyopt ec_paramgen_curve:prime256v1 -nodes -subj /CN=localhost"
+        " -keyout server.key -out server.csr; ",
+        "printf 'subjectAltName=DNS:localhost,IP:127.0.0.1\\n' > san.ext; ",
+        "openssl x509 -req -in server.csr -CA ca.crt -CAkey ca.key -CAcreateserial -days 2 -extfile san.ext"
+        " -out server.crt");
+    ok_ = std::system(absl::StrCat("sh -c \"", script, "\" >/dev/null 2>&1").c_str()) == 0;
+  }
+  ~TestCertificates() { std::filesystem::remove_all(dir_); }
+  bool ok() const { return ok_; }
+  std::string Path(const std::string& name) const { return (dir_ / name).string(); }
+
+ private:
+  std::filesystem::path dir_;
+  bool ok_ = false;
+};
+
+TEST_F(IngestGrpcTest, TlsUploadsNeedTheRightAuthority) {
+  const TestCertificates certificates;
+  ASSERT_TRUE(certificates.ok()) << "openssl could not make the test certificates";
+  absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> server_credentials =
+      auth::TlsServerCredentials(certificates.Path("server.crt"), certificates.Path("server.key"));
+  ASSERT_TRUE(server_credentials.ok()) << server_credentials.status();
+  IngestServer::Options server_options;
+  server_options.credentials = *server_credentials;
+  StartServer(IngestCore::Options(), server_options);
+
+  auto upload_with = [&](std::shared_ptr<grpc::ChannelCredentials> credentials, uint64_t seed) {
+    grpc::ChannelArguments args;
+    args.SetSslTargetNameOverride("localhost");
+    uploader::Uploader::Options options;
+    options.attempt_timeout = std::chrono::seconds(5);
+    uploader::Uploader client(grpc::CreateCustomChannel(target_, credentials, args), authority_.Issue("car-1"), options);
+    v1::UploadSubmapResponse response;
+    return client.UploadOnce(SubmapId("car-1", seed), "car-1", Blob("car-1", seed), &response);
+  };
+  absl::StatusOr<std::shared_ptr<grpc::ChannelCredentials>> trusted = auth::TlsChannelCredentials(certificates.Path("ca.crt"));
+  ASSERT_TRUE(trusted.ok()) << trusted.status();
+  const grpc::Status ok = upload_with(*trusted, 1);
+  EXPECT_TRUE(ok.ok()) << ok.error_message();
+
+  absl::StatusOr<std::shared_ptr<grpc::ChannelCredentials>> other = auth::TlsChannelCredentials(certificates.Path("other.crt"));
+  ASSERT_TRUE(other.ok());
+  EXPECT_EQ(upload_with(*other, 2).error_code(), grpc::StatusCode::UNAVAILABLE);
+  EXPECT_EQ(upload_with(grpc::InsecureChannelCredentials(), 3).error_code(), grpc::StatusCode::UNAVAILABLE);
+  EXPECT_EQ(Count("SELECT count(*) FROM submaps"), 1);
+
+  // A file that is no certificate is named in the error.
+  absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> wrong =
+      auth::TlsServerCredentials(certificates.Path("san.ext"), certificates.Path("server.key"));
+  EXPECT_EQ(wrong.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_TRUE(absl::StrContains(wrong.status().message(), "san.ext")) << wrong.status();
 }
 
 }  // namespace

@@ -104,6 +104,31 @@ TEST_F(ReplayTest, EverySubmapOfTheFleetIsStoredOnce) {
   EXPECT_EQ(Count("SELECT count(*) FROM submaps"), total);
 }
 
+TEST_F(ReplayTest, ShardsShareTheFleetWithoutOverlap) {
+  const int total = WriteRecording(5, 2);
+  absl::StatusOr<std::vector<RecordedSubmap>> submaps = ListRecordedSubmaps(dir_.string());
+  ASSERT_TRUE(submaps.ok());
+  int uploaded = 0;
+  for (int shard = 0; shard < 3; ++shard) {
+    FleetReplayer::Options options = ReplayOptions(2);
+    options.shard_index = shard;
+    options.shard_count = 3;
+    absl::StatusOr<ReplaySummary> summary = FleetReplayer(options).Replay(*submaps);
+    ASSERT_TRUE(summary.ok()) << summary.status();
+    // Vehicles 0 and 3, 1 and 4, then 2: two submaps each.
+    EXPECT_EQ(summary->submaps, shard < 2 ? 4 : 2) << shard;
+    EXPECT_EQ(summary->duplicates, 0) << shard;
+    uploaded += summary->uploaded;
+  }
+  EXPECT_EQ(uploaded, total);
+  EXPECT_EQ(Count("SELECT count(*) FROM submaps"), total);
+
+  FleetReplayer::Options bad = ReplayOptions(1);
+  bad.shard_index = 3;
+  bad.shard_count = 3;
+  EXPECT_EQ(FleetReplayer(bad).Replay(*submaps).status().code(), absl::StatusCode::kInvalidArgument);
+}
+
 TEST_F(ReplayTest, ReportsRejectionsWithTheirCode) {
   WriteRecording(1, 2);
   absl::StatusOr<std::vector<RecordedSubmap>> submaps = ListRecordedSubmaps(dir_.string());

@@ -58,3 +58,19 @@ semedge_add_executable(NAME semedge-bench-tiles
     absl::flags_parse
     Threads::Threads
 )
+
+# --- semedge-bench-load: semedge-ingest under a fleet of vehicles (scripts/bench.sh load).
+if(TARGET semedge_sim_app)
+  semedge_add_executable(NAME semedge-bench-load
+    SRCS load_bench.cc
+    LINK
+      semedge::eval_scenario
+      semedge::uploader
+      semedge::auth
+      semedge::db
+      semedge::submap
+      absl::flags
+      absl::flags_parse
+      Threads::Threads
+  )
+endif()

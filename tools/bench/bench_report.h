@@ -1,11 +1,21 @@
 #pragma once
 
+#include <algorithm>
 #include <fstream>
 #include <string>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
 
 namespace semedge::bench {
+
+// The q-quantile (0..1) of `values` by the nearest order statistic; reorders them.
+inline double Percentile(std::vector<double>& values, double q) {
+  if (values.empty()) return 0.0;
+  const size_t k = std::min(values.size() - 1, static_cast<size_t>(q * static_cast<double>(values.size())));
+  std::nth_element(values.begin(), values.begin() + static_cast<long>(k), values.end());
+  return values[k];
+}
 
 // A flat JSON object written key by key, for build/bench/NAME.json.
 class JsonReport {

@@ -30,6 +30,7 @@
 #include "services/tiles/tiles_core.h"
 #include "services/tiles/tiles_http.h"
 #include "services/tiles/tiles_test_util.h"
+#include "tools/bench/bench_report.h"
 
 ABSL_FLAG(std::string, out, "", "write the figures as JSON here");
 ABSL_FLAG(int, tiles_per_side, 6, "the map covers this many processing tiles in x and in y");
@@ -70,13 +71,6 @@ struct Figures {
   double mean_bytes = 0.0;
 };
 
-double Percentile(std::vector<double>& values, double q) {
-  if (values.empty()) return 0.0;
-  const size_t k = std::min(values.size() - 1, static_cast<size_t>(q * static_cast<double>(values.size())));
-  std::nth_element(values.begin(), values.begin() + static_cast<long>(k), values.end());
-  return values[k];
-}
-
 // Runs `concurrency` workers for `seconds`; each fetches tiles (in its own shuffled order)
 // with `fetch(worker, tile, &bytes)`, which returns false on an error.
 template <typename Fetch>
@@ -115,8 +109,8 @@ Figures Measure(const std::string& mode, int concurrency, double seconds, const 
   figures.requests = static_cast<int64_t>(all.size());
   figures.tiles_per_s = static_cast<double>(figures.requests) / figures.seconds;
   figures.mean_bytes = figures.requests > 0 ? static_cast<double>(total_bytes) / figures.requests : 0.0;
-  figures.p50_ms = Percentile(all, 0.50);
-  figures.p99_ms = Percentile(all, 0.99);
+  figures.p50_ms = ::semedge::bench::Percentile(all, 0.50);
+  figures.p99_ms = ::semedge::bench::Percentile(all, 0.99);
   return figures;
 }
 

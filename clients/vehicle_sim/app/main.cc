@@ -4,6 +4,7 @@
 //   semedge-vehicle-sim record --world builtin --sessions 4 --seed 1 --out DIR
 //   semedge-vehicle-sim record --osm FILE.osm.pbf --bbox 9.51,47.13,9.53,47.15 --sessions 4 --out DIR
 //   semedge-vehicle-sim replay DIR --target 127.0.0.1:50051 --vehicles 4 --token_secret_file F [--rate R]
+//                                  [--tls_ca_file ca.crt] [--shard I/N]
 
 #include <cstdio>
 #include <iostream>
@@ -11,9 +12,12 @@
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_split.h"
 #include "clients/vehicle_sim/app/recorder.h"
 #include "clients/vehicle_sim/app/replay.h"
 #include "clients/vehicle_sim/app/world_spec.h"
+#include "common/auth/tls.h"
 #include "common/auth/token.h"
 
 ABSL_FLAG(std::string, world, "builtin", "record: 'builtin' (a generated town) or 'osm' (with --osm)");
@@ -34,6 +38,8 @@ ABSL_FLAG(std::string, target, "127.0.0.1:50051", "replay: ingest service host:p
 ABSL_FLAG(int, vehicles, 4, "replay: vehicles uploading at once");
 ABSL_FLAG(double, rate, 0.0, "replay: most submaps per second per vehicle (0: unlimited)");
 ABSL_FLAG(std::string, token_secret_file, "", "replay: secret the vehicle tokens are issued from");
+ABSL_FLAG(std::string, shard, "0/1", "replay: I/N, only the vehicles whose index (in id order) modulo N is I");
+ABSL_FLAG(std::string, tls_ca_file, "", "replay: PEM certificate authority of the ingest service's TLS certificate (TLS when set)");
 
 namespace semedge::vehicle_sim {
 namespace {
@@ -102,12 +108,26 @@ int Replay(const std::string& dir) {
   options.target = absl::GetFlag(FLAGS_target);
   options.vehicles = absl::GetFlag(FLAGS_vehicles);
   options.rate = absl::GetFlag(FLAGS_rate);
+  const std::vector<std::string> shard = absl::StrSplit(absl::GetFlag(FLAGS_shard), '/');
+  if (shard.size() != 2 || !absl::SimpleAtoi(shard[0], &options.shard_index) ||
+      !absl::SimpleAtoi(shard[1], &options.shard_count)) {
+    std::cerr << "replay: --shard: '" << absl::GetFlag(FLAGS_shard) << "' is not I/N\n";
+    return 2;
+  }
   absl::StatusOr<std::string> secret = auth::ReadSecretFile(absl::GetFlag(FLAGS_token_secret_file));
   if (!secret.ok()) {
     std::cerr << "replay: --token_secret_file: " << secret.status().message() << "\n";
     return 2;
   }
   options.token_secret = *secret;
+  if (const std::string ca = absl::GetFlag(FLAGS_tls_ca_file); !ca.empty()) {
+    absl::StatusOr<std::shared_ptr<grpc::ChannelCredentials>> credentials = auth::TlsChannelCredentials(ca);
+    if (!credentials.ok()) {
+      std::cerr << "replay: --tls_ca_file: " << credentials.status().message() << "\n";
+      return 2;
+    }
+    options.credentials = *credentials;
+  }
   absl::StatusOr<ReplaySummary> summary = FleetReplayer(options).Replay(*submaps);
   if (!summary.ok()) {
     std::cerr << "replay: " << summary.status().message() << "\n";

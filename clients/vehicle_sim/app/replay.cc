@@ -16,19 +16,12 @@
 #include "common/auth/token.h"
 #include "common/submap/codec.h"
 #include "common/submap/submap_geometry.h"
+#include "common/util/file.h"
 
 namespace semedge::vehicle_sim {
 namespace {
 
 namespace fs = std::filesystem;
-
-absl::StatusOr<std::string> ReadFile(const std::string& path) {
-  std::ifstream file(path, std::ios::binary);
-  if (!file) return absl::NotFoundError(absl::StrCat(path, ": cannot open"));
-  std::stringstream content;
-  content << file.rdbuf();
-  return content.str();
-}
 
 // A one-line progress bar, redrawn in place.
 class ProgressBar {
@@ -94,6 +87,10 @@ absl::Status FleetReplayer::Options::Validate() const {
   if (vehicles < 1) return absl::InvalidArgumentError("vehicles: need at least 1");
   if (rate < 0) return absl::InvalidArgumentError("rate: must not be negative");
   if (token_secret.size() < 16) return absl::InvalidArgumentError("token secret: need at least 16 bytes");
+  if (shard_count < 1 || shard_index < 0 || shard_index >= shard_count) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("shard: ", shard_index, "/", shard_count, ", need 0 <= index < count"));
+  }
   return absl::OkStatus();
 }
 
@@ -105,10 +102,16 @@ absl::StatusOr<ReplaySummary> FleetReplayer::Replay(const std::vector<RecordedSu
   std::map<std::string, std::vector<const RecordedSubmap*>> by_vehicle;
   for (const RecordedSubmap& submap : submaps) by_vehicle[submap.vehicle_id].push_back(&submap);
   std::vector<const std::vector<const RecordedSubmap*>*> queue;
-  for (const auto& [vehicle, list] : by_vehicle) queue.push_back(&list);
+  int index = 0;
+  int shard_submaps = 0;
+  for (const auto& [vehicle, list] : by_vehicle) {
+    if (index++ % options_.shard_count != options_.shard_index) continue;
+    queue.push_back(&list);
+    shard_submaps += static_cast<int>(list.size());
+  }
 
   ReplaySummary summary;
-  summary.submaps = static_cast<int>(submaps.size());
+  summary.submaps = shard_submaps;
   std::mutex mutex;
   std::atomic<size_t> next_vehicle{0};
   std::atomic<int> done{0};
@@ -132,7 +135,7 @@ absl::StatusOr<ReplaySummary> FleetReplayer::Replay(const std::vector<RecordedSu
           std::this_thread::sleep_until(next_slot);
           next_slot += std::chrono::microseconds(static_cast<int64_t>(1e6 / options_.rate));
         }
-        absl::StatusOr<std::string> blob = ReadFile(submap->path);
+        absl::StatusOr<std::string> blob = util::ReadFileToString(submap->path);
         absl::StatusOr<submap::Submap> decoded =
             blob.ok() ? submap::DecodeCompressed(*blob) : absl::StatusOr<submap::Submap>(blob.status());
         absl::StatusOr<uploader::UploadReceipt> receipt =

@@ -62,6 +62,10 @@ class FleetReplayer {
     uploader::Uploader::Options upload;
     // Draw a progress bar on stderr (when it is a terminal).
     bool progress = true;
+    // Only the vehicles of this shard: of the recording's vehicles in id order, those whose
+    // index modulo shard_count is shard_index (several replaying processes share a fleet).
+    int shard_index = 0;
+    int shard_count = 1;
 
     absl::Status Validate() const;
   };

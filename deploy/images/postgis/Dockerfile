@@ -30,6 +30,9 @@ ENV PATH=/usr/lib/postgresql/15/bin:$PATH \
     LANG=C.UTF-8
 
 COPY entrypoint.sh /usr/local/bin/semedge-postgis-entrypoint
+# The one-shot `roles` service of deploy/docker-compose.yml.
+COPY roles.sh /usr/local/bin/semedge-roles
+COPY roles.sql /usr/local/share/semedge/roles.sql
 VOLUME /var/lib/postgresql/data
 EXPOSE 5432
 # SIGINT is PostgreSQL's fast shutdown: open sessions are ended instead of awaited.

@@ -7,6 +7,7 @@
 #                  link dependency needs no edit here; the host's own Debian 12 packages are
 #                  the ones the programs were linked against, so the names map one to one.
 #   entrypoint.sh
+#   healthcheck.sh  semedge-healthcheck: HTTP and worker checks for the compose health checks
 # BASE_IMAGE is debian:bookworm-slim, or a local copy with packages.txt preinstalled where
 # build steps have no network.
 ARG BASE_IMAGE=debian:bookworm-slim
@@ -30,6 +31,7 @@ RUN set -eu; \
 COPY lib/ /usr/local/lib/semedge/
 RUN echo /usr/local/lib/semedge > /etc/ld.so.conf.d/semedge.conf && ldconfig
 COPY entrypoint.sh /usr/local/bin/semedge-entrypoint
+COPY healthcheck.sh /usr/local/bin/semedge-healthcheck
 COPY bin/ /usr/local/bin/
 
 USER semedge

@@ -1,0 +1,99 @@
+#!/usr/bin/env bash
+# A worker cut off the network in the middle of a job, against the undisturbed native map of
+# the same scenario: one merge and one reconstruct container are disconnected (docker network
+# disconnect) while each holds a running job. Their leases (10 s) run out and the other
+# replica finishes the jobs; then the two are connected again. Checked: the jobs were
+# finished by the other replicas, the cut-off workers noticed (their database calls failed
+# or were refused as stale: lease lost) and kept running, work they did meanwhile was never
+# written (every tile merged and published exactly once), they are healthy again after
+# coming back, and the map equals the native one.
+#
+#   tests/compose/partition_test.sh [BUILD_DIR]      (from the repo root, as root; default build)
+#
+# Exit 0: passed, 1: failed, 77: skipped (no Docker engine, no compose, not root).
+set -euo pipefail
+
+TEST_NAME=partition_test
+# shellcheck source=tests/compose/lib.sh
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
+compose_test_init "$@"
+
+export SEMEDGE_LEASE_S=10 SEMEDGE_POLL_MS=1000
+
+build_images
+record_scenario "$WORK/recording"
+native_reference "$WORK/recording" "$WORK/native.geojson"
+
+start_stack_without_workers "$WORK/recording"
+say "fleet: replaying the recording"
+compose --profile fleet run --rm fleet >"$WORK/fleet.log" 2>&1 || { cat "$WORK/fleet.log"; fail "fleet replay failed"; }
+
+# cut_off CID: disconnects the container from each of its networks (listed in $WORK/nets.CID).
+cut_off() {
+  local cid="$1" net
+  docker inspect -f '{{range $k, $v := .NetworkSettings.Networks}}{{$k}} {{end}}' "$cid" >"$WORK/nets.${cid:0:12}"
+  for net in $(cat "$WORK/nets.${cid:0:12}"); do docker network disconnect "$net" "$cid" || return 1; done
+}
+reconnect() {
+  local cid="$1" net
+  for net in $(cat "$WORK/nets.${cid:0:12}"); do docker network connect "$net" "$cid" || return 1; done
+}
+
+# wait_taken_over JOB WORKER TIMEOUT_S: until another worker finished the job.
+wait_taken_over() {
+  local job="$1" worker="$2" deadline=$((SECONDS + $3)) row
+  while :; do
+    row="$(pg "SELECT state, lease_owner FROM jobs WHERE job_id = $job")"
+    [ "${row%% *}" = done ] && [ "${row#* }" != "$worker" ] && return 0
+    [ "$SECONDS" -lt "$deadline" ] || return 1
+    sleep 1
+  done
+}
+
+say "watching for running jobs; starting the workers: merge and reconstruct, two replicas each, leases of $SEMEDGE_LEASE_S s"
+during_job merge "cut off" cut_off >"$WORK/cut.merge" &
+CUT_MERGE_PID=$!
+during_job reconstruct "cut off" cut_off >"$WORK/cut.reconstruct" &
+CUT_REC_PID=$!
+sleep 0.5
+t0=$SECONDS
+compose up -d --no-build merge reconstruct 2>&1 | sed "s/^/$TEST_NAME:   /"
+[ "${PIPESTATUS[0]}" -eq 0 ] || fail "compose up merge reconstruct failed"
+wait "$CUT_MERGE_PID" || fail "no merge worker was cut off during a job"
+wait "$CUT_REC_PID" || fail "no reconstruct worker was cut off during a job"
+read -r MERGE_JOB MERGE_WORKER MERGE_CID <"$WORK/cut.merge"
+read -r REC_JOB REC_WORKER REC_CID <"$WORK/cut.reconstruct"
+
+for kind in merge reconstruct; do
+  if [ "$kind" = merge ]; then job=$MERGE_JOB worker=$MERGE_WORKER; else job=$REC_JOB worker=$REC_WORKER; fi
+  wait_taken_over "$job" "$worker" 180 || fail "$kind job $job was not taken over within 180 s of the cut"
+  say "$kind job $job finished by $(pg "SELECT lease_owner || ' at attempt ' || attempts FROM jobs WHERE job_id = $job") while $worker was cut off"
+done
+# Back on the network: whatever the cut-off workers still hold must be refused.
+reconnect "$MERGE_CID" || fail "docker network connect (merge) failed"
+reconnect "$REC_CID" || fail "docker network connect (reconstruct) failed"
+say "reconnected both after $((SECONDS - t0)) s"
+
+wait_jobs_idle 600
+check_taken_over merge "$MERGE_JOB" "$MERGE_WORKER" "$MERGE_CID"
+check_taken_over reconstruct "$REC_JOB" "$REC_WORKER" "$REC_CID"
+check_jobs_and_versions
+
+# The cut-off workers noticed, survived and are healthy again.
+for cid in "$MERGE_CID" "$REC_CID"; do
+  [ "$(docker inspect -f '{{.State.Running}} {{.RestartCount}}' "$cid")" = "true 0" ] ||
+    fail "container ${cid:0:12} did not keep running through the cut"
+  noticed="$(docker logs "$cid" 2>&1 | grep -cE 'lease_lost|job_dropped|job_fail_unrecorded|heartbeat_failed' || true)"
+  [ "$noticed" -gt 0 ] || fail "container ${cid:0:12} logged nothing about its lost lease or database"
+  say "container ${cid:0:12}: $(docker logs "$cid" 2>&1 | grep -oE 'lease_lost|job_dropped|job_fail_unrecorded|heartbeat_failed' | sort | uniq -c | tr -s ' \n' ' ')"
+done
+wait_healthy 120 merge reconstruct
+
+say "jobs per worker: $(pg "SELECT string_agg(lease_owner || '=' || n, ' ' ORDER BY lease_owner) FROM (SELECT lease_owner, count(*) AS n FROM jobs GROUP BY 1) AS w")"
+
+say "reading the map from the tiles service"
+wait_healthy 60 tiles
+fetch_map "http://127.0.0.1:$SEMEDGE_TILES_PORT" "$(map_bbox)" "$WORK/compose.geojson"
+say "comparing with the native map"
+compare_maps "$WORK/native.geojson" "$WORK/compose.geojson" || fail "the map after the partition differs from the native one"
+say "1 passed, 0 failed"
