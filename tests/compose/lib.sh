@@ -280,6 +280,9 @@ during_job() {
   worker="${found#* }"
   cid="$(container_of "$kind" "$worker")" || { say "no $kind container is worker $worker" >&2; return 1; }
   "$@" "$cid" >/dev/null || { say "$* ${cid:0:12} failed" >&2; return 1; }
+  # The job it holds now: the one found may have finished between the query and the act.
+  job="$(pg "SELECT job_id FROM jobs WHERE lease_owner = '$worker' AND state = 'running' ORDER BY job_id LIMIT 1")"
+  [ -n "$job" ] || { say "worker $worker held no running job any more when it was $verb" >&2; return 1; }
   say >&2 "$verb $kind container ${cid:0:12} (worker $worker) during job $job: $(pg "SELECT state || ', attempt ' || attempts FROM jobs WHERE job_id = $job")"
   echo "$job $worker $cid"
 }

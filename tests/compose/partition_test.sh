@@ -83,8 +83,12 @@ check_jobs_and_versions
 for cid in "$MERGE_CID" "$REC_CID"; do
   [ "$(docker inspect -f '{{.State.Running}} {{.RestartCount}}' "$cid")" = "true 0" ] ||
     fail "container ${cid:0:12} did not keep running through the cut"
-  noticed="$(docker logs "$cid" 2>&1 | grep -cE 'lease_lost|job_dropped|job_fail_unrecorded|heartbeat_failed' || true)"
-  [ "$noticed" -gt 0 ] || fail "container ${cid:0:12} logged nothing about its lost lease or database"
+  # Its pending database calls end once the network is back (or after the TCP user timeout).
+  deadline=$((SECONDS + 90))
+  until docker logs "$cid" 2>&1 | grep -qE 'lease_lost|job_dropped|job_fail_unrecorded|heartbeat_failed'; do
+    [ "$SECONDS" -lt "$deadline" ] || fail "container ${cid:0:12} logged nothing about its lost lease or database in 90 s"
+    sleep 1
+  done
   say "container ${cid:0:12}: $(docker logs "$cid" 2>&1 | grep -oE 'lease_lost|job_dropped|job_fail_unrecorded|heartbeat_failed' | sort | uniq -c | tr -s ' \n' ' ')"
 done
 wait_healthy 120 merge reconstruct
