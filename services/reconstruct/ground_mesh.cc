@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <unordered_map>
 
 #include <opencv2/imgproc.hpp>
 
@@ -30,6 +31,13 @@ double RollSlope(const GroundSample& sample, const Eigen::Vector2d& left) {
   const Eigen::Vector3d& up = sample.up_in_tile;
   if (up.z() < 1e-3) return 0.0;
   return -(up.x() * left.x() + up.y() * left.y()) / up.z();
+}
+
+double SegmentDistance(const Eigen::Vector2d& q, const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
+  const Eigen::Vector2d ab = b - a;
+  const double length2 = ab.squaredNorm();
+  const double t = length2 > 1e-12 ? std::clamp((q - a).dot(ab) / length2, 0.0, 1.0) : 0.0;
+  return (q - a - t * ab).norm();
 }
 
 // A coarse grid of sample indices for neighbour queries.
@@ -111,6 +119,22 @@ absl::StatusOr<GroundMesh> GroundMesh::Build(const std::vector<GroundSample>& sa
   const double query_radius_m =
       std::hypot(options.station_half_length_m, std::max(options.lateral_window_m, options.extend_m));
 
+  // Neighbours along each trace: a trace's samples in their order, linked where not too far
+  // apart (the traces' samples may come interleaved).
+  std::vector<int> previous(samples.size(), -1);
+  std::vector<int> next(samples.size(), -1);
+  std::unordered_map<int, int> last_of_trace;
+  for (size_t i = 0; i < samples.size(); ++i) {
+    const auto [it, first] = last_of_trace.try_emplace(samples[i].trace, static_cast<int>(i));
+    if (first) continue;
+    const int j = it->second;
+    it->second = static_cast<int>(i);
+    const double gap_m = (samples[i].point_in_tile - samples[j].point_in_tile).head<2>().norm();
+    if (gap_m > 4.0 * options.station_half_length_m) continue;
+    next[j] = static_cast<int>(i);
+    previous[i] = j;
+  }
+
   // Crossfall per sample, then the sample and its sideways extension as mesh vertices.
   for (size_t i = 0; i < samples.size(); ++i) {
     const GroundSample& sample = samples[i];
@@ -150,6 +174,14 @@ absl::StatusOr<GroundMesh> GroundMesh::Build(const std::vector<GroundSample>& sa
     double slope = prior;
     if (std::abs(normal.determinant()) > 1e-12) slope = normal.ldlt().solve(rhs)(1);
 
+    // Height offset at lateral offset t: the fitted slope, mirrored beyond a known crown
+    // that the slope rises towards.
+    const double crown = sample.crown_left_m.value_or(0.0);
+    const bool crowned = sample.crown_left_m.has_value() && slope * crown > 0.0;
+    auto rise = [&](double t) {
+      if (crowned && t * crown > 0.0 && std::abs(t) > std::abs(crown)) return slope * (2.0 * crown - t);
+      return slope * t;
+    };
     mesh.vertices_.push_back(sample.point_in_tile);
     const int steps = static_cast<int>(std::floor(options.extend_m / options.extend_step_m + 1e-9));
     for (int side : {-1, 1}) {
@@ -157,12 +189,18 @@ absl::StatusOr<GroundMesh> GroundMesh::Build(const std::vector<GroundSample>& sa
         const double s = side * k * options.extend_step_m;
         const Eigen::Vector2d q = xy + s * left;
         // Extend only while this trace stays the nearest (Voronoi across traces).
+        // The distance to another trace is taken to its polyline (the segments between
+        // consecutive samples): in a bend, a sample a few metres along is rotated, and its
+        // lateral offset alone would make the outer side look closer to it than it is.
         double other_m = std::numeric_limits<double>::infinity();
         grid.ForEachNear(q, options.extend_m + options.station_half_length_m, [&](int j) {
           if (samples[j].trace == sample.trace) return;
-          const Eigen::Vector2d d = q - samples[j].point_in_tile.head<2>();
-          if (std::abs(d.dot(ForwardOf(samples[j]))) > options.station_half_length_m) return;
-          other_m = std::min(other_m, std::abs(d.dot(LeftOf(samples[j]))));
+          const Eigen::Vector2d p = samples[j].point_in_tile.head<2>();
+          other_m = std::min(other_m, (q - p).norm());
+          for (int k : {previous[j], next[j]}) {
+            if (k < 0) continue;
+            other_m = std::min(other_m, SegmentDistance(q, p, samples[k].point_in_tile.head<2>()));
+          }
         });
         if (other_m < std::abs(s)) {
           // A last point halfway to the other trace, where the two sides meet (the crown).
@@ -170,11 +208,17 @@ absl::StatusOr<GroundMesh> GroundMesh::Build(const std::vector<GroundSample>& sa
           if (meet > std::abs(s) - options.extend_step_m + 0.1) {
             const double t = side * meet;
             const Eigen::Vector2d m = xy + t * left;
-            mesh.vertices_.emplace_back(m.x(), m.y(), sample.point_in_tile.z() + slope * t);
+            mesh.vertices_.emplace_back(m.x(), m.y(), sample.point_in_tile.z() + rise(t));
           }
           break;
         }
-        mesh.vertices_.emplace_back(q.x(), q.y(), sample.point_in_tile.z() + slope * s);
+        if (crowned && s * crown > 0.0 && std::abs(s) > std::abs(crown) + 0.1 &&
+            std::abs(s) - options.extend_step_m + 0.1 < std::abs(crown)) {
+          // A vertex on the crown keeps the ridge sharp.
+          const Eigen::Vector2d c = xy + crown * left;
+          mesh.vertices_.emplace_back(c.x(), c.y(), sample.point_in_tile.z() + rise(crown));
+        }
+        mesh.vertices_.emplace_back(q.x(), q.y(), sample.point_in_tile.z() + rise(s));
       }
     }
   }

@@ -10,7 +10,9 @@
 // within a station slab and a lateral window, with the vehicle's roll as a prior on b; where
 // only one trace passes, the roll alone sets the slope. Each point is then extended sideways
 // along its slope, but only as far as it stays the nearest trace (so a crowned road gets the
-// slope of each side up to the crown, where the two sides meet).
+// slope of each side up to the crown, where the two sides meet). Where the sample knows the
+// crown (GroundSample::crown_left_m) and its slope rises towards it, the extension beyond the
+// crown falls with the mirrored slope.
 //
 //   std::vector<GroundSample> samples = ...;  // GroundSampleFromPose() per keyframe
 //   absl::StatusOr<GroundMesh> mesh = GroundMesh::Build(samples, GroundMesh::Options());
@@ -40,6 +42,11 @@ struct GroundSample {
   Eigen::Vector3d up_in_tile = Eigen::Vector3d::UnitZ();
   // Samples of one drive (submap) share a trace id; the crossfall fit wants several traces.
   int trace = 0;
+  // Lateral offset of the road's crown from the sample, positive to the vehicle's left, m;
+  // unset where unknown. A two-way road is highest on its centre line and falls towards both
+  // edges; a single trace on one side only sees the slope of its own half, so beyond the
+  // crown its extension falls again (mirrored slope) instead of rising on.
+  std::optional<double> crown_left_m;
 };
 
 // The camera centre minus the calibrated camera height along the vehicle's up axis.

@@ -85,6 +85,35 @@ TEST(GroundMesh, InterpolatesCrossfall) {
   EXPECT_NEAR(left->y() / left->z(), 0.025, 2e-3);
 }
 
+TEST(GroundMesh, MirrorsTheSlopeBeyondAKnownCrown) {
+  // One trace in the right lane of a crowned two-way road (2.5 % down to both sides): its roll
+  // only knows its own half. With the crown 1.75 m to its left the other half falls again.
+  auto height = [](double x, double y) { return 0.01 * x - 0.025 * std::abs(y); };
+  const Eigen::Vector3d up = Eigen::Vector3d(-0.01, -0.025, 1.0).normalized();
+  std::vector<GroundSample> samples;
+  for (double x = 0.0; x <= 100.0; x += 6.0) {
+    samples.push_back(SampleOn({x, -1.75, height(x, -1.75)}, up, Eigen::Vector3d::UnitX(), 0));
+  }
+  double worst_without = 0.0;
+  double worst_with = 0.0;
+  for (bool crown : {false, true}) {
+    for (GroundSample& sample : samples) sample.crown_left_m = crown ? std::optional<double>(1.75) : std::nullopt;
+    absl::StatusOr<GroundMesh> mesh = GroundMesh::Build(samples, GroundMesh::Options());
+    ASSERT_TRUE(mesh.ok()) << mesh.status();
+    double& worst = crown ? worst_with : worst_without;
+    for (double x = 5.0; x <= 95.0; x += 0.37) {
+      for (double y = -5.0; y <= 5.0; y += 0.23) {
+        const std::optional<double> z = mesh->Height({x, y});
+        ASSERT_TRUE(z.has_value()) << x << " " << y;
+        worst = std::max(worst, std::abs(*z - height(x, y)));
+      }
+    }
+  }
+  // Without the crown the far lane rises on: 2.5 % over 3.25 m beyond it, twice.
+  EXPECT_GT(worst_without, 0.1);
+  EXPECT_LT(worst_with, 0.01);
+}
+
 TEST(GroundMesh, CrossfallFitAcrossSeveralTraces) {
   // Rolls are wrong by 1 % but six traces spread across the road give the true 3 % slope.
   auto height = [](double, double y) { return 0.03 * y; };

@@ -160,6 +160,9 @@ class Reconstruction {
     if (absl::Status s = CollectViews(); !s.ok()) return s;
     Clock::time_point stage = Clock::now();
     if (absl::Status s = BuildMesh(); !s.ok()) return s;
+    if (options_.crown_from_road_edges && EstimateCrowns() > 0) {
+      if (absl::Status s = BuildMesh(); !s.ok()) return s;
+    }
     summary_.mesh_seconds = SecondsSince(stage);
 
     stage = Clock::now();
@@ -261,6 +264,97 @@ class Reconstruction {
     return absl::OkStatus();
   }
 
+  // Step 1, the crown of two-way roads: the middle between the road edges seen across each
+  // ground sample (the drivable-area contours of the views a little behind it on the same
+  // drive, lifted onto the first mesh), where the road is about as wide as a street. The mesh
+  // uses it only where the sample's slope rises towards it (GroundSample::crown_left_m).
+  // Returns the number of samples given a crown.
+  int EstimateCrowns() {
+    const int drivable = ClassIndex(v1::SEMANTIC_CLASS_DRIVABLE_AREA);
+    std::unordered_map<size_t, std::vector<GroundPolyline>> lifted;
+    int num_crowns = 0;
+    for (size_t v = 0; v < views_.size(); ++v) {
+      GroundSample& sample = samples_[v];
+      const Eigen::Vector2d xy = sample.point_in_tile.head<2>();
+      Eigen::Vector2d forward = sample.forward_in_tile.head<2>();
+      const Eigen::Vector3d left3 = sample.up_in_tile.cross(sample.forward_in_tile);
+      Eigen::Vector2d left = left3.head<2>();
+      if (forward.norm() < 1e-6 || left.norm() < 1e-6) continue;
+      forward.normalize();
+      left.normalize();
+      std::vector<double> lefts;
+      std::vector<double> rights;
+      for (size_t u = v; u-- > 0 && lefts.size() < 3;) {
+        if (views_[u].submap_index != views_[v].submap_index) break;
+        const Eigen::Vector2d camera = views_[u].tile_from_camera.translation.head<2>();
+        const double behind_m = (xy - camera).dot(forward);
+        if (behind_m > options_.crown_view_max_m) break;
+        if (behind_m < options_.crown_view_min_m) continue;
+        auto it = lifted.find(u);
+        if (it == lifted.end()) it = lifted.emplace(u, LiftContours(views_[u], drivable)).first;
+        // Crossings of the lateral line through the sample, nearest on either side.
+        double left_m = std::numeric_limits<double>::infinity();
+        double right_m = -std::numeric_limits<double>::infinity();
+        for (const GroundPolyline& polyline : it->second) {
+          const size_t n = polyline.points.size();
+          const size_t segments = polyline.closed ? n : n - 1;
+          for (size_t i = 0; i < segments; ++i) {
+            const Eigen::Vector2d a = polyline.points[i] - xy;
+            const Eigen::Vector2d b = polyline.points[(i + 1) % n] - xy;
+            const double along_a = a.dot(forward);
+            const double along_b = b.dot(forward);
+            if ((along_a < 0.0) == (along_b < 0.0)) continue;
+            const double f = along_a / (along_a - along_b);
+            const double t = a.dot(left) + f * (b.dot(left) - a.dot(left));
+            if (t > 0.5) left_m = std::min(left_m, t);
+            if (t < -0.5) right_m = std::max(right_m, t);
+          }
+        }
+        if (std::isfinite(left_m) && std::isfinite(right_m)) {
+          lefts.push_back(left_m);
+          rights.push_back(right_m);
+        }
+      }
+      if (lefts.empty()) continue;
+      std::sort(lefts.begin(), lefts.end());
+      std::sort(rights.begin(), rights.end());
+      const double left_m = lefts[lefts.size() / 2];
+      const double right_m = rights[rights.size() / 2];
+      const double width_m = left_m - right_m;
+      if (width_m < options_.crown_min_road_width_m || width_m > options_.crown_max_road_width_m) continue;
+      const double crown_m = 0.5 * (left_m + right_m);
+      if (std::abs(crown_m) < options_.mesh.extend_step_m) continue;
+      sample.crown_left_m = crown_m;
+      ++num_crowns;
+    }
+    // A vehicle keeps its lane: where the edges were not both in view (in bends, next to
+    // junctions), the crown offset of the nearest sample of the same drive that has one
+    // holds, up to crown_carry_m away along the trace.
+    std::vector<std::optional<double>> found(views_.size());
+    for (size_t v = 0; v < views_.size(); ++v) found[v] = samples_[v].crown_left_m;
+    for (size_t v = 0; v < views_.size(); ++v) {
+      if (found[v].has_value()) continue;
+      double best_m = options_.crown_carry_m;
+      for (int direction : {-1, 1}) {
+        double path_m = 0.0;
+        for (size_t u = v; ;) {
+          const size_t w = u + direction;
+          if (w >= views_.size() || views_[w].submap_index != views_[v].submap_index) break;
+          path_m += (samples_[w].point_in_tile - samples_[u].point_in_tile).head<2>().norm();
+          if (path_m > best_m) break;
+          u = w;
+          if (found[u].has_value()) {
+            best_m = path_m;
+            samples_[v].crown_left_m = found[u];
+            break;
+          }
+        }
+      }
+      if (samples_[v].crown_left_m.has_value()) ++num_crowns;
+    }
+    return num_crowns;
+  }
+
   void SetFusionBox() {
     if (!request_.core.has_value()) return;
     const geo::LonLatBox& box = *request_.core;
@@ -314,14 +408,17 @@ class Reconstruction {
   }
 
   // The lifted pieces of a view's contours.
-  std::vector<GroundPolyline> LiftContours(const View& view) {
+  // With `only_class` >= 0 only that class is lifted and the summary's counts stay as they are.
+  std::vector<GroundPolyline> LiftContours(const View& view, int only_class = -1) {
     std::vector<GroundPolyline> polylines;
+    const bool count = only_class < 0;
     // Extractor outlines have negative shoelace area in the image: the inside lies to the
     // right of travel there (cross < 0), and the map to the ground may mirror that.
     const int open_inside_sign = -OrientationSign(view);
     for (const submap::Contour& contour : *view.contours) {
       const int class_index = ClassIndex(contour.semantic_class);
       if (class_index < 0 || contour.points_px.size() < 2) continue;
+      if (only_class >= 0 && class_index != only_class) continue;
       // Densify in the image so that the lifted polyline follows the mesh.
       std::vector<Eigen::Vector2d> dense;
       const size_t n = contour.points_px.size();
@@ -333,12 +430,13 @@ class Reconstruction {
         for (int k = 0; k < steps; ++k) dense.push_back(a + (b - a) * (static_cast<double>(k) / steps));
       }
       if (!contour.closed) dense.push_back(contour.points_px.back());
-      summary_.num_contour_points += static_cast<int64_t>(contour.points_px.size());
+      if (count) summary_.num_contour_points += static_cast<int64_t>(contour.points_px.size());
       std::vector<std::optional<Eigen::Vector3d>> lifted(dense.size());
       bool all = true;
       for (size_t i = 0; i < dense.size(); ++i) {
         lifted[i] = Lift(view, dense[i]);
         all = all && lifted[i].has_value();
+        if (!count) continue;
         if (lifted[i]) {
           ++summary_.num_points_lifted;
         } else {
@@ -551,8 +649,12 @@ class Reconstruction {
 
   bool Inside(int class_index, const CellVotes& cell) const {
     if (cell.inside < options_.min_inside_votes) return false;
-    double total = cell.inside + cell.outside;
-    if (!IsDrivable(class_index)) total += std::max(0, cell.seen - cell.touched);
+    const double band_total = cell.inside + cell.outside;
+    if (IsDrivable(class_index)) return cell.inside >= options_.inside_ratio * band_total;
+    if (cell.inside >= options_.sure_inside_votes && cell.inside >= options_.sure_inside_ratio * band_total) {
+      return true;
+    }
+    const double total = band_total + std::max(0, cell.seen - cell.touched);
     return cell.inside >= options_.inside_ratio * total;
   }
   bool KnownOutside(const CellVotes& cell) const { return cell.outside >= 1 && cell.outside > cell.inside; }
@@ -1049,6 +1151,11 @@ std::string ReconstructSummary::BriefReport() const {
 
 absl::Status ReconstructCore::Options::Validate() const {
   if (absl::Status s = mesh.Validate(); !s.ok()) return absl::InvalidArgumentError(absl::StrCat("mesh.", s.message()));
+  if (!(crown_view_min_m >= 0.0 && crown_view_max_m > crown_view_min_m))
+    return absl::InvalidArgumentError("crown_view_min_m, crown_view_max_m: need 0 <= min < max");
+  if (!(crown_min_road_width_m > 0.0 && crown_max_road_width_m > crown_min_road_width_m))
+    return absl::InvalidArgumentError("crown_min_road_width_m, crown_max_road_width_m: need 0 < min < max");
+  if (!(crown_carry_m >= 0.0)) return absl::InvalidArgumentError("crown_carry_m: must be >= 0");
   if (!(max_range_m > 0.0)) return absl::InvalidArgumentError("max_range_m: must be > 0");
   if (!(min_grazing_deg >= 0.0 && min_grazing_deg < 90.0))
     return absl::InvalidArgumentError("min_grazing_deg: must be in [0, 90)");
@@ -1057,6 +1164,9 @@ absl::Status ReconstructCore::Options::Validate() const {
   if (!(band_m >= 2.0 * cell_m)) return absl::InvalidArgumentError("band_m: must be at least 2 cells");
   if (min_inside_votes < 1) return absl::InvalidArgumentError("min_inside_votes: must be >= 1");
   if (!(inside_ratio > 0.0 && inside_ratio <= 1.0)) return absl::InvalidArgumentError("inside_ratio: must be in (0, 1]");
+  if (sure_inside_votes < 1) return absl::InvalidArgumentError("sure_inside_votes: must be >= 1");
+  if (!(sure_inside_ratio > 0.0 && sure_inside_ratio <= 1.0))
+    return absl::InvalidArgumentError("sure_inside_ratio: must be in (0, 1]");
   if (!(simplify_epsilon_m >= 0.0)) return absl::InvalidArgumentError("simplify_epsilon_m: must be >= 0");
   if (!(min_marking_area_m2 >= 0.0)) return absl::InvalidArgumentError("min_marking_area_m2: must be >= 0");
   if (!(min_boundary_length_m >= 0.0)) return absl::InvalidArgumentError("min_boundary_length_m: must be >= 0");

@@ -58,6 +58,19 @@ class ReconstructCore {
  public:
   struct Options {
     GroundMesh::Options mesh;
+    // Find the crown of two-way roads as the middle between the road edges seen across each
+    // ground sample, and let the mesh fall beyond it (GroundSample::crown_left_m).
+    bool crown_from_road_edges = true;
+    // The views whose drivable-area contours give the road edges across a ground sample lie
+    // this far behind it on the same drive, m.
+    double crown_view_min_m = 5.0;
+    double crown_view_max_m = 14.0;
+    // Only roads whose edges lie this far apart get a crown, m.
+    double crown_min_road_width_m = 4.0;
+    double crown_max_road_width_m = 16.0;
+    // Samples whose road edges were not both seen take the crown of the nearest sample of the
+    // same drive within this distance along it, m.
+    double crown_carry_m = 25.0;
     // Contour points whose ground point lies farther than this from the camera (horizontally)
     // are dropped, and the view footprint ends there, m. The recorder extracts contours only
     // below the image row of flat ground 20 m ahead of the vehicle (18.5 m ahead of its
@@ -76,6 +89,12 @@ class ReconstructCore {
     // ... and at least this share of inside votes among its votes (occluders that the
     // footprint does not know about cost a marking some votes, hence below one half).
     double inside_ratio = 0.35;
+    // A marking cell with at least this many inside votes is inside when they make at least
+    // sure_inside_ratio of its band votes, however many views held it in their footprint
+    // without a contour nearby: a car hides a marking from views whose footprint (which does
+    // not know the cars) still holds it, while a false blob is seen by one view only.
+    int sure_inside_votes = 3;
+    double sure_inside_ratio = 0.5;
     // Douglas-Peucker tolerance of the extracted outlines, m.
     double simplify_epsilon_m = 0.02;
     // Marking regions smaller than this are dropped, m^2.
