@@ -25,6 +25,8 @@ semedge_add_library(NAME db
     absl::statusor
     absl::strings
     PostgreSQL::PostgreSQL
+  PRIVATE_LINK
+    spdlog::spdlog
 )
 
 semedge_add_library(NAME db_testing

@@ -4,6 +4,7 @@
 #include <thread>
 
 #include "absl/strings/str_cat.h"
+#include "spdlog/logger.h"
 
 namespace semedge::db {
 namespace {
@@ -81,6 +82,20 @@ absl::StatusOr<MigrationSummary> AwaitSchema(const std::string& conninfo,
     std::this_thread::sleep_for(pause);
     pause = std::min(pause * 2, std::chrono::milliseconds(5000));
   }
+}
+
+absl::StatusOr<MigrationSummary> AwaitSchemaLogged(const std::string& conninfo,
+                                                   std::chrono::seconds wait,
+                                                   spdlog::logger& logger) {
+  absl::StatusOr<MigrationSummary> schema = AwaitSchema(conninfo, wait, [&](const absl::Status& status) {
+    logger.warn("database_waiting error=\"{}\"", std::string(status.message()));
+  });
+  if (!schema.ok()) {
+    logger.error("database_error error=\"{}\"", std::string(schema.status().message()));
+  } else {
+    logger.info("schema_ready version={} applied={}", schema->schema_version, schema->applied);
+  }
+  return schema;
 }
 
 }  // namespace semedge::db

@@ -8,6 +8,10 @@
 #include "absl/status/statusor.h"
 #include "common/db/connection.h"
 
+namespace spdlog {
+class logger;
+}  // namespace spdlog
+
 namespace semedge::db {
 
 // A schema migration from deploy/migrations/NNNN_name.sql, compiled into every program.
@@ -40,5 +44,11 @@ absl::StatusOr<MigrationSummary> ApplyMigrations(Connection& conn);
 absl::StatusOr<MigrationSummary> AwaitSchema(const std::string& conninfo,
                                              std::chrono::seconds wait,
                                              const std::function<void(const absl::Status&)>& on_retry);
+
+// AwaitSchema as a service's start-up logs it: database_waiting per failed try, then
+// schema_ready (version, migrations applied) or database_error.
+absl::StatusOr<MigrationSummary> AwaitSchemaLogged(const std::string& conninfo,
+                                                   std::chrono::seconds wait,
+                                                   spdlog::logger& logger);
 
 }  // namespace semedge::db

@@ -31,13 +31,8 @@ int RunWorkerProgram(WorkerProgram program, const MakeHandler& make_handler, std
   sigaddset(&stop_signals, SIGTERM);
   pthread_sigmask(SIG_BLOCK, &stop_signals, nullptr);
 
-  absl::StatusOr<db::MigrationSummary> schema = db::AwaitSchema(
-      program.db_url, program.db_wait,
-      [&](const absl::Status& status) { logger->warn("database_waiting error=\"{}\"", status.message()); });
-  if (!schema.ok()) {
-    logger->error("database_error error=\"{}\"", schema.status().message());
-    return 1;
-  }
+  absl::StatusOr<db::MigrationSummary> schema = db::AwaitSchemaLogged(program.db_url, program.db_wait, *logger);
+  if (!schema.ok()) return 1;
 
   db::ConnectionPool pool(program.db_url, program.db_connections);
   JobQueue queue(JobQueue::Options(), &pool);

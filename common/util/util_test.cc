@@ -1,5 +1,11 @@
+#include <fstream>
+#include <string>
+#include <vector>
+
 #include <gtest/gtest.h>
 
+#include "common/util/env.h"
+#include "common/util/file.h"
 #include "common/util/hex.h"
 #include "common/util/sha256.h"
 
@@ -31,4 +37,29 @@ TEST(ConstantTimeEquals, ComparesContentAndLength) {
 }
 
 }  // namespace
+TEST(AcceptDashedFlags, RewritesFlagNamesOnly) {
+  std::vector<std::string> words = {"prog", "--km-per-session", "2", "--gps-sigma=1.5", "replay", "my-dir",
+                                    "--out=/tmp/a-b", "-v", "--", "--keep-this"};
+  std::vector<char*> argv;
+  for (std::string& w : words) argv.push_back(w.data());
+  AcceptDashedFlags(static_cast<int>(argv.size()), argv.data());
+  EXPECT_STREQ(argv[1], "--km_per_session");
+  EXPECT_STREQ(argv[2], "2");
+  EXPECT_STREQ(argv[3], "--gps_sigma=1.5");
+  EXPECT_STREQ(argv[5], "my-dir");
+  EXPECT_STREQ(argv[6], "--out=/tmp/a-b");
+  EXPECT_STREQ(argv[7], "-v");
+  EXPECT_STREQ(argv[9], "--keep-this");
+}
+
+TEST(ReadFileToString, ReadsEveryByteAndNamesAMissingFile) {
+  const std::string path = ::testing::TempDir() + "/semedge-file-test.bin";
+  const std::string bytes("a\0b\xff\n", 5);
+  { std::ofstream(path, std::ios::binary) << bytes; }
+  EXPECT_EQ(ReadFileToString(path).value(), bytes);
+  const absl::StatusOr<std::string> missing = ReadFileToString("/nonexistent/x");
+  EXPECT_EQ(missing.status().code(), absl::StatusCode::kNotFound);
+  EXPECT_NE(missing.status().message().find("/nonexistent/x"), absl::string_view::npos);
+}
+
 }  // namespace semedge::util

@@ -60,15 +60,8 @@ absl::StatusOr<std::string> LoadSecret() {
 // --migrate_only: a deployment's one-shot migration, so the services can run as roles that
 // may not change the schema.
 int MigrateOnly(const std::string& db_url, const std::shared_ptr<spdlog::logger>& logger) {
-  absl::StatusOr<semedge::db::MigrationSummary> schema = semedge::db::AwaitSchema(
-      db_url, std::chrono::seconds(absl::GetFlag(FLAGS_db_wait_s)),
-      [&](const absl::Status& status) { logger->warn("database_waiting error=\"{}\"", status.message()); });
-  if (!schema.ok()) {
-    logger->error("database_error error=\"{}\"", schema.status().message());
-    return 1;
-  }
-  logger->info("schema_ready version={} applied={}", schema->schema_version, schema->applied);
-  return 0;
+  return semedge::db::AwaitSchemaLogged(db_url, std::chrono::seconds(absl::GetFlag(FLAGS_db_wait_s)), *logger).ok() ? 0
+                                                                                                                     : 1;
 }
 
 }  // namespace
@@ -113,14 +106,9 @@ int main(int argc, char** argv) {
   pthread_sigmask(SIG_BLOCK, &stop_signals, nullptr);
 
   // Wait for the database (it may start after us), then bring the schema up to date.
-  absl::StatusOr<semedge::db::MigrationSummary> schema = semedge::db::AwaitSchema(
-      db_url, std::chrono::seconds(absl::GetFlag(FLAGS_db_wait_s)),
-      [&](const absl::Status& status) { logger->warn("database_waiting error=\"{}\"", status.message()); });
-  if (!schema.ok()) {
-    logger->error("database_error error=\"{}\"", schema.status().message());
+  if (!semedge::db::AwaitSchemaLogged(db_url, std::chrono::seconds(absl::GetFlag(FLAGS_db_wait_s)), *logger).ok()) {
     return 1;
   }
-  logger->info("schema_ready version={} applied={}", schema->schema_version, schema->applied);
 
   semedge::db::ConnectionPool pool(db_url, absl::GetFlag(FLAGS_db_connections));
   semedge::ingest::IngestCore::Options core_options;

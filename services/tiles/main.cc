@@ -97,14 +97,9 @@ int main(int argc, char** argv) {
   pthread_sigmask(SIG_BLOCK, &stop_signals, nullptr);
 
   // Wait for the database (it may start after us); the schema is the writers' migrations.
-  absl::StatusOr<semedge::db::MigrationSummary> schema = semedge::db::AwaitSchema(
-      db_url, std::chrono::seconds(absl::GetFlag(FLAGS_db_wait_s)),
-      [&](const absl::Status& status) { logger->warn("database_waiting error=\"{}\"", status.message()); });
-  if (!schema.ok()) {
-    logger->error("database_error error=\"{}\"", schema.status().message());
+  if (!semedge::db::AwaitSchemaLogged(db_url, std::chrono::seconds(absl::GetFlag(FLAGS_db_wait_s)), *logger).ok()) {
     return 1;
   }
-  logger->info("schema_ready version={} applied={}", schema->schema_version, schema->applied);
 
   semedge::tiles::TilesCore core(core_options, db_url, logger);
   core.StartListener();

@@ -68,22 +68,10 @@ say "every acknowledged submap stored once ($stored)"
 
 # --- 2. workers killed in the middle of jobs --------------------------------------------------
 
-say "watching for running jobs to kill; starting the workers: merge and reconstruct, two replicas each, leases of $SEMEDGE_LEASE_S s"
-during_job merge killed docker kill >"$WORK/kill.merge" &
-KILL_MERGE_PID=$!
-during_job reconstruct killed docker kill >"$WORK/kill.reconstruct" &
-KILL_REC_PID=$!
-sleep 0.5
-t0=$SECONDS
-compose up -d --no-build merge reconstruct 2>&1 | sed "s/^/$TEST_NAME:   /"
-[ "${PIPESTATUS[0]}" -eq 0 ] || fail "compose up merge reconstruct failed"
-wait "$KILL_MERGE_PID" || fail "no merge worker was killed during a job"
-wait "$KILL_REC_PID" || fail "no reconstruct worker was killed during a job"
-read -r MERGE_JOB MERGE_WORKER MERGE_CID <"$WORK/kill.merge"
-read -r REC_JOB REC_WORKER REC_CID <"$WORK/kill.reconstruct"
+start_workers_with_fault killed docker kill
 
 wait_jobs_idle 600
-say "workers done in $((SECONDS - t0)) s"
+say "workers done in $((SECONDS - WORKERS_T0)) s"
 check_taken_over merge "$MERGE_JOB" "$MERGE_WORKER" "$MERGE_CID"
 check_taken_over reconstruct "$REC_JOB" "$REC_WORKER" "$REC_CID"
 check_jobs_and_versions

@@ -1,4 +1,5 @@
-# Helpers of the compose tests (sourced; bash). Before sourcing set TEST_NAME; after it call
+# Helpers of the compose tests (sourced; bash). Before sourcing set TEST_NAME (and, to need
+# fewer programs than the whole system, REQUIRED_PROGRAMS); after it call
 # compose_test_init "$@" (BUILD_DIR as $1). Provides:
 #   say/skip/fail              messages prefixed with TEST_NAME; skip exits 77, fail exits 1
 #   compose ...                docker-compose (v1) or docker compose (v2) on deploy/docker-compose.yml
@@ -17,6 +18,7 @@
 #   container_of SVC WORKER    the container of a worker id
 #   during_job KIND VERB CMD.. CMD on the container of the first running job of KIND
 #   check_taken_over KIND JOB WORKER CID   the job was finished by another worker
+#   start_workers_with_fault VERB CMD..    the workers started, CMD on one of each kind in a job
 # Cleanup: on exit the project is torn down (down -v) and native processes are stopped.
 
 say() { printf '%s: [%4d s] %s\n' "$TEST_NAME" "$((SECONDS - TEST_START_S))" "$*"; }
@@ -40,10 +42,10 @@ compose_test_init() {
   else
     skip "neither docker-compose nor docker compose is available"
   fi
-  command -v python3 >/dev/null 2>&1 || skip "python3 not installed (GeoJSON comparison)"
+  command -v python3 >/dev/null 2>&1 || skip "python3 not installed (free ports, GeoJSON comparison)"
   local p
-  for p in semedge-ingest semedge-merge semedge-reconstruct semedge-tiles semedge-vehicle-sim semedge-upload \
-    semedge-devdb; do
+  for p in ${REQUIRED_PROGRAMS:-semedge-ingest semedge-merge semedge-reconstruct semedge-tiles semedge-vehicle-sim \
+    semedge-upload semedge-devdb}; do
     [ -x "$BUILD_DIR/bin/$p" ] || fail "$BUILD_DIR/bin/$p missing: build the project first"
   done
   cd "$REPO_ROOT"
@@ -303,4 +305,26 @@ check_taken_over() {
     [ "$owner" != "$worker" ] || fail "$kind job $job finished by the killed worker $worker"
   fi
   say "$kind job $job: done at attempt $attempts by $owner (faulted: $worker, container running: $restarted)"
+}
+
+# start_workers_with_fault VERB COMMAND...: starts the workers (merge and reconstruct, two
+# replicas each) while watching for the first running job of each kind, on whose container
+# COMMAND CONTAINER_ID runs at once; sets MERGE_JOB MERGE_WORKER MERGE_CID and REC_JOB
+# REC_WORKER REC_CID (the jobs their workers held then) and WORKERS_T0 (their start).
+start_workers_with_fault() {
+  local verb="$1" merge_pid rec_pid
+  shift
+  say "watching for running jobs; starting the workers: merge and reconstruct, two replicas each, leases of $SEMEDGE_LEASE_S s"
+  during_job merge "$verb" "$@" >"$WORK/fault.merge" &
+  merge_pid=$!
+  during_job reconstruct "$verb" "$@" >"$WORK/fault.reconstruct" &
+  rec_pid=$!
+  sleep 0.5
+  WORKERS_T0=$SECONDS
+  compose up -d --no-build merge reconstruct 2>&1 | sed "s/^/$TEST_NAME:   /"
+  [ "${PIPESTATUS[0]}" -eq 0 ] || fail "compose up merge reconstruct failed"
+  wait "$merge_pid" || fail "no merge worker was $verb during a job"
+  wait "$rec_pid" || fail "no reconstruct worker was $verb during a job"
+  read -r MERGE_JOB MERGE_WORKER MERGE_CID <"$WORK/fault.merge"
+  read -r REC_JOB REC_WORKER REC_CID <"$WORK/fault.reconstruct"
 }

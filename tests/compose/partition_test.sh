@@ -50,19 +50,7 @@ wait_taken_over() {
   done
 }
 
-say "watching for running jobs; starting the workers: merge and reconstruct, two replicas each, leases of $SEMEDGE_LEASE_S s"
-during_job merge "cut off" cut_off >"$WORK/cut.merge" &
-CUT_MERGE_PID=$!
-during_job reconstruct "cut off" cut_off >"$WORK/cut.reconstruct" &
-CUT_REC_PID=$!
-sleep 0.5
-t0=$SECONDS
-compose up -d --no-build merge reconstruct 2>&1 | sed "s/^/$TEST_NAME:   /"
-[ "${PIPESTATUS[0]}" -eq 0 ] || fail "compose up merge reconstruct failed"
-wait "$CUT_MERGE_PID" || fail "no merge worker was cut off during a job"
-wait "$CUT_REC_PID" || fail "no reconstruct worker was cut off during a job"
-read -r MERGE_JOB MERGE_WORKER MERGE_CID <"$WORK/cut.merge"
-read -r REC_JOB REC_WORKER REC_CID <"$WORK/cut.reconstruct"
+start_workers_with_fault "cut off" cut_off
 
 for kind in merge reconstruct; do
   if [ "$kind" = merge ]; then job=$MERGE_JOB worker=$MERGE_WORKER; else job=$REC_JOB worker=$REC_WORKER; fi
@@ -72,7 +60,7 @@ done
 # Back on the network: whatever the cut-off workers still hold must be refused.
 reconnect "$MERGE_CID" || fail "docker network connect (merge) failed"
 reconnect "$REC_CID" || fail "docker network connect (reconstruct) failed"
-say "reconnected both after $((SECONDS - t0)) s"
+say "reconnected both after $((SECONDS - WORKERS_T0)) s"
 
 wait_jobs_idle 600
 check_taken_over merge "$MERGE_JOB" "$MERGE_WORKER" "$MERGE_CID"

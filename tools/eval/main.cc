@@ -16,6 +16,7 @@
 
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
+#include "common/util/env.h"
 #include "absl/flags/usage.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_split.h"
@@ -176,6 +177,7 @@ int Main(const char* argv0) {
 
 int main(int argc, char** argv) {
   absl::SetProgramUsageMessage("semedge-eval: runs a scenario through semedge and measures it against ground truth");
+  semedge::util::AcceptDashedFlags(argc, argv);
   absl::ParseCommandLine(argc, argv);
   return semedge::eval::Main(argv[0]);
 }

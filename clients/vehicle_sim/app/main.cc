@@ -19,6 +19,7 @@
 #include "clients/vehicle_sim/app/world_spec.h"
 #include "common/auth/tls.h"
 #include "common/auth/token.h"
+#include "common/util/env.h"
 
 ABSL_FLAG(std::string, world, "builtin", "record: 'builtin' (a generated town) or 'osm' (with --osm)");
 ABSL_FLAG(std::string, osm, "", "record: an OpenStreetMap .osm.pbf file to drive in");
@@ -143,6 +144,7 @@ int Replay(const std::string& dir) {
 int main(int argc, char** argv) {
   absl::SetProgramUsageMessage(
       "semedge-vehicle-sim record|replay: records simulated drives, replays them into semedge-ingest");
+  semedge::util::AcceptDashedFlags(argc, argv);
   std::vector<char*> args = absl::ParseCommandLine(argc, argv);
   if (args.size() >= 2 && std::string(args[1]) == "record") return semedge::vehicle_sim::Record();
   if (args.size() == 3 && std::string(args[1]) == "replay") return semedge::vehicle_sim::Replay(args[2]);
