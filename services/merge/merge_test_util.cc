@@ -12,22 +12,15 @@
 #include "clients/vehicle_sim/app/recorder.h"
 #include "clients/vehicle_sim/app/world_spec.h"
 #include "common/submap/codec.h"
+#include "common/util/file.h"
 
 namespace semedge::merge::testing {
 namespace {
 
 namespace fs = std::filesystem;
 
-absl::StatusOr<std::string> ReadFile(const fs::path& path) {
-  std::ifstream file(path, std::ios::binary);
-  if (!file) return absl::NotFoundError(absl::StrCat(path.string(), ": cannot open"));
-  std::stringstream content;
-  content << file.rdbuf();
-  return content.str();
-}
-
 absl::Status ReadTruth(const fs::path& path, std::map<KeyframeId, geo::Rigid3d>* truth) {
-  absl::StatusOr<std::string> text = ReadFile(path);
+  absl::StatusOr<std::string> text = util::ReadFileToString(path);
   if (!text.ok()) return text.status();
   bool header = true;
   for (absl::string_view line : absl::StrSplit(*text, '\n', absl::SkipEmpty())) {
@@ -79,7 +72,7 @@ absl::StatusOr<Recording> LoadRecording(const std::string& dir) {
   }
   std::sort(files.begin(), files.end());
   for (const fs::path& path : files) {
-    absl::StatusOr<std::string> blob = ReadFile(path);
+    absl::StatusOr<std::string> blob = util::ReadFileToString(path);
     if (!blob.ok()) return blob.status();
     absl::StatusOr<submap::Submap> decoded = submap::DecodeCompressed(*blob);
     if (!decoded.ok()) return decoded.status();

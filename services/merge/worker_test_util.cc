@@ -10,6 +10,7 @@
 #include "common/util/logging.h"
 #include "common/util/sha256.h"
 #include "services/ingest/ingest_core.h"
+#include "common/util/file.h"
 
 namespace semedge::merge::testing {
 
@@ -24,10 +25,9 @@ absl::StatusOr<std::set<geo::TileKey>> IngestRecordedSubmaps(db::ConnectionPool*
   std::sort(files.begin(), files.end());
   std::set<geo::TileKey> tiles;
   for (const fs::path& path : files) {
-    std::ifstream in(path, std::ios::binary);
-    std::stringstream bytes;
-    bytes << in.rdbuf();
-    const std::string blob = bytes.str();
+    absl::StatusOr<std::string> read = util::ReadFileToString(path.string());
+    if (!read.ok()) return read.status();
+    const std::string& blob = *read;
     absl::StatusOr<submap::Submap> submap = submap::DecodeCompressed(blob);
     if (!submap.ok()) return submap.status();
     const ingest::UploadMeta meta{submap->submap_id, submap->vehicle_id, util::Sha256Hex(blob), blob.size()};

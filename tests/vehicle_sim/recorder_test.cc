@@ -18,18 +18,14 @@
 #include "common/submap/validate.h"
 #include "common/util/logging.h"
 #include "services/ingest/ingest_service.h"
+#include "common/util/file.h"
 
 namespace semedge::vehicle_sim {
 namespace {
 
 namespace fs = std::filesystem;
 
-std::string ReadFile(const fs::path& path) {
-  std::ifstream file(path, std::ios::binary);
-  std::stringstream content;
-  content << file.rdbuf();
-  return content.str();
-}
+std::string ReadFile(const fs::path& path) { return util::ReadFileToString(path.string()).value_or(""); }
 
 // One world and one recording shared by the tests (recording is the slow part).
 class RecorderTest : public ::testing::Test {

@@ -19,6 +19,7 @@
 #include "common/auth/token.h"
 #include "common/submap/codec.h"
 #include "common/submap/random_submap.h"
+#include "common/util/file.h"
 
 ABSL_FLAG(std::string, target, "127.0.0.1:50051", "ingest service host:port");
 ABSL_FLAG(std::string, health, "", "only check the health of this host:port and exit");
@@ -70,15 +71,15 @@ int main(int argc, char** argv) {
     uploads.emplace_back(submap.submap_id, *blob);
   }
   for (const char* path : files) {
-    std::ifstream file(path, std::ios::binary);
-    std::stringstream content;
-    content << file.rdbuf();
-    absl::StatusOr<semedge::submap::Submap> submap = semedge::submap::DecodeCompressed(content.str());
-    if (!file || !submap.ok()) {
-      std::cerr << path << ": " << (file ? submap.status().message() : "cannot read") << "\n";
+    absl::StatusOr<std::string> content = semedge::util::ReadFileToString(path);
+    absl::StatusOr<semedge::submap::Submap> submap =
+        content.ok() ? semedge::submap::DecodeCompressed(*content) : absl::StatusOr<semedge::submap::Submap>(content.status());
+    if (!submap.ok()) {
+      // A read error names the file already.
+      std::cerr << (content.ok() ? absl::StrCat(path, ": ") : "") << submap.status().message() << "\n";
       return 2;
     }
-    uploads.emplace_back(submap->submap_id, content.str());
+    uploads.emplace_back(submap->submap_id, *content);
   }
   if (uploads.empty()) {
     std::cerr << "nothing to upload: give files or --generate N\n";

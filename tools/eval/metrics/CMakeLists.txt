@@ -16,6 +16,8 @@ semedge_add_library(NAME eval_metrics
     absl::str_format
     absl::strings
     nlohmann_json::nlohmann_json
+  PRIVATE_LINK
+    semedge::util
 )
 semedge_add_test(NAME eval_metrics_test
   SRCS

@@ -15,6 +15,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_split.h"
 #include "absl/strings/string_view.h"
+#include "common/util/file.h"
 
 namespace semedge::eval {
 namespace {
@@ -196,11 +197,9 @@ absl::Status WriteTum(const std::string& path, const Trajectory& trajectory) {
 }
 
 absl::StatusOr<Trajectory> ReadTum(const std::string& path) {
-  std::ifstream file(path, std::ios::binary);
-  if (!file) return absl::NotFoundError(absl::StrCat(path, ": cannot open"));
-  std::ostringstream text;
-  text << file.rdbuf();
-  absl::StatusOr<Trajectory> trajectory = ParseTum(text.str());
+  absl::StatusOr<std::string> text = util::ReadFileToString(path);
+  if (!text.ok()) return text.status();
+  absl::StatusOr<Trajectory> trajectory = ParseTum(*text);
   if (!trajectory.ok()) {
     return absl::InvalidArgumentError(absl::StrCat(path, ": ", trajectory.status().message()));
   }

@@ -33,6 +33,7 @@
 #include "common/submap/semantic_class.h"
 #include "semedge/v1/map.grpc.pb.h"
 #include "tools/eval/scenario/service_process.h"
+#include "common/util/file.h"
 
 namespace semedge::eval {
 namespace {
@@ -57,14 +58,6 @@ class StageTimer {
 
 void Say(const ScenarioOptions& options, const std::string& line) {
   if (options.progress) std::fprintf(stderr, "eval: %s\n", line.c_str());
-}
-
-absl::StatusOr<std::string> ReadFile(const std::string& path) {
-  std::ifstream file(path, std::ios::binary);
-  if (!file) return absl::NotFoundError(absl::StrCat(path, ": cannot open"));
-  std::stringstream content;
-  content << file.rdbuf();
-  return content.str();
 }
 
 // True keyframe poses of a recording, keyed by (submap id, keyframe index).
@@ -394,7 +387,7 @@ absl::StatusOr<ScenarioResult> RunScenario(const ScenarioOptions& options, const
     absl::StatusOr<std::vector<vehicle_sim::RecordedSubmap>> files = vehicle_sim::ListRecordedSubmaps(recording.string());
     if (!files.ok()) return files.status();
     for (const vehicle_sim::RecordedSubmap& file : *files) {
-      absl::StatusOr<std::string> blob = ReadFile(file.path);
+      absl::StatusOr<std::string> blob = util::ReadFileToString(file.path);
       if (!blob.ok()) return blob.status();
       blobs.push_back(std::move(*blob));
     }
