@@ -7,6 +7,7 @@
 #include "absl/strings/str_cat.h"
 #include "common/util/sha256.h"
 #include "grpc/health/v1/health.grpc.pb.h"
+#include "semedge/v1/metadata.h"
 
 namespace semedge::uploader {
 
@@ -49,7 +50,7 @@ grpc::Status Uploader::UploadOnce(const std::string& submap_id,
   if (retry_after != nullptr) {
     *retry_after = std::chrono::milliseconds(0);
     const auto& trailers = context.GetServerTrailingMetadata();
-    if (const auto it = trailers.find("retry-after-ms"); it != trailers.end()) {
+    if (const auto it = trailers.find(v1::kRetryAfterMsMetadata); it != trailers.end()) {
       int64_t ms = 0;
       if (absl::SimpleAtoi(absl::string_view(it->second.data(), it->second.size()), &ms) && ms > 0) {
         *retry_after = std::chrono::milliseconds(std::min<int64_t>(ms, 600000));

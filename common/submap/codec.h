@@ -26,8 +26,8 @@ struct CodecOptions {
   size_t max_decompressed_bytes = 32u << 20;
   // Most repeated messages a decode admits, counted on the wire before anything is parsed:
   // a parsed message takes up to ~160 times its wire size (an empty keyframe is 2 bytes on
-  // the wire), so a small blob of empty messages would otherwise cost gigabytes. The counts
-  // match ValidationLimits' defaults (per-keyframe contours summed over the submap).
+  // the wire), so a small blob of empty messages would otherwise cost gigabytes. The
+  // defaults are ValidationLimits'; WithCountLimits (validate.h) sets them from other limits.
   size_t max_keyframes = 5000;
   size_t max_landmarks = 200000;
   size_t max_contours = 200000;

@@ -188,6 +188,13 @@ absl::Status ValidationLimits::Validate() const {
   return absl::OkStatus();
 }
 
+CodecOptions WithCountLimits(CodecOptions codec, const ValidationLimits& limits) {
+  codec.max_keyframes = limits.max_keyframes;
+  codec.max_landmarks = limits.max_landmarks;
+  codec.max_contours = limits.max_contours_per_submap;
+  return codec;
+}
+
 absl::Status Validate(const Submap& submap, const ValidationLimits& limits) {
   if (submap.format_version != kFormatVersion) {
     return Invalid(FieldPath("format_version"),
@@ -210,6 +217,12 @@ absl::Status Validate(const Submap& submap, const ValidationLimits& limits) {
   const FieldPath landmarks("landmarks");
   SEMEDGE_RETURN_IF_ERROR(CheckCount(keyframes, submap.keyframes.size(), 1, limits.max_keyframes, "keyframe"));
   SEMEDGE_RETURN_IF_ERROR(CheckCount(landmarks, submap.landmarks.size(), 0, limits.max_landmarks, "landmark"));
+  size_t contours = 0;
+  for (const Keyframe& kf : submap.keyframes) contours += kf.contours.size();
+  if (contours > limits.max_contours_per_submap) {
+    return Invalid(FieldPath("keyframes[].contours"),
+                   absl::StrCat(contours, " contours in all, at most ", limits.max_contours_per_submap));
+  }
   for (size_t i = 0; i < submap.keyframes.size(); ++i) {
     SEMEDGE_RETURN_IF_ERROR(ValidateKeyframe(keyframes.Index(i), submap, i, limits));
   }

@@ -3,6 +3,7 @@
 #include <cstddef>
 
 #include "absl/status/status.h"
+#include "common/submap/codec.h"
 #include "common/submap/submap.h"
 
 namespace semedge::submap {
@@ -20,6 +21,8 @@ struct ValidationLimits {
   size_t max_observations_per_keyframe = 5000;
   // Contours per keyframe.
   size_t max_contours_per_keyframe = 1000;
+  // Contours per submap, all keyframes together.
+  size_t max_contours_per_submap = 200000;
   // Points per contour.
   size_t max_points_per_contour = 20000;
   // Farthest keyframe or landmark from the anchor, metres.
@@ -40,5 +43,9 @@ struct ValidationLimits {
 // INVALID_ARGUMENT whose message starts with the field path, for example
 // "keyframes[12].contours[3].points: 1 point, need 2".
 absl::Status Validate(const Submap& submap, const ValidationLimits& limits = ValidationLimits());
+
+// `codec` with the counts that its decode admits (CodecOptions::max_keyframes, ...) set to
+// those that `limits` admits, so that a decode refuses early only what Validate would refuse.
+CodecOptions WithCountLimits(CodecOptions codec, const ValidationLimits& limits);
 
 }  // namespace semedge::submap

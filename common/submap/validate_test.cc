@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 
 #include "absl/strings/match.h"
+#include "absl/strings/str_cat.h"
 #include "common/submap/random_submap.h"
 
 namespace semedge::submap {
@@ -105,6 +106,54 @@ TEST(ValidationLimits, RejectsNonsense) {
   EXPECT_TRUE(limits.Validate().ok());
   limits.max_keyframes = 0;
   EXPECT_FALSE(limits.Validate().ok());
+}
+
+TEST(Validate, BoundsTheContoursOfTheWholeSubmap) {
+  const Submap submap = RandomSubmap(RandomSubmapOptions());
+  size_t contours = 0;
+  for (const Keyframe& kf : submap.keyframes) contours += kf.contours.size();
+  ValidationLimits limits;
+  limits.max_contours_per_submap = contours;
+  EXPECT_TRUE(Validate(submap, limits).ok());
+  limits.max_contours_per_submap = contours - 1;
+  const absl::Status status = Validate(submap, limits);
+  EXPECT_EQ(status.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(status.message(), absl::StrCat("keyframes[].contours: ", contours, " contours in all, at most ", contours - 1));
+}
+
+// A decode with the counts of the limits refuses early what Validate would refuse, and
+// admits what it admits.
+TEST(ValidationLimits, SetTheCountsADecodeAdmits) {
+  ValidationLimits limits;
+  limits.max_keyframes = 7;
+  limits.max_landmarks = 11;
+  limits.max_contours_per_submap = 13;
+  CodecOptions codec;
+  codec.zstd_level = 3;
+  codec = WithCountLimits(codec, limits);
+  EXPECT_EQ(codec.max_keyframes, 7u);
+  EXPECT_EQ(codec.max_landmarks, 11u);
+  EXPECT_EQ(codec.max_contours, 13u);
+  EXPECT_EQ(codec.zstd_level, 3);
+  // The defaults agree.
+  const CodecOptions defaults = WithCountLimits(CodecOptions(), ValidationLimits());
+  EXPECT_EQ(defaults.max_keyframes, CodecOptions().max_keyframes);
+  EXPECT_EQ(defaults.max_landmarks, CodecOptions().max_landmarks);
+  EXPECT_EQ(defaults.max_contours, CodecOptions().max_contours);
+
+  const Submap submap = RandomSubmap(RandomSubmapOptions());
+  absl::StatusOr<std::string> blob = EncodeCompressed(submap);
+  ASSERT_TRUE(blob.ok()) << blob.status();
+  ValidationLimits tight;
+  tight.max_keyframes = submap.keyframes.size() - 1;
+  EXPECT_FALSE(Validate(submap, tight).ok());
+  const absl::StatusOr<Submap> decoded = DecodeCompressed(*blob, WithCountLimits(CodecOptions(), tight));
+  EXPECT_EQ(decoded.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_TRUE(absl::StartsWith(decoded.status().message(),
+                               absl::StrCat("keyframes: ", submap.keyframes.size(), " keyframes, at most ",
+                                            submap.keyframes.size() - 1)))
+      << decoded.status();
+  EXPECT_TRUE(DecodeCompressed(*blob, WithCountLimits(CodecOptions(), ValidationLimits())).ok());
 }
 
 }  // namespace

@@ -68,8 +68,18 @@ absl::Status IngestCore::Options::Validate() const {
   return limits.Validate();
 }
 
+namespace {
+
+// The decode admits the counts that validation admits.
+IngestCore::Options WithDecodeCounts(IngestCore::Options options) {
+  options.codec = submap::WithCountLimits(options.codec, options.limits);
+  return options;
+}
+
+}  // namespace
+
 IngestCore::IngestCore(Options options, db::ConnectionPool* pool, std::shared_ptr<spdlog::logger> logger)
-    : options_(std::move(options)), pool_(pool), logger_(std::move(logger)) {}
+    : options_(WithDecodeCounts(std::move(options))), pool_(pool), logger_(std::move(logger)) {}
 
 absl::Status IngestCore::CheckMeta(const UploadMeta& meta) const {
   if (meta.submap_id.empty()) return absl::InvalidArgumentError("header.submap_id: empty");

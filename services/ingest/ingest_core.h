@@ -55,6 +55,7 @@ class IngestCore {
     double footprint_radius_m = submap::kFootprintRadiusM;
     // Zoom of the processing tiles.
     int processing_zoom = geo::kProcessingZoom;
+    // Its counts are replaced by those of `limits` (submap::WithCountLimits).
     submap::CodecOptions codec;
     submap::ValidationLimits limits;
 

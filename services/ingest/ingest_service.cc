@@ -5,12 +5,12 @@
 
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
+#include "semedge/v1/metadata.h"
 
 namespace semedge::ingest {
 namespace {
 
 constexpr char kServiceName[] = "semedge.v1.IngestService";
-constexpr char kRetryAfterMetadata[] = "retry-after-ms";
 
 // Holds one of the in-flight slots for the duration of an upload.
 class InFlightSlot {
@@ -84,7 +84,7 @@ grpc::Status IngestServiceImpl::Upload(grpc::ServerContext* context,
   if (!caller.ok()) return ToGrpcStatus(caller.status());
 
   if (const std::chrono::milliseconds wait = rate_limiter_.TryAcquire(*caller); wait.count() > 0) {
-    context->AddTrailingMetadata(kRetryAfterMetadata, std::to_string(wait.count()));
+    context->AddTrailingMetadata(v1::kRetryAfterMsMetadata, std::to_string(wait.count()));
     return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
                         absl::StrCat("vehicle_id: '", *caller, "' is over its rate of ", options_.rate_limit.rate_per_s,
                                      " uploads/s; retry in ", wait.count(), " ms"));

@@ -9,6 +9,7 @@
 #   pg SQL                     psql in the postgis container as postgres (unaligned, tuples only)
 #   wait_jobs_idle TIMEOUT     no merge/reconstruct job pending or running
 #   record_scenario DIR [N KM] the small fixed scenario (N sessions of KM km), recorded natively
+#   await_native NAME LOG CMD  waits until CMD succeeds while the last native process lives
 #   native_reference REC OUT   the same programs natively on a throwaway PostGIS: replay REC,
 #                              then merge and reconstruct, then OUT = GeoJSON from semedge-tiles
 #   fetch_map URL BBOX OUT     all edges of BBOX from a tiles HTTP service (all pages)
@@ -157,6 +158,19 @@ record_scenario() {
 
 native_psql() { psql "$NATIVE_DB_URL" -X -q -v ON_ERROR_STOP=1 -tA -F ' ' -c "$1"; }
 
+# await_native NAME LOG CMD..: waits up to 30 s until CMD succeeds; fails at once, with the
+# log's tail, when the native process started last has exited.
+await_native() {
+  local name="$1" log="$2" pid="${NATIVE_PIDS[-1]}" i
+  shift 2
+  for i in $(seq 60); do
+    "$@" >/dev/null 2>&1 && return 0
+    kill -0 "$pid" 2>/dev/null || fail "native $name exited: $(tail -n 5 "$log" | tr '\n' ' ')"
+    sleep 0.5
+  done
+  fail "native $name not answering after 30 s: $(tail -n 5 "$log" | tr '\n' ' ')"
+}
+
 # native_reference RECORDING OUT_GEOJSON: the undisturbed map. Workers start only after the
 # replay, as in the compose tests, so each tile is merged and reconstructed exactly once.
 native_reference() {
@@ -174,7 +188,7 @@ native_reference() {
   SEMEDGE_DB_URL="$NATIVE_DB_URL" "$bin/semedge-ingest" --listen "127.0.0.1:$port" \
     --token_secret_file "$dir/token_secret.txt" >"$dir/ingest.log" 2>&1 &
   NATIVE_PIDS+=($!)
-  for i in $(seq 60); do "$bin/semedge-upload" --health "127.0.0.1:$port" >/dev/null 2>&1 && break; sleep 0.5; done
+  await_native ingest "$dir/ingest.log" "$bin/semedge-upload" --health "127.0.0.1:$port"
   say "native reference: replaying with 4 vehicles"
   "$bin/semedge-vehicle-sim" replay "$rec" --target "127.0.0.1:$port" --vehicles 4 \
     --token_secret_file "$dir/token_secret.txt" 2>/dev/null | sed "s/^/$TEST_NAME:   /"
@@ -196,7 +210,7 @@ native_reference() {
   SEMEDGE_DB_URL="$NATIVE_DB_URL" "$bin/semedge-tiles" --grpc_address 127.0.0.1:0 \
     --http_address "127.0.0.1:$http_port" >"$dir/tiles.log" 2>&1 &
   NATIVE_PIDS+=($!)
-  for i in $(seq 60); do curl -fs "http://127.0.0.1:$http_port/health" >/dev/null 2>&1 && break; sleep 0.5; done
+  await_native tiles "$dir/tiles.log" curl -fs "http://127.0.0.1:$http_port/health"
   fetch_map "http://127.0.0.1:$http_port" "$NATIVE_BBOX" "$out"
   say "native reference: $(native_psql "SELECT count(*) FROM tiles") tiles, $(python3 "$REPO_ROOT/tests/compose/geojson.py" count "$out") edges in $((SECONDS - t0)) s"
   for i in "${NATIVE_PIDS[@]}"; do kill "$i" 2>/dev/null || true; done
