@@ -10,6 +10,7 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "tools/eval/scenario/report.h"
 #include "tools/eval/scenario/scenario.h"
@@ -51,10 +52,16 @@ class EvalScenarioTest : public ::testing::Test {
   static nlohmann::json Run(bool inproc) {
     ScenarioOptions options = Options((*root_ / (inproc ? "inproc" : "services")).string());
     options.inproc = inproc;
+    return Run(options, nullptr);
+  }
+
+  // The report's JSON; `out` (may be null) takes the result.
+  static nlohmann::json Run(const ScenarioOptions& options, ScenarioResult* out) {
     fs::create_directories(options.out_dir);
     absl::StatusOr<ScenarioResult> result = RunScenario(options, *world_);
     EXPECT_TRUE(result.ok()) << result.status();
     if (!result.ok()) return nullptr;
+    if (out != nullptr) *out = *result;
     absl::StatusOr<Report> report = WriteReport(options, *result, *world_);
     EXPECT_TRUE(report.ok()) << report.status();
     if (!report.ok()) return nullptr;
@@ -145,6 +152,59 @@ TEST_F(EvalScenarioTest, ServicesAndInprocReportTheSameData) {
     EXPECT_TRUE(fs::exists(*root_ / "services" / file)) << file;
     EXPECT_GT(fs::file_size(*root_ / "services" / file), 100u) << file;
   }
+}
+
+// Attached mode measures a stack that runs already (here one kept up by an earlier run, its
+// database holding that run's drive too): nothing is started or stopped, the stack's own
+// workers merge and reconstruct as the submaps arrive, and only this run's drives are measured.
+TEST_F(EvalScenarioTest, AttachedModeMeasuresARunningStack) {
+  ScenarioOptions first = Options((*root_ / "stack").string());
+  first.record.sessions = 1;
+  first.record.seed = 6;
+  first.record.km_per_session = 0.3;
+  first.merge_workers = 1;
+  first.reconstruct_workers = 1;
+  first.keep_serving = true;
+  ScenarioResult kept;
+  ASSERT_TRUE(Run(first, &kept).is_object());
+  const std::shared_ptr<ServiceStack> stack = kept.stack;
+  ASSERT_NE(stack, nullptr);
+
+  ScenarioOptions options = Options((*root_ / "attached").string());
+  options.db_url = stack->db_url;
+  options.ingest_target = stack->ingest_target;
+  options.tiles_target = stack->tiles_grpc_target;
+  options.token_secret_file = stack->token_secret_file;
+  options.jobs_timeout_s = 300;
+  ScenarioResult result;
+  const nlohmann::json attached = Run(options, &result);
+  ASSERT_TRUE(attached.is_object());
+  EXPECT_EQ(attached["mode"], "attached");
+  // This run's drives only, though the database holds the first run's too.
+  EXPECT_EQ(attached["scenario"]["keyframes"], result.record.keyframes);
+  EXPECT_EQ(result.submaps_stored, result.record.submaps);
+  EXPECT_EQ(result.bytes_stored, result.record.bytes);
+  EXPECT_EQ(result.keyframes_by_session.size(), 2u);
+  // The stack's workers merged (the tiles now hold three sessions) and reconstructed.
+  EXPECT_TRUE(attached["stages"]["missing"].empty());
+  EXPECT_LT(attached["trajectory"]["ate_merged_m"].get<double>(), attached["trajectory"]["ate_frontend_m"].get<double>());
+  EXPECT_GT(attached["trajectory"]["registration_success"].get<double>(), 0.0);
+  EXPECT_GT(attached["map"]["edges"].get<int>(), 10);
+  EXPECT_GT(attached["accuracy"]["absolute"]["all"]["f1"]["0.5"].get<double>(), 0.4);
+  // Nothing of the stack is this run's to measure or to stop.
+  EXPECT_FALSE(attached["peak_rss_mib"].contains("ingest"));
+  EXPECT_FALSE(attached["peak_rss_mib"].contains("merge-0"));
+  EXPECT_TRUE(stack->ingest->Running());
+  EXPECT_TRUE(stack->tiles->Running());
+  EXPECT_TRUE(stack->merge.at(0)->Running());
+
+  // Bad use names what is missing.
+  ScenarioOptions missing = options;
+  missing.token_secret_file.clear();
+  absl::StatusOr<ScenarioResult> refused = RunScenario(missing, *world_);
+  ASSERT_FALSE(refused.ok());
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_TRUE(absl::StartsWith(refused.status().message(), "token_secret_file:")) << refused.status();
 }
 
 // The sweep over session counts: one run per count, the GPS bound falling with more

@@ -32,12 +32,18 @@ ABSL_FLAG(uint64_t, seed, 1, "seed of the world and the drives");
 ABSL_FLAG(double, km_per_session, 2.0, "route length per drive, km");
 ABSL_FLAG(double, gps_sigma, 1.5, "per-axis sigma of the simulated GPS bias, m");
 ABSL_FLAG(bool, inproc, false, "run the core libraries in this process, without network and database");
-ABSL_FLAG(std::string, db_url, "", "use this database instead of a throwaway PostGIS");
+ABSL_FLAG(std::string, db_url, "", "use this database instead of a throwaway PostGIS (attached mode: the stack's)");
+ABSL_FLAG(std::string, ingest_target, "",
+          "HOST:PORT of a running semedge-ingest: attached mode, measuring a stack that runs already (with "
+          "--tiles_target, --token_secret_file and --db_url); its own workers merge and reconstruct");
+ABSL_FLAG(std::string, tiles_target, "", "HOST:PORT of the running stack's semedge-tiles gRPC (attached mode)");
+ABSL_FLAG(std::string, token_secret_file, "", "the running stack's vehicle token secret (attached mode)");
+ABSL_FLAG(double, jobs_timeout_s, 3600, "attached mode: give up when the stack's jobs are not done by then, s");
 ABSL_FLAG(std::string, bin_dir, "", "where the service programs are (default: beside this program)");
 ABSL_FLAG(int, vehicles, 4, "vehicles uploading at once");
 ABSL_FLAG(int, threads, 2, "drives recorded in parallel");
-ABSL_FLAG(int, merge_workers, 2, "semedge-merge processes (services mode)");
-ABSL_FLAG(int, reconstruct_workers, 2, "semedge-reconstruct processes (services mode)");
+ABSL_FLAG(int, merge_workers, 2, "semedge-merge processes (services mode; attached mode starts none)");
+ABSL_FLAG(int, reconstruct_workers, 2, "semedge-reconstruct processes (services mode; attached mode starts none)");
 ABSL_FLAG(bool, serve, false, "keep the services up after the report until interrupted (services mode)");
 ABSL_FLAG(std::string, out, "", "output directory (report.json, report.md, pictures)");
 ABSL_FLAG(std::string, sweep_sessions, "",
@@ -79,6 +85,26 @@ int Main(const char* argv0) {
   options.record.threads = absl::GetFlag(FLAGS_threads);
   options.inproc = absl::GetFlag(FLAGS_inproc);
   options.db_url = absl::GetFlag(FLAGS_db_url);
+  options.ingest_target = absl::GetFlag(FLAGS_ingest_target);
+  options.tiles_target = absl::GetFlag(FLAGS_tiles_target);
+  options.token_secret_file = absl::GetFlag(FLAGS_token_secret_file);
+  options.jobs_timeout_s = absl::GetFlag(FLAGS_jobs_timeout_s);
+  if (options.attached() || !options.tiles_target.empty() || !options.token_secret_file.empty()) {
+    for (const auto& [flag, value] : {std::pair<const char*, std::string>{"--ingest_target", options.ingest_target},
+                                      {"--tiles_target", options.tiles_target},
+                                      {"--token_secret_file", options.token_secret_file},
+                                      {"--db_url", options.db_url}}) {
+      if (value.empty()) {
+        std::cerr << "semedge-eval: attached mode needs " << flag
+                  << " (with --ingest_target, --tiles_target, --token_secret_file and --db_url)\n";
+        return 2;
+      }
+    }
+    if (options.inproc || absl::GetFlag(FLAGS_serve) || !absl::GetFlag(FLAGS_sweep_sessions).empty()) {
+      std::cerr << "semedge-eval: attached mode (--ingest_target) goes with none of --inproc, --serve, --sweep_sessions\n";
+      return 2;
+    }
+  }
   options.vehicles = absl::GetFlag(FLAGS_vehicles);
   options.merge_workers = absl::GetFlag(FLAGS_merge_workers);
   options.reconstruct_workers = absl::GetFlag(FLAGS_reconstruct_workers);

@@ -1,11 +1,21 @@
+# A program run as a child process with its log and peak memory (also used by benchmarks).
+semedge_add_library(NAME service_process
+  SRCS service_process.cc
+  PUBLIC_LINK
+    absl::status
+    absl::statusor
+  PRIVATE_LINK
+    absl::strings
+)
+
 semedge_add_library(NAME eval_scenario
   SRCS
     plot.cc
     report.cc
     scenario.cc
-    service_process.cc
     sweep.cc
   PUBLIC_LINK
+    semedge::service_process
     semedge::eval_metrics
     semedge::sim_app
     semedge::sim_world

@@ -14,6 +14,7 @@
 
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "clients/uploader/uploader.h"
 #include "common/auth/token.h"
@@ -117,8 +118,13 @@ double SelfPeakRssMib() {
   return usage.ru_maxrss / 1024.0;  // kB on Linux
 }
 
-absl::StatusOr<std::vector<std::string>> StoredBlobs(db::Connection& conn) {
-  absl::StatusOr<db::Result> rows = conn.Exec("SELECT encode(blob, 'hex') FROM submaps ORDER BY submap_id");
+// The stored blobs of the given submaps (the database may hold other drives too).
+absl::StatusOr<std::vector<std::string>> StoredBlobs(db::Connection& conn, const std::set<std::string>& submap_ids) {
+  // Submap ids have no commas (submap::Validate).
+  absl::StatusOr<db::Result> rows =
+      conn.Exec("SELECT encode(blob, 'hex') FROM submaps WHERE submap_id = ANY(string_to_array($1, ','))"
+                " ORDER BY submap_id",
+                {db::Param::Text(absl::StrJoin(submap_ids, ","))});
   if (!rows.ok()) return rows.status();
   std::vector<std::string> blobs;
   for (int r = 0; r < rows->rows(); ++r) {
@@ -139,6 +145,40 @@ absl::Status AddMergeStats(const std::string& stats_json, ScenarioResult* result
   result->inter_session_pairs_tried += stats.value("inter_session_pairs_tried", int64_t{0});
   result->inter_session_closures_accepted += stats.value("inter_session_closures_accepted", int64_t{0});
   return absl::OkStatus();
+}
+
+// Waits until no job of `kind` is pending or running; `workers` (none in attached mode) must
+// keep running meanwhile.
+absl::Status AwaitJobs(const ScenarioOptions& options,
+                       const std::string& kind,
+                       db::Connection& conn,
+                       std::vector<std::unique_ptr<ServiceProcess>>& workers,
+                       Clock::time_point deadline) {
+  int64_t last_left = -1;
+  while (true) {
+    absl::StatusOr<db::Result> jobs = conn.Exec(
+        "SELECT count(*) FILTER (WHERE state IN ('pending', 'running')), count(*) FILTER (WHERE state = 'failed'),"
+        " count(*) FROM jobs WHERE kind = $1",
+        {db::Param::Text(kind)});
+    if (!jobs.ok()) return jobs.status();
+    const int64_t left = jobs->GetInt64(0, 0);
+    if (left != last_left) {
+      Say(options, absl::StrCat(kind, ": ", jobs->GetInt64(0, 2) - left, " of ", jobs->GetInt64(0, 2), " tiles done",
+                                jobs->GetInt64(0, 1) > 0 ? absl::StrCat(", ", jobs->GetInt64(0, 1), " parked") : ""));
+      last_left = left;
+    }
+    if (left == 0) return absl::OkStatus();
+    for (auto& worker : workers) {
+      if (!worker->Running()) {
+        return absl::InternalError(absl::StrCat(worker->name(), " exited:\n", worker->LogTail()));
+      }
+    }
+    if (Clock::now() > deadline) {
+      return absl::DeadlineExceededError(absl::StrCat(left, " ", kind, " jobs still pending or running after ",
+                                                      options.jobs_timeout_s, " s (jobs_timeout_s)"));
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  }
 }
 
 // Starts `count` workers of `program` ("merge" runs semedge-merge), waits until no job of
@@ -164,44 +204,26 @@ absl::Status RunWorkers(const ScenarioOptions& options,
   }
   absl::StatusOr<db::Connection> conn = db::Connection::Open(db_url);
   if (!conn.ok()) return conn.status();
-  int64_t last_left = -1;
-  while (true) {
-    absl::StatusOr<db::Result> jobs = conn->Exec(
-        "SELECT count(*) FILTER (WHERE state IN ('pending', 'running')), count(*) FILTER (WHERE state = 'failed'),"
-        " count(*) FROM jobs WHERE kind = $1",
-        {db::Param::Text(kind)});
-    if (!jobs.ok()) return jobs.status();
-    const int64_t left = jobs->GetInt64(0, 0);
-    if (left != last_left) {
-      Say(options, absl::StrCat(kind, ": ", jobs->GetInt64(0, 2) - left, " of ", jobs->GetInt64(0, 2), " tiles done",
-                                jobs->GetInt64(0, 1) > 0 ? absl::StrCat(", ", jobs->GetInt64(0, 1), " parked") : ""));
-      last_left = left;
-    }
-    if (left == 0) break;
-    for (auto& worker : *workers) {
-      if (!worker->Running()) {
-        return absl::InternalError(absl::StrCat(worker->name(), " exited:\n", worker->LogTail()));
-      }
-    }
-    std::this_thread::sleep_for(std::chrono::milliseconds(200));
-  }
+  if (absl::Status done = AwaitJobs(options, kind, *conn, *workers, Clock::time_point::max()); !done.ok()) return done;
   for (auto& worker : *workers) result->peak_rss_mib[worker->name()] = worker->PeakRssMib();
   return absl::OkStatus();
 }
 
-// Waits until a gRPC server answers its health check.
+// Waits until a gRPC server answers its health check; `process` is null for a service that
+// this run did not start.
 absl::Status AwaitHealthy(const std::string& target, ServiceProcess* process) {
   const Clock::time_point deadline = Clock::now() + std::chrono::seconds(60);
   // A fresh channel per attempt: a channel that failed to connect backs off for seconds.
   while (!uploader::CheckHealth(grpc::CreateChannel(target, grpc::InsecureChannelCredentials()), "",
                                 std::chrono::milliseconds(500))
               .ok()) {
-    if (!process->Running()) {
+    if (process != nullptr && !process->Running()) {
       return absl::UnavailableError(absl::StrCat(process->name(), " exited at start:\n", process->LogTail()));
     }
     if (Clock::now() > deadline) {
       return absl::DeadlineExceededError(
-          absl::StrCat(process->name(), " not serving after 60 s:\n", process->LogTail()));
+          process != nullptr ? absl::StrCat(process->name(), " not serving after 60 s:\n", process->LogTail())
+                             : absl::StrCat(target, ": no healthy gRPC server there after 60 s"));
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
   }
@@ -285,14 +307,28 @@ absl::StatusOr<std::vector<ScenarioResult::MapEdge>> ReconstructInProcess(const 
   return edges;
 }
 
-// The aligned poses and merge figures of every merged tile.
-absl::StatusOr<TilePoses> ReadMergedTiles(db::Connection& conn, ScenarioResult* result) {
+// The processing tiles that the submaps touch.
+std::set<geo::TileKey> TilesTouched(const std::vector<submap::Submap>& submaps) {
+  std::set<geo::TileKey> tiles;
+  for (const submap::Submap& submap : submaps) {
+    for (const geo::TileKey& tile : submap::TilesTouched(submap, geo::kProcessingZoom, submap::kFootprintRadiusM)) {
+      tiles.insert(tile);
+    }
+  }
+  return tiles;
+}
+
+// The aligned poses and merge figures of the merged tiles among `wanted`.
+absl::StatusOr<TilePoses> ReadMergedTiles(db::Connection& conn,
+                                          const std::set<geo::TileKey>& wanted,
+                                          ScenarioResult* result) {
   absl::StatusOr<db::Result> tiles =
       conn.Exec("SELECT z, x, y, merge_stats::text FROM tiles WHERE merge_version > 0 ORDER BY z, x, y");
   if (!tiles.ok()) return tiles.status();
   TilePoses poses;
   for (int r = 0; r < tiles->rows(); ++r) {
     const geo::TileKey tile{static_cast<int>(tiles->GetInt64(r, 0)), tiles->GetInt64(r, 1), tiles->GetInt64(r, 2)};
+    if (!wanted.count(tile)) continue;
     if (absl::Status added = AddMergeStats(std::string(tiles->Get(r, 3)), result); !added.ok()) return added;
     absl::StatusOr<merge::StoredPoses> stored = merge::LoadAlignedPoses(conn, tile);
     if (!stored.ok()) return stored.status();
@@ -305,12 +341,7 @@ absl::StatusOr<TilePoses> ReadMergedTiles(db::Connection& conn, ScenarioResult* 
 absl::StatusOr<TilePoses> MergeInProcess(const ScenarioOptions& options,
                                          const std::vector<submap::Submap>& submaps,
                                          ScenarioResult* result) {
-  std::set<geo::TileKey> tiles;
-  for (const submap::Submap& submap : submaps) {
-    for (const geo::TileKey& tile : submap::TilesTouched(submap, geo::kProcessingZoom, submap::kFootprintRadiusM)) {
-      tiles.insert(tile);
-    }
-  }
+  const std::set<geo::TileKey> tiles = TilesTouched(submaps);
   std::vector<const submap::Submap*> pointers;
   for (const submap::Submap& submap : submaps) pointers.push_back(&submap);
   const merge::MergeCore core{merge::MergeCore::Options()};
@@ -355,8 +386,23 @@ std::map<std::pair<std::string, int>, merge::GlobalPose> PickKeyframePoses(const
 
 absl::StatusOr<ScenarioResult> RunScenario(const ScenarioOptions& options, const vehicle_sim::World& world) {
   if (options.out_dir.empty()) return absl::InvalidArgumentError("out_dir: empty");
+  if (options.attached()) {
+    if (options.inproc) return absl::InvalidArgumentError("ingest_target: attached mode runs through services, not inproc");
+    if (options.db_url.empty()) return absl::InvalidArgumentError("db_url: attached mode needs the stack's database");
+    if (options.tiles_target.empty()) return absl::InvalidArgumentError("tiles_target: attached mode needs the tile server");
+    if (options.token_secret_file.empty()) {
+      return absl::InvalidArgumentError("token_secret_file: attached mode needs the secret of the vehicle tokens");
+    }
+  }
+  // Attached mode: the stack's secret, read before anything is recorded.
+  std::string secret;
+  if (options.attached()) {
+    absl::StatusOr<std::string> read = auth::ReadSecretFile(options.token_secret_file);
+    if (!read.ok()) return read.status();
+    secret = std::move(*read);
+  }
   ScenarioResult result;
-  result.mode = options.inproc ? "inproc" : "services";
+  result.mode = options.inproc ? "inproc" : options.attached() ? "attached" : "services";
   const Clock::time_point start = Clock::now();
   StageTimer timer(&result);
   const fs::path out(options.out_dir);
@@ -373,6 +419,10 @@ absl::StatusOr<ScenarioResult> RunScenario(const ScenarioOptions& options, const
       vehicle_sim::Recorder(record_options).Record(options.world, world, recording.string());
   if (!recorded.ok()) return recorded.status();
   result.record = *recorded;
+  absl::StatusOr<std::map<std::pair<std::string, int>, KeyframePose>> truth = ReadTruth(recording.string());
+  if (!truth.ok()) return truth.status();
+  std::set<std::string> recorded_ids;
+  for (const auto& [key, pose] : *truth) recorded_ids.insert(key.first);
   timer.Done("record");
 
   std::vector<std::string> blobs;
@@ -381,7 +431,7 @@ absl::StatusOr<ScenarioResult> RunScenario(const ScenarioOptions& options, const
   std::vector<std::unique_ptr<ServiceProcess>> merge_workers;
   std::vector<std::unique_ptr<ServiceProcess>> reconstruct_workers;
   std::unique_ptr<ServiceProcess> tiles;
-  TilePoses tile_poses;
+  std::optional<db::Connection> conn;
   auto stack = std::make_shared<ServiceStack>();
   if (options.inproc) {
     absl::StatusOr<std::vector<vehicle_sim::RecordedSubmap>> files = vehicle_sim::ListRecordedSubmaps(recording.string());
@@ -401,51 +451,61 @@ absl::StatusOr<ScenarioResult> RunScenario(const ScenarioOptions& options, const
       embedded = std::move(*pg);
       db_url = embedded->url();
     }
-    const std::string secret = absl::StrCat("eval-secret-", getpid(), "-", options.record.seed, "-0123456789");
-    const fs::path secret_file = out / "logs" / "token_secret.txt";
-    {
-      std::ofstream file(secret_file);
-      file << secret << "\n";
-    }
-    fs::permissions(secret_file, fs::perms::owner_read | fs::perms::owner_write);
-    absl::StatusOr<int> port = PickFreePort();
-    if (!port.ok()) return port.status();
-    const std::string target = absl::StrCat("127.0.0.1:", *port);
-    Say(options, absl::StrCat("starting semedge-ingest on ", target));
-    absl::StatusOr<std::unique_ptr<ServiceProcess>> started = ServiceProcess::Start(
-        "ingest", (fs::path(options.bin_dir) / "semedge-ingest").string(),
-        {absl::StrCat("--listen=", target), absl::StrCat("--db_url=", db_url),
-         absl::StrCat("--token_secret_file=", secret_file.string())},
-        (out / "logs" / "ingest.log").string());
-    if (!started.ok()) return started.status();
-    ingest = std::move(*started);
     stack->db_url = db_url;
-    stack->ingest_target = target;
-    stack->token_secret_file = secret_file.string();
-    if (absl::Status healthy = AwaitHealthy(target, ingest.get()); !healthy.ok()) return healthy;
-    absl::StatusOr<int> tiles_grpc_port = PickFreePort();
-    absl::StatusOr<int> tiles_http_port = PickFreePort();
-    if (!tiles_grpc_port.ok()) return tiles_grpc_port.status();
-    if (!tiles_http_port.ok()) return tiles_http_port.status();
-    stack->tiles_grpc_target = absl::StrCat("127.0.0.1:", *tiles_grpc_port);
-    stack->tiles_http_url = absl::StrCat("http://127.0.0.1:", *tiles_http_port, "/");
-    Say(options, absl::StrCat("starting semedge-tiles on ", stack->tiles_grpc_target, " (gRPC) and ",
-                              stack->tiles_http_url, " (HTTP)"));
-    absl::StatusOr<std::unique_ptr<ServiceProcess>> tiles_started = ServiceProcess::Start(
-        "tiles", (fs::path(options.bin_dir) / "semedge-tiles").string(),
-        {absl::StrCat("--db_url=", db_url), absl::StrCat("--grpc_address=", stack->tiles_grpc_target),
-         absl::StrCat("--http_address=127.0.0.1:", *tiles_http_port)},
-        (out / "logs" / "tiles.log").string());
-    if (!tiles_started.ok()) return tiles_started.status();
-    tiles = std::move(*tiles_started);
-    if (absl::Status healthy = AwaitHealthy(stack->tiles_grpc_target, tiles.get()); !healthy.ok()) return healthy;
+    if (options.attached()) {
+      stack->token_secret_file = options.token_secret_file;
+      stack->ingest_target = options.ingest_target;
+      stack->tiles_grpc_target = options.tiles_target;
+      Say(options, absl::StrCat("attached to semedge-ingest at ", options.ingest_target, " and semedge-tiles at ",
+                                options.tiles_target));
+      for (const std::string& target : {options.ingest_target, options.tiles_target}) {
+        if (absl::Status healthy = AwaitHealthy(target, nullptr); !healthy.ok()) return healthy;
+      }
+    } else {
+      secret = absl::StrCat("eval-secret-", getpid(), "-", options.record.seed, "-0123456789");
+      const fs::path secret_file = out / "logs" / "token_secret.txt";
+      {
+        std::ofstream file(secret_file);
+        file << secret << "\n";
+      }
+      fs::permissions(secret_file, fs::perms::owner_read | fs::perms::owner_write);
+      stack->token_secret_file = secret_file.string();
+      absl::StatusOr<int> port = PickFreePort();
+      if (!port.ok()) return port.status();
+      stack->ingest_target = absl::StrCat("127.0.0.1:", *port);
+      Say(options, absl::StrCat("starting semedge-ingest on ", stack->ingest_target));
+      absl::StatusOr<std::unique_ptr<ServiceProcess>> started = ServiceProcess::Start(
+          "ingest", (fs::path(options.bin_dir) / "semedge-ingest").string(),
+          {absl::StrCat("--listen=", stack->ingest_target), absl::StrCat("--db_url=", db_url),
+           absl::StrCat("--token_secret_file=", stack->token_secret_file)},
+          (out / "logs" / "ingest.log").string());
+      if (!started.ok()) return started.status();
+      ingest = std::move(*started);
+      if (absl::Status healthy = AwaitHealthy(stack->ingest_target, ingest.get()); !healthy.ok()) return healthy;
+      absl::StatusOr<int> tiles_grpc_port = PickFreePort();
+      absl::StatusOr<int> tiles_http_port = PickFreePort();
+      if (!tiles_grpc_port.ok()) return tiles_grpc_port.status();
+      if (!tiles_http_port.ok()) return tiles_http_port.status();
+      stack->tiles_grpc_target = absl::StrCat("127.0.0.1:", *tiles_grpc_port);
+      stack->tiles_http_url = absl::StrCat("http://127.0.0.1:", *tiles_http_port, "/");
+      Say(options, absl::StrCat("starting semedge-tiles on ", stack->tiles_grpc_target, " (gRPC) and ",
+                                stack->tiles_http_url, " (HTTP)"));
+      absl::StatusOr<std::unique_ptr<ServiceProcess>> tiles_started = ServiceProcess::Start(
+          "tiles", (fs::path(options.bin_dir) / "semedge-tiles").string(),
+          {absl::StrCat("--db_url=", db_url), absl::StrCat("--grpc_address=", stack->tiles_grpc_target),
+           absl::StrCat("--http_address=127.0.0.1:", *tiles_http_port)},
+          (out / "logs" / "tiles.log").string());
+      if (!tiles_started.ok()) return tiles_started.status();
+      tiles = std::move(*tiles_started);
+      if (absl::Status healthy = AwaitHealthy(stack->tiles_grpc_target, tiles.get()); !healthy.ok()) return healthy;
+    }
     timer.Done("start_services");
 
     absl::StatusOr<std::vector<vehicle_sim::RecordedSubmap>> files = vehicle_sim::ListRecordedSubmaps(recording.string());
     if (!files.ok()) return files.status();
     Say(options, absl::StrCat("replaying ", files->size(), " submaps as ", options.vehicles, " vehicles"));
     vehicle_sim::FleetReplayer::Options replay_options;
-    replay_options.target = target;
+    replay_options.target = stack->ingest_target;
     replay_options.vehicles = options.vehicles;
     replay_options.token_secret = secret;
     replay_options.progress = options.progress;
@@ -457,40 +517,53 @@ absl::StatusOr<ScenarioResult> RunScenario(const ScenarioOptions& options, const
     }
     timer.Done("ingest");
 
-    Say(options, absl::StrCat("merging with ", options.merge_workers, " semedge-merge workers"));
-    if (absl::Status merged = RunWorkers(options, "merge", options.merge_workers,
-                                         {absl::StrCat("--margin_m=", options.merge_margin_m)}, db_url, out / "logs",
-                                         &result, &merge_workers);
-        !merged.ok()) {
-      return merged;
+    absl::StatusOr<db::Connection> opened = db::Connection::Open(db_url);
+    if (!opened.ok()) return opened.status();
+    conn = std::move(*opened);
+    if (options.attached()) {
+      // The stack's own workers took the jobs as the submaps arrived; a merge enqueues its
+      // tile's reconstruct job as it completes, so once no merge is left every reconstruct
+      // job exists.
+      Say(options, "waiting for the stack's workers");
+      const Clock::time_point deadline =
+          Clock::now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(options.jobs_timeout_s));
+      std::vector<std::unique_ptr<ServiceProcess>> none;
+      for (const char* kind : {"merge", "reconstruct"}) {
+        if (absl::Status done = AwaitJobs(options, kind, *conn, none, deadline); !done.ok()) return done;
+        timer.Done(kind);
+      }
+    } else {
+      Say(options, absl::StrCat("merging with ", options.merge_workers, " semedge-merge workers"));
+      if (absl::Status merged = RunWorkers(options, "merge", options.merge_workers,
+                                           {absl::StrCat("--margin_m=", options.merge_margin_m)}, db_url,
+                                           out / "logs", &result, &merge_workers);
+          !merged.ok()) {
+        return merged;
+      }
+      timer.Done("merge");
+      Say(options, absl::StrCat("reconstructing with ", options.reconstruct_workers, " semedge-reconstruct workers"));
+      if (absl::Status reconstructed = RunWorkers(options, "reconstruct", options.reconstruct_workers,
+                                                  {absl::StrCat("--margin_m=", options.merge_margin_m)}, db_url,
+                                                  out / "logs", &result, &reconstruct_workers);
+          !reconstructed.ok()) {
+        return reconstructed;
+      }
+      timer.Done("reconstruct");
     }
-    timer.Done("merge");
-    Say(options, absl::StrCat("reconstructing with ", options.reconstruct_workers, " semedge-reconstruct workers"));
-    if (absl::Status reconstructed = RunWorkers(options, "reconstruct", options.reconstruct_workers,
-                                                {absl::StrCat("--margin_m=", options.merge_margin_m)}, db_url,
-                                                out / "logs", &result, &reconstruct_workers);
-        !reconstructed.ok()) {
-      return reconstructed;
-    }
-    timer.Done("reconstruct");
 
-    absl::StatusOr<db::Connection> conn = db::Connection::Open(db_url);
-    if (!conn.ok()) return conn.status();
     absl::StatusOr<db::Result> jobs = conn->Exec("SELECT kind || ':' || state, count(*) FROM jobs GROUP BY 1 ORDER BY 1");
     if (!jobs.ok()) return jobs.status();
     for (int r = 0; r < jobs->rows(); ++r) result.jobs_by_kind_and_state[std::string(jobs->Get(r, 0))] = jobs->GetInt64(r, 1);
-    absl::StatusOr<std::vector<std::string>> stored = StoredBlobs(*conn);
+    absl::StatusOr<std::vector<std::string>> stored = StoredBlobs(*conn, recorded_ids);
     if (!stored.ok()) return stored.status();
+    if (stored->size() != recorded_ids.size()) {
+      return absl::DataLossError(absl::StrCat(recorded_ids.size(), " submaps recorded and acknowledged, ", stored->size(),
+                                              " found in the database"));
+    }
     blobs = std::move(*stored);
-    absl::StatusOr<TilePoses> poses = ReadMergedTiles(*conn, &result);
-    if (!poses.ok()) return poses.status();
-    tile_poses = std::move(*poses);
-    timer.Done("read_back");
   }
 
   // What was stored, against the truth.
-  absl::StatusOr<std::map<std::pair<std::string, int>, KeyframePose>> truth = ReadTruth(recording.string());
-  if (!truth.ok()) return truth.status();
   std::vector<submap::Submap> submaps;
   for (const std::string& blob : blobs) {
     absl::StatusOr<submap::Submap> submap = submap::DecodeCompressed(blob);
@@ -502,6 +575,7 @@ absl::StatusOr<ScenarioResult> RunScenario(const ScenarioOptions& options, const
   }
   std::sort(submaps.begin(), submaps.end(),
             [](const submap::Submap& a, const submap::Submap& b) { return a.submap_id < b.submap_id; });
+  TilePoses tile_poses;
   if (options.inproc) {
     absl::StatusOr<TilePoses> poses = MergeInProcess(options, submaps, &result);
     if (!poses.ok()) return poses.status();
@@ -513,6 +587,10 @@ absl::StatusOr<ScenarioResult> RunScenario(const ScenarioOptions& options, const
     result.edges = std::move(*edges);
     timer.Done("reconstruct");
   } else {
+    absl::StatusOr<TilePoses> poses = ReadMergedTiles(*conn, TilesTouched(submaps), &result);
+    if (!poses.ok()) return poses.status();
+    tile_poses = std::move(*poses);
+    timer.Done("read_back");
     Say(options, "reading the map back through the tile server (MapService.GetEdges)");
     absl::StatusOr<std::vector<ScenarioResult::MapEdge>> edges =
         ReadServedEdges(stack->tiles_grpc_target, submaps, world);

@@ -5,6 +5,9 @@
 //   services  a throwaway PostGIS (or --db_url) and the services as child processes on
 //             loopback; the vehicles replay their recordings over gRPC and the results are
 //             read back from the database.
+//   attached  services that already run (ingest_target, tiles_target, db_url and the
+//             vehicles' token secret given): the recording is replayed into them and their
+//             own workers do the rest; nothing is started or stopped.
 //   inproc    the same core libraries without network and database.
 // Stages the backend does not have yet are listed as missing, never faked.
 //
@@ -40,6 +43,14 @@ struct ScenarioOptions {
   bool inproc = false;
   // An existing database; empty: a throwaway PostGIS cluster.
   std::string db_url;
+  // Attached mode: the running stack's ingest service and tile server (gRPC, HOST:PORT) and
+  // the file with the secret that signs its vehicle tokens; db_url is then its database.
+  std::string ingest_target;
+  std::string tiles_target;
+  std::string token_secret_file;
+  bool attached() const { return !ingest_target.empty(); }
+  // Attached mode: give up when the stack's workers have not finished the jobs by then.
+  double jobs_timeout_s = 3600.0;
   // Where the service programs are (semedge-ingest, ...).
   std::string bin_dir = "build/bin";
   // Vehicles uploading at once.
@@ -48,7 +59,7 @@ struct ScenarioOptions {
   bool progress = true;
   // Leave the services running when done (services mode): ScenarioResult::stack holds them.
   bool keep_serving = false;
-  // semedge-merge processes (services mode); they start once every submap is stored, so
+  // semedge-merge processes (services mode; attached mode starts none); they start once every submap is stored, so
   // that each tile is merged once, as --inproc does.
   int merge_workers = 2;
   // The workers' --margin_m.
