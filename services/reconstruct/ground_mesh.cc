@@ -299,22 +299,25 @@ absl::StatusOr<GroundMesh> GroundMesh::Build(const std::vector<GroundSample>& sa
   return mesh;
 }
 
+bool GroundMesh::Contains(int t, const Eigen::Vector2d& xy) const {
+  const Triangle& triangle = triangles_[t];
+  for (int k = 0; k < 3; ++k) {
+    const Eigen::Vector2d a = vertices_[triangle.v[k]].head<2>();
+    const Eigen::Vector2d b = vertices_[triangle.v[(k + 1) % 3]].head<2>();
+    const Eigen::Vector2d ab = b - a;
+    const Eigen::Vector2d ap = xy - a;
+    if (ab.x() * ap.y() - ab.y() * ap.x() < -1e-9 * ab.norm()) return false;
+  }
+  return true;
+}
+
 int GroundMesh::Locate(const Eigen::Vector2d& xy) const {
   const int64_t ix = static_cast<int64_t>(std::floor(xy.x() / options_.index_cell_m));
   const int64_t iy = static_cast<int64_t>(std::floor(xy.y() / options_.index_cell_m));
   const auto it = cells_.find(CellKey(ix, iy));
   if (it == cells_.end()) return -1;
   for (int t : it->second) {
-    const Triangle& triangle = triangles_[t];
-    bool inside = true;
-    for (int k = 0; k < 3 && inside; ++k) {
-      const Eigen::Vector2d a = vertices_[triangle.v[k]].head<2>();
-      const Eigen::Vector2d b = vertices_[triangle.v[(k + 1) % 3]].head<2>();
-      const Eigen::Vector2d ab = b - a;
-      const Eigen::Vector2d ap = xy - a;
-      if (ab.x() * ap.y() - ab.y() * ap.x() < -1e-9 * ab.norm()) inside = false;
-    }
-    if (inside) return t;
+    if (Contains(t, xy)) return t;
   }
   return -1;
 }
@@ -351,7 +354,8 @@ std::optional<GroundMesh::Hit> GroundMesh::IntersectRay(const Eigen::Vector3d& o
     const double s = (c(0) + c(1) * o.x() + c(2) * o.y() - o.z()) / denominator;
     if (s <= 0.0) return std::nullopt;
     const Eigen::Vector3d p = o + s * d;
-    const int next = Locate(p.head<2>());
+    // Near convergence the point stays in the current triangle: no index lookup then.
+    const int next = Contains(current, p.head<2>()) ? current : Locate(p.head<2>());
     if (next < 0) return std::nullopt;
     if (next == current || std::abs(s - previous_s) < 1e-7) {
       Hit hit;

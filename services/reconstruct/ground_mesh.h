@@ -72,7 +72,7 @@ class GroundMesh {
     // Triangles with an edge longer than this (horizontal) are dropped, m.
     double max_edge_m = 15.0;
     // Cell of the triangle lookup grid, m.
-    double index_cell_m = 4.0;
+    double index_cell_m = 1.0;
 
     absl::Status Validate() const;
   };
@@ -115,6 +115,8 @@ class GroundMesh {
   GroundMesh() = default;
   // The triangle whose horizontal projection holds the point, or -1.
   int Locate(const Eigen::Vector2d& xy) const;
+  // Whether triangle t's horizontal projection holds the point (its edges included).
+  bool Contains(int t, const Eigen::Vector2d& xy) const;
   int64_t CellKey(int64_t ix, int64_t iy) const { return (ix << 32) ^ (iy & 0xffffffff); }
 
   Options options_;

@@ -553,12 +553,21 @@ class Reconstruction {
         }
       }
       VoteGrid& grid = grids_[c];
+      // Cells in a row mostly share their block: look a block up once per run of them.
+      int64_t block_x = std::numeric_limits<int64_t>::min();
+      int64_t block_y = std::numeric_limits<int64_t>::min();
+      CellVotes* block = nullptr;
       for (int64_t index : touched_) {
         Nearest& best = nearest_[index];
         const int64_t ix = box.x0 + index % width;
         const int64_t iy = box.y0 + index / width;
         if (fusion_box_.Contains(ix, iy)) {
-          CellVotes* cell = grid.Cell(ix, iy, /*create=*/true);
+          if ((ix >> kBlockBits) != block_x || (iy >> kBlockBits) != block_y) {
+            block_x = ix >> kBlockBits;
+            block_y = iy >> kBlockBits;
+            block = grid.Cell(block_x << kBlockBits, block_y << kBlockBits, /*create=*/true);
+          }
+          CellVotes* cell = block + (iy & (kBlockSize - 1)) * kBlockSize + (ix & (kBlockSize - 1));
           cell->touched = Increment(cell->touched);
           if (!best.beyond_cut) {
             if (best.inside) {
@@ -615,8 +624,23 @@ class Reconstruction {
       y_hi = std::max(y_hi, p.y());
     }
     std::vector<double> crossings;
+    // The blocks of the current block row, per class, looked up once per row of blocks.
+    std::vector<std::vector<std::pair<int64_t, Block*>>> row_blocks(kClasses.size());
+    int64_t block_row = std::numeric_limits<int64_t>::min();
+    auto find_block = [&](size_t c, int64_t bx) {
+      for (const auto& [x, block] : row_blocks[c]) {
+        if (x == bx) return block;
+      }
+      Block* block = grids_[c].FindBlock(bx, block_row);
+      row_blocks[c].emplace_back(bx, block);
+      return block;
+    };
     for (int64_t iy = CellIndex(y_lo); iy <= CellIndex(y_hi); ++iy) {
       if (iy < fusion_box_.y0 || iy > fusion_box_.y1) continue;
+      if ((iy >> kBlockBits) != block_row) {
+        block_row = iy >> kBlockBits;
+        for (auto& blocks : row_blocks) blocks.clear();
+      }
       const double y = CellCentre(iy);
       crossings.clear();
       for (size_t i = 0; i < ring.size(); ++i) {
@@ -632,7 +656,7 @@ class Reconstruction {
         for (size_t c = 0; c < kClasses.size(); ++c) {
           if (IsDrivable(static_cast<int>(c))) continue;
           for (int64_t bx = x0 >> kBlockBits; bx <= x1 >> kBlockBits; ++bx) {
-            Block* block = grids_[c].FindBlock(bx, iy >> kBlockBits);
+            Block* block = find_block(c, bx);
             if (block == nullptr) continue;
             const int64_t from = std::max(x0, bx << kBlockBits);
             const int64_t to = std::min(x1, ((bx + 1) << kBlockBits) - 1);
@@ -992,7 +1016,11 @@ class Reconstruction {
       edge.session_count = static_cast<int>(sessions.size());
       if (associations.empty()) continue;
 
+      const Clock::time_point solve_start = Clock::now();
+      // One loss for all the data residuals of the edge.
+      ceres::HuberLoss huber(options_.huber_px);
       ceres::Problem::Options problem_options;
+      problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
       ceres::Problem problem(problem_options);
       std::vector<ceres::ResidualBlockId> data_blocks;
       for (const Association& a : associations) {
@@ -1001,7 +1029,7 @@ class Reconstruction {
         const size_t j = (a.segment + 1) % n;
         data_blocks.push_back(problem.AddResidualBlock(
             ContourPointToSegmentCost::Create(view.camera_from_tile, view.intrinsics, a.observed_px, planes[i], planes[j]),
-            new ceres::HuberLoss(options_.huber_px), xy[i].data(), xy[j].data()));
+            &huber, xy[i].data(), xy[j].data()));
       }
       for (size_t i = 0; i < n; ++i) {
         problem.AddResidualBlock(PositionPriorCost::Create({xy[i][0], xy[i][1]}, options_.prior_px_per_m), nullptr,
@@ -1029,7 +1057,7 @@ class Reconstruction {
       if (options_.refine) {
         ceres::Solver::Options solver_options;
         solver_options.max_num_iterations = options_.refine_iterations;
-        solver_options.linear_solver_type = n <= 60 ? ceres::DENSE_QR : ceres::SPARSE_NORMAL_CHOLESKY;
+        solver_options.linear_solver_type = n <= 4 ? ceres::DENSE_NORMAL_CHOLESKY : ceres::SPARSE_NORMAL_CHOLESKY;
         solver_options.num_threads = 1;
         solver_options.logging_type = ceres::SILENT;
         ceres::Solver::Summary solver_summary;
@@ -1041,6 +1069,7 @@ class Reconstruction {
         }
         summary_.num_refined_vertices += static_cast<int>(n);
       }
+      summary_.refine_solve_seconds += SecondsSince(solve_start);
       summary_.num_refine_residuals += static_cast<int64_t>(data_blocks.size());
       sum_before += before * data_blocks.size();
       sum_after += after * data_blocks.size();
@@ -1142,11 +1171,12 @@ std::string ReconstructSummary::BriefReport() const {
   return absl::StrFormat(
       "submaps=%d keyframes=%d skipped=%d mesh_vertices=%d mesh_triangles=%d contour_points=%d lifted=%d "
       "rejected=%d grid_blocks=%d grid_mb=%.1f regions=%d edges=%d clipped=%d residuals=%d "
-      "residual_px=%.3f->%.3f mesh_s=%.3f fuse_s=%.3f extract_s=%.3f refine_s=%.3f clip_s=%.3f total_s=%.3f",
+      "residual_px=%.3f->%.3f mesh_s=%.3f fuse_s=%.3f extract_s=%.3f refine_s=%.3f (solve %.3f) clip_s=%.3f "
+      "total_s=%.3f",
       num_submaps, num_keyframes, num_keyframes_skipped, num_mesh_vertices, num_mesh_triangles, num_contour_points,
       num_points_lifted, num_points_rejected, num_grid_blocks, grid_bytes / 1048576.0, num_regions, num_edges,
       num_edges_clipped, num_refine_residuals, mean_residual_before_px, mean_residual_after_px, mesh_seconds,
-      fuse_seconds, extract_seconds, refine_seconds, clip_seconds, total_seconds);
+      fuse_seconds, extract_seconds, refine_seconds, refine_solve_seconds, clip_seconds, total_seconds);
 }
 
 absl::Status ReconstructCore::Options::Validate() const {

@@ -73,6 +73,8 @@ struct ReconstructSummary {
   double fuse_seconds = 0.0;
   double extract_seconds = 0.0;
   double refine_seconds = 0.0;
+  // Of refine_seconds, in Ceres (building and solving the problems).
+  double refine_solve_seconds = 0.0;
   double clip_seconds = 0.0;
   double total_seconds = 0.0;
 

@@ -7,7 +7,9 @@
 //   - P/R/F1 at 5/10/20/50 cm, mean/median/p95 horizontal and mean vertical error per class,
 //     absolute and relative (tools/eval/metrics),
 //   - the share of ground-truth dashes found as separate outlines,
-//   - seconds per stage, ms per keyframe on one core, grid memory and peak RSS.
+//   - seconds per stage, ms per keyframe on one core, grid memory and peak RSS,
+//   - beside them, as the baseline of the same run, the same reconstruction without the
+//     refinement (steps 1-3): its time and accuracy, and the ratio.
 // Figures also go to --out as JSON.
 
 #include <sys/resource.h>
@@ -48,6 +50,8 @@ ABSL_FLAG(double, inside_ratio, -1.0, "ReconstructCore::Options::inside_ratio (n
 ABSL_FLAG(int, sure_inside_votes, -1, "ReconstructCore::Options::sure_inside_votes (negative: default)");
 ABSL_FLAG(bool, crown, true, "ReconstructCore::Options::crown_from_road_edges");
 ABSL_FLAG(double, band_m, -1.0, "ReconstructCore::Options::band_m (negative: default)");
+ABSL_FLAG(double, sample_spacing_px, -1.0, "ReconstructCore::Options::sample_spacing_px (negative: default)");
+ABSL_FLAG(int, refine_iterations, -1, "ReconstructCore::Options::refine_iterations (negative: default)");
 ABSL_FLAG(bool, clip, false, "clip to the tile's core box");
 ABSL_FLAG(std::string, out, "build/bench/reconstruct.json", "JSON figures");
 ABSL_FLAG(std::string, dump_dir, "", "if set: per-sample errors and the edges as CSV files there, for diagnosis");
@@ -241,6 +245,8 @@ int Run() {
   if (absl::GetFlag(FLAGS_sure_inside_votes) >= 0) options.sure_inside_votes = absl::GetFlag(FLAGS_sure_inside_votes);
   options.crown_from_road_edges = absl::GetFlag(FLAGS_crown);
   if (absl::GetFlag(FLAGS_band_m) >= 0) options.band_m = absl::GetFlag(FLAGS_band_m);
+  if (absl::GetFlag(FLAGS_sample_spacing_px) >= 0) options.sample_spacing_px = absl::GetFlag(FLAGS_sample_spacing_px);
+  if (absl::GetFlag(FLAGS_refine_iterations) >= 0) options.refine_iterations = absl::GetFlag(FLAGS_refine_iterations);
   absl::StatusOr<ReconstructResult> result = ReconstructCore(options).Reconstruct(request);
   if (!result.ok()) {
     std::fprintf(stderr, "reconstruct: %s\n", std::string(result.status().message()).c_str());
@@ -280,8 +286,33 @@ int Run() {
       dashes.missed, dashes.recall(), ms_per_keyframe, summary.num_keyframes, summary.total_seconds,
       summary.grid_bytes / 1048576.0, usage.ru_maxrss / 1024.0, before_usage.ru_maxrss / 1024.0);
 
+  // The baseline, in the same run: the same reconstruction without step 4 (the refinement),
+  // so the ratio is what refining costs and the figures beside it what it gains.
+  ReconstructCore::Options baseline_options = options;
+  baseline_options.refine = false;
+  absl::StatusOr<ReconstructResult> baseline = ReconstructCore(baseline_options).Reconstruct(request);
+  if (!baseline.ok()) {
+    std::fprintf(stderr, "reconstruct (baseline): %s\n", std::string(baseline.status().message()).c_str());
+    return 1;
+  }
+  absl::StatusOr<eval::RelativeAccuracy> baseline_relative = eval::EvaluateEdgesRelative(
+      truth.edges, testing::ToEval(baseline->edges), *seen, eval::RelativeEvalOptions());
+  if (!baseline_relative.ok()) return 1;
+  const double baseline_ms_per_keyframe =
+      1e3 * baseline->summary.total_seconds / std::max(1, baseline->summary.num_keyframes);
+  const eval::ClassAccuracy& baseline_all = baseline_relative->accuracy.all();
+  std::printf(
+      "baseline (same run, without refinement): %.2f ms per keyframe, relative F1@0.05 %.3f mean %.4f m | "
+      "with refinement %.2fx the time, F1@0.05 %+.3f, mean %+.4f m\n",
+      baseline_ms_per_keyframe, baseline_all.f1[0], baseline_all.mean_m, ms_per_keyframe / baseline_ms_per_keyframe,
+      all.f1[0] - baseline_all.f1[0], all.mean_m - baseline_all.mean_m);
+
   bench::JsonReport report;
   report.Add("keyframes", summary.num_keyframes);
+  report.Add("baseline_ms_per_keyframe", baseline_ms_per_keyframe);
+  report.Add("ms_per_keyframe_vs_baseline", ms_per_keyframe / baseline_ms_per_keyframe);
+  report.Add("baseline_relative_f1_005", baseline_all.f1[0]);
+  report.Add("baseline_relative_mean_m", baseline_all.mean_m);
   report.Add("edges", summary.num_edges);
   report.Add("relative_f1_005", all.f1[0]);
   report.Add("relative_f1_010", all.f1[1]);
@@ -296,6 +327,7 @@ int Run() {
   report.Add("fuse_seconds", summary.fuse_seconds);
   report.Add("extract_seconds", summary.extract_seconds);
   report.Add("refine_seconds", summary.refine_seconds);
+  report.Add("refine_solve_seconds", summary.refine_solve_seconds);
   report.Add("grid_mb", summary.grid_bytes / 1048576.0);
   report.Add("peak_rss_mb", usage.ru_maxrss / 1024.0);
   const std::string out = absl::GetFlag(FLAGS_out);
