@@ -12,7 +12,27 @@ bash scripts/build.sh build >/dev/null
 mkdir -p build/bench
 case "$NAME" in
   ingest) exec build/bin/semedge-bench-ingest --out build/bench/ingest.json "$@" ;;
-  sim | merge | reconstruct | tiles | load)
+  # Beside the raw ST_AsMVT query, Martin serving the same edges: built once with cargo from
+  # crates.io into build/tools/martin (1.14.0: the newest release that rustc 1.95 builds;
+  # SEMEDGE_MARTIN_VERSION to change), with only its PostgreSQL sources (the default features
+  # add server-side rendering, whose build fetches sources from outside crates.io); skipped
+  # with a reason where cargo is missing.
+  tiles)
+    MARTIN=build/tools/martin/bin/martin
+    if [ ! -x "$MARTIN" ]; then
+      if command -v cargo >/dev/null 2>&1; then
+        echo "bench tiles: building Martin ${SEMEDGE_MARTIN_VERSION:-1.14.0} with cargo (once, 15-30 min on 2 cores)" >&2
+        cargo install "martin@${SEMEDGE_MARTIN_VERSION:-1.14.0}" --locked --no-default-features \
+          --features postgres --root build/tools/martin ||
+          echo "bench tiles: Martin did not build; measuring without it" >&2
+      else
+        echo "bench tiles: no cargo on this machine; measuring without Martin" >&2
+      fi
+    fi
+    MARTIN_ARGS=()
+    [ -x "$MARTIN" ] && MARTIN_ARGS=(--martin "$MARTIN")
+    exec build/bin/semedge-bench-tiles --out build/bench/tiles.json "${MARTIN_ARGS[@]}" "$@" ;;
+  sim | merge | reconstruct | load)
     exec "build/bin/semedge-bench-$NAME" --out "build/bench/$NAME.json" "$@" ;;
   # The standard scenario through the services: Vaduz, 20 sessions of 2 km, seed 1, GPS sigma
   # 1.5 m; the map's accuracy beside the GPS-averaging bound, the frontend's ATE beside the

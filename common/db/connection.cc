@@ -85,12 +85,17 @@ absl::StatusOr<Connection> Connection::Open(const std::string& conninfo) {
 Connection::~Connection() {
   if (conn_ != nullptr) PQfinish(conn_);
 }
-Connection::Connection(Connection&& other) noexcept : conn_(other.conn_) { other.conn_ = nullptr; }
+Connection::Connection(Connection&& other) noexcept : conn_(other.conn_), prepared_(std::move(other.prepared_)) {
+  other.conn_ = nullptr;
+  other.prepared_.clear();
+}
 Connection& Connection::operator=(Connection&& other) noexcept {
   if (this != &other) {
     if (conn_ != nullptr) PQfinish(conn_);
     conn_ = other.conn_;
+    prepared_ = std::move(other.prepared_);
     other.conn_ = nullptr;
+    other.prepared_.clear();
   }
   return *this;
 }
@@ -143,6 +148,20 @@ absl::StatusOr<Result> Connection::Exec(const std::string& sql, const std::vecto
     return error;
   }
   return Result(result);
+}
+
+absl::Status Connection::EnsurePrepared(const std::string& name, const std::string& sql, int num_params) {
+  if (prepared_.count(name)) return absl::OkStatus();
+  pg_result* result = PQprepare(conn_, name.c_str(), sql.c_str(), num_params, nullptr);
+  const ExecStatusType status = result != nullptr ? PQresultStatus(result) : PGRES_FATAL_ERROR;
+  absl::Status outcome = absl::OkStatus();
+  if (status != PGRES_COMMAND_OK) {
+    outcome = ErrorStatus(result, absl::StrCat("preparing ", name, " failed"));
+  } else {
+    prepared_.insert(name);
+  }
+  if (result != nullptr) PQclear(result);
+  return outcome;
 }
 
 absl::Status Connection::ExecScript(const std::string& sql) {

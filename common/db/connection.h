@@ -7,6 +7,7 @@
 #include <memory>
 #include <mutex>
 #include <optional>
+#include <set>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -87,6 +88,11 @@ class Connection {
   // Runs a script of several statements without parameters.
   absl::Status ExecScript(const std::string& sql);
 
+  // Prepares `sql` as the statement `name` on this connection unless done before (the server
+  // then parses and plans it once, not at every execution); run it with PQexecPrepared on
+  // raw(). Each connection keeps its own: a new connection prepares again.
+  absl::Status EnsurePrepared(const std::string& name, const std::string& sql, int num_params);
+
   // False after the server went away; such a connection is thrown away, not reused.
   bool IsHealthy() const;
   // A connection setting in effect (libpq keyword, e.g. "keepalives_idle"); unset if unknown.
@@ -104,6 +110,7 @@ class Connection {
   absl::Status ErrorStatus(pg_result* result, const std::string& what) const;
 
   pg_conn* conn_;
+  std::set<std::string> prepared_;
 };
 
 // Runs `body` on `conn` between BEGIN and COMMIT; an error of `body` (or of the commit) rolls

@@ -1,7 +1,9 @@
 #include "common/db/connection.h"
 
 #include <gtest/gtest.h>
+#include <libpq-fe.h>
 
+#include "absl/strings/match.h"
 #include "common/db/test_database.h"
 
 namespace semedge::db {
@@ -37,6 +39,36 @@ TEST(Connection, MapsErrorsToCodes) {
   ASSERT_TRUE(conn->ExecScript("SET statement_timeout = 50").ok());
   EXPECT_EQ(conn->Exec("SELECT pg_sleep(1)").status().code(), absl::StatusCode::kDeadlineExceeded);
   EXPECT_EQ(Connection::Open("host=/nonexistent port=1").status().code(), absl::StatusCode::kUnavailable);
+}
+
+// A statement is prepared once per connection; a moved connection keeps what it prepared, a
+// new connection prepares again.
+TEST(Connection, PreparesAStatementOncePerConnection) {
+  absl::StatusOr<Connection> conn = TestDatabase::Get().Connect();
+  ASSERT_TRUE(conn.ok()) << conn.status();
+  const std::string sql = "SELECT $1::int * 2";
+  ASSERT_TRUE(conn->EnsurePrepared("double", sql, 1).ok());
+  // Preparing the name again on the server would fail (42P05): this must not reach it.
+  ASSERT_TRUE(conn->EnsurePrepared("double", sql, 1).ok());
+  Connection moved = std::move(*conn);
+  ASSERT_TRUE(moved.EnsurePrepared("double", sql, 1).ok());
+  const char* values[] = {"21"};
+  PGresult* result = PQexecPrepared(moved.raw(), "double", 1, values, nullptr, nullptr, 0);
+  ASSERT_EQ(PQresultStatus(result), PGRES_TUPLES_OK);
+  EXPECT_STREQ(PQgetvalue(result, 0, 0), "42");
+  PQclear(result);
+  absl::StatusOr<Result> listed = moved.Exec("SELECT count(*) FROM pg_prepared_statements WHERE name = 'double'");
+  ASSERT_TRUE(listed.ok());
+  EXPECT_EQ(listed->GetInt64(0, 0), 1);
+
+  absl::StatusOr<Connection> other = TestDatabase::Get().Connect();
+  ASSERT_TRUE(other.ok());
+  EXPECT_TRUE(other->EnsurePrepared("double", sql, 1).ok());
+  const absl::Status bad = other->EnsurePrepared("broken", "SELEC 1", 0);
+  EXPECT_EQ(bad.code(), absl::StatusCode::kInternal);
+  EXPECT_TRUE(absl::StrContains(bad.message(), "preparing broken failed")) << bad;
+  // A failed preparation is not remembered: the name is still free.
+  EXPECT_TRUE(other->EnsurePrepared("broken", "SELECT 1", 0).ok());
 }
 
 TEST(Connection, HasNetworkTimeoutsThatTheConninfoOverrides) {

@@ -46,7 +46,7 @@ TEST(Migrations, ApplyOnceFromManyProcessesAtOnce) {
       "SELECT count(*) FROM pg_indexes WHERE indexdef LIKE '%USING gist%' "
       "AND tablename IN ('submaps', 'tiles', 'edges')");
   ASSERT_TRUE(gist.ok());
-  EXPECT_EQ(gist->GetInt64(0, 0), 3);
+  EXPECT_EQ(gist->GetInt64(0, 0), 4);  // submaps, tiles, edges (4326 and 3857)
   // Idempotent: nothing more to do.
   absl::StatusOr<MigrationSummary> again = ApplyMigrations(*conn);
   ASSERT_TRUE(again.ok());

@@ -37,12 +37,18 @@ std::string WithStatementTimeout(const std::string& conninfo, int timeout_ms) {
 // Binary-format results (bytea without hex text), with the error mapping of db::Connection.
 using PgResultPtr = std::unique_ptr<PGresult, decltype(&PQclear)>;
 
-absl::StatusOr<PgResultPtr> ExecBinary(db::Connection& conn, const char* sql, const std::vector<std::string>& params) {
+// Runs the statement `name` (prepared on the connection the first time) with text
+// parameters and binary results.
+absl::StatusOr<PgResultPtr> ExecPreparedBinary(db::Connection& conn,
+                                               const std::string& name,
+                                               const char* sql,
+                                               const std::vector<std::string>& params) {
+  SEMEDGE_RETURN_IF_ERROR(conn.EnsurePrepared(name, sql, static_cast<int>(params.size())));
   std::vector<const char*> values;
   values.reserve(params.size());
   for (const std::string& param : params) values.push_back(param.c_str());
-  PgResultPtr result(PQexecParams(conn.raw(), sql, static_cast<int>(params.size()), nullptr, values.data(),
-                                  nullptr, nullptr, 1),
+  PgResultPtr result(PQexecPrepared(conn.raw(), name.c_str(), static_cast<int>(params.size()), values.data(),
+                                    nullptr, nullptr, 1),
                      &PQclear);
   const ExecStatusType status = result ? PQresultStatus(result.get()) : PGRES_FATAL_ERROR;
   if (status == PGRES_TUPLES_OK) return result;
@@ -372,22 +378,22 @@ absl::StatusOr<TileResult> TilesCore::GetTile(const geo::TileKey& key, TileForma
 }
 
 absl::StatusOr<std::shared_ptr<TileContent>> TilesCore::QueryMvt(db::Connection& conn, const geo::TileKey& key) {
-  // Edges in 4326 are filtered by the GiST index on edges.geom against the (buffered) tile
-  // envelope, joined to their tile's published version, simplified and clipped in 3857.
+  // Edges are filtered by the GiST index on their stored Web Mercator projection
+  // (edges.geom_3857) against the (buffered) tile envelope, joined to their tile's published
+  // version, simplified and clipped. Prepared once per connection.
   static constexpr char kSql[] = R"sql(
 WITH env AS (
   SELECT ST_TileEnvelope($1::int, $2::int, $3::int) AS b3857,
-         ST_Transform(ST_TileEnvelope($1::int, $2::int, $3::int, margin => $4::float8), 4326) AS b4326
+         ST_TileEnvelope($1::int, $2::int, $3::int, margin => $4::float8) AS buffered
 ), sel AS (
   SELECT e.edge_id, e.semantic_class AS class, e.edge_type AS type, e.closed, e.confidence,
          e.observation_count, e.session_count, e.residual_px, e.mean_height_m AS height_m, e.tile_version,
          row_number() OVER (ORDER BY e.confidence DESC, e.edge_id) AS rank,
-         ST_AsMVTGeom(ST_Simplify(ST_Transform(ST_Force2D(e.geom), 3857), $5::float8, true),
-                      env.b3857, $6::int, $7::int, true) AS geom
+         ST_AsMVTGeom(ST_Simplify(e.geom_3857, $5::float8, true), env.b3857, $6::int, $7::int, true) AS geom
   FROM edges e
   JOIN tiles t ON t.z = e.z AND t.x = e.x AND t.y = e.y AND t.version = e.tile_version,
        env
-  WHERE e.geom && env.b4326
+  WHERE e.geom_3857 && env.buffered
   ORDER BY e.confidence DESC, e.edge_id
   LIMIT $8::int + 1
 )
@@ -411,13 +417,15 @@ SELECT coalesce((SELECT string_agg(layer.mvt, ''::bytea)
       absl::StrCat(options_.mvt_extent),
       absl::StrCat(options_.mvt_buffer),
       absl::StrCat(options_.max_features_per_tile)};
-  SEMEDGE_ASSIGN_OR_RETURN(PgResultPtr result, ExecBinary(conn, kSql, params));
+  SEMEDGE_ASSIGN_OR_RETURN(PgResultPtr result, ExecPreparedBinary(conn, "semedge_tile_mvt", kSql, params));
   auto content = std::make_shared<TileContent>();
   content->mvt.assign(PQgetvalue(result.get(), 0, 0), PQgetlength(result.get(), 0, 0));
   absl::SimpleAtoi(absl::string_view(PQgetvalue(result.get(), 0, 1), PQgetlength(result.get(), 0, 1)),
                    &content->feature_count);
   content->truncated = std::string_view(PQgetvalue(result.get(), 0, 2), PQgetlength(result.get(), 0, 2)) == "true";
-  if (!content->mvt.empty()) content->mvt_gzip = GzipCompress(content->mvt);
+  // Kept compressed for the cache's later hits; without a cache a response compresses only
+  // for a client that accepts gzip.
+  if (!content->mvt.empty() && options_.cache_bytes > 0) content->mvt_gzip = GzipCompress(content->mvt);
   content->etag = ShortHash(content->mvt);
   if (content->truncated) {
     logger_->debug("tile_truncated tile={} features={}", key.ToString(), content->feature_count);

@@ -154,6 +154,7 @@ absl::StatusOr<std::unique_ptr<TilesHttpServer>> TilesHttpServer::Start(const Op
   if (options.max_geojson_features < 1 || options.max_geojson_features > core->options().max_page_size) {
     return absl::InvalidArgumentError("max_geojson_features: must be in [1, the core's max_page_size]");
   }
+  if (options.keep_alive_max_requests < 1) return absl::InvalidArgumentError("keep_alive_max_requests: must be >= 1");
   std::unique_ptr<TilesHttpServer> server(new TilesHttpServer());
   server->options_ = options;
   server->core_ = core;
@@ -163,6 +164,7 @@ absl::StatusOr<std::unique_ptr<TilesHttpServer>> TilesHttpServer::Start(const Op
   server->server_->new_task_queue = [threads] { return new httplib::ThreadPool(threads); };
   // Small answers: without this, delayed ACKs add tens of ms per keep-alive request.
   server->server_->set_tcp_nodelay(true);
+  server->server_->set_keep_alive_max_count(static_cast<size_t>(options.keep_alive_max_requests));
   server->Route();
   if (options.port == 0) {
     server->port_ = server->server_->bind_to_any_port(options.host);

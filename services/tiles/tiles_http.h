@@ -37,6 +37,9 @@ class TilesHttpServer {
     int port = 8080;
     // Worker threads of the server.
     int threads = 16;
+    // Requests one keep-alive connection may carry before the server closes it (a map client
+    // fetches tens of tiles per view; a reconnect costs a handshake and a thread hand-off).
+    int keep_alive_max_requests = 1000;
     // Debian's libjs-leaflet files, served under /leaflet/ for the viewer.
     std::string leaflet_dir = "/usr/share/javascript/leaflet";
     // Value of Access-Control-Allow-Origin.

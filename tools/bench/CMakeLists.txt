@@ -49,6 +49,7 @@ semedge_add_executable(NAME semedge-bench-tiles
   LINK
     semedge::tiles_http
     semedge::tiles_testing
+    semedge::service_process
     semedge::db
     semedge::util
     fmt::fmt

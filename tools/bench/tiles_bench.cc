@@ -1,16 +1,19 @@
 // semedge-bench-tiles: latency and throughput of the tile server's HTTP path, uncached and
-// cached, beside the raw ST_AsMVT query for the same tiles issued directly through libpq,
-// all in one run against one throwaway PostGIS holding a synthetic map.
+// cached, beside the raw ST_AsMVT query for the same tiles issued directly through libpq and,
+// where given, Martin serving the same edges, all in one run against one throwaway PostGIS
+// holding a synthetic map.
 //
 //   scripts/bench.sh tiles      (= semedge-bench-tiles --out build/bench/tiles.json)
 
 #include <httplib.h>
 #include <libpq-fe.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <random>
@@ -31,6 +34,7 @@
 #include "services/tiles/tiles_http.h"
 #include "services/tiles/tiles_test_util.h"
 #include "tools/bench/bench_report.h"
+#include "tools/eval/scenario/service_process.h"
 
 ABSL_FLAG(std::string, out, "", "write the figures as JSON here");
 ABSL_FLAG(int, tiles_per_side, 6, "the map covers this many processing tiles in x and in y");
@@ -38,6 +42,12 @@ ABSL_FLAG(int, edges_per_tile, 100, "edges per processing tile");
 ABSL_FLAG(int, vertices_per_edge, 24, "vertices of each edge");
 ABSL_FLAG(double, seconds, 2.5, "measuring time of each configuration");
 ABSL_FLAG(std::string, concurrency, "1,16,64", "client concurrencies to measure");
+ABSL_FLAG(int, db_connections, 0,
+          "database connections of the tile server and of Martin (0: as many as the largest concurrency)");
+ABSL_FLAG(std::string, raw_sql_file, "", "measure this query ($1..$3 = z, x, y) as the raw baseline instead");
+ABSL_FLAG(std::string, martin, "",
+          "a Martin binary to measure beside, serving the same edges with its cache off (scripts/bench.sh tiles "
+          "builds one with cargo where it can); empty: none");
 
 namespace {
 
@@ -45,19 +55,60 @@ using semedge::geo::TileKey;
 using Clock = std::chrono::steady_clock;
 
 // The canonical per-class ST_AsMVT query over the published edges (the baseline a client of
-// PostGIS would write): same index filter, same join, same clipping; no simplification,
-// ranking or cap.
+// PostGIS would write, prepared once per connection): same index filter, same join, same
+// clipping; no simplification, ranking or cap.
 constexpr char kRawSql[] = R"sql(
 WITH env AS (SELECT ST_TileEnvelope($1::int, $2::int, $3::int) AS b3857,
-                    ST_Transform(ST_TileEnvelope($1::int, $2::int, $3::int, margin => 64.0 / 4096), 4326) AS b4326),
+                    ST_TileEnvelope($1::int, $2::int, $3::int, margin => 64.0 / 4096) AS buffered),
 sel AS (
   SELECT e.edge_id, e.semantic_class AS class, e.edge_type AS type, e.confidence, e.mean_height_m AS height_m,
-         ST_AsMVTGeom(ST_Transform(ST_Force2D(e.geom), 3857), env.b3857, 4096, 64, true) AS geom
+         ST_AsMVTGeom(e.geom_3857, env.b3857, 4096, 64, true) AS geom
   FROM edges e JOIN tiles t ON t.z = e.z AND t.x = e.x AND t.y = e.y AND t.version = e.tile_version, env
-  WHERE e.geom && env.b4326)
+  WHERE e.geom_3857 && env.buffered)
 SELECT coalesce(string_agg(mvt, ''::bytea), ''::bytea)
 FROM (SELECT ST_AsMVT(s, s.class, 4096, 'geom') AS mvt FROM sel s WHERE geom IS NOT NULL GROUP BY s.class) l
 )sql";
+
+// What Martin serves: the published edges (current tile versions) with the attributes that
+// our tiles carry, in one layer (ours has a layer per class), in Web Mercator already (the
+// stored edges.geom_3857, so that Martin transforms nothing either).
+constexpr char kMartinViewSql[] = R"sql(
+CREATE OR REPLACE VIEW martin_edges AS
+SELECT e.edge_id, e.semantic_class AS class, e.edge_type AS type, e.observation_count, e.confidence,
+       e.mean_height_m AS height_m, e.geom_3857 AS geom
+FROM edges e JOIN tiles t ON t.z = e.z AND t.x = e.x AND t.y = e.y AND t.version = e.tile_version
+)sql";
+
+// Martin's configuration: the view as its only source, its tile cache off, as many database
+// connections as our server gets.
+std::string MartinConfig(int port, const std::string& db_url, int pool_size) {
+  return fmt::format(R"yaml(listen_addresses: "127.0.0.1:{}"
+cache_size_mb: 0
+postgres:
+  connection_string: "{}"
+  pool_size: {}
+  auto_publish: false
+  auto_bounds: skip
+  tables:
+    edges:
+      schema: public
+      table: martin_edges
+      srid: 3857
+      geometry_column: geom
+      geometry_type: GEOMETRY
+      id_column: edge_id
+      extent: 4096
+      buffer: 64
+      clip_geom: true
+      properties:
+        class: text
+        type: text
+        observation_count: int4
+        confidence: float8
+        height_m: float8
+)yaml",
+                     port, db_url, pool_size);
+}
 
 struct Figures {
   std::string mode;
@@ -129,6 +180,8 @@ int main(int argc, char** argv) {
   }
   const int max_concurrency = *std::max_element(concurrencies.begin(), concurrencies.end());
   const double seconds = absl::GetFlag(FLAGS_seconds);
+  const int db_connections =
+      absl::GetFlag(FLAGS_db_connections) > 0 ? absl::GetFlag(FLAGS_db_connections) : max_concurrency;
 
   semedge::db::EmbeddedPostgis::Options pg_options;
   pg_options.max_connections = 3 * max_concurrency + 20;
@@ -182,13 +235,21 @@ int main(int argc, char** argv) {
   std::vector<Figures> results;
   // Raw libpq: one connection per worker, binary results.
   {
+    std::string raw_sql = kRawSql;
+    if (const std::string file = absl::GetFlag(FLAGS_raw_sql_file); !file.empty()) {
+      std::ifstream in(file);
+      raw_sql.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+    }
     std::vector<PGconn*> raw(max_concurrency);
-    for (PGconn*& c : raw) c = PQconnectdb((*pg)->conninfo().c_str());
+    for (PGconn*& c : raw) {
+      c = PQconnectdb((*pg)->conninfo().c_str());
+      PQclear(PQprepare(c, "tile", raw_sql.c_str(), 3, nullptr));
+    }
     for (int concurrency : concurrencies) {
       results.push_back(Measure("raw_libpq", concurrency, seconds, tiles, [&](int w, const TileKey& key, size_t* size) {
         const std::string z = std::to_string(key.z), x = std::to_string(key.x), y = std::to_string(key.y);
         const char* values[] = {z.c_str(), x.c_str(), y.c_str()};
-        PGresult* result = PQexecParams(raw[w], kRawSql, 3, nullptr, values, nullptr, nullptr, 1);
+        PGresult* result = PQexecPrepared(raw[w], "tile", 3, values, nullptr, nullptr, 1);
         const bool ok = PQresultStatus(result) == PGRES_TUPLES_OK;
         if (ok) *size = static_cast<size_t>(PQgetlength(result, 0, 0));
         PQclear(result);
@@ -201,7 +262,7 @@ int main(int argc, char** argv) {
   for (const bool cached : {false, true}) {
     semedge::tiles::TilesCore::Options options;
     options.cache_bytes = cached ? (256ll << 20) : 0;
-    options.db_connections = max_concurrency;
+    options.db_connections = db_connections;
     semedge::tiles::TilesCore core(options, (*pg)->conninfo(), semedge::util::NullLogger());
     core.StartListener();
     core.WaitUntilListening(std::chrono::seconds(10));
@@ -238,21 +299,82 @@ int main(int argc, char** argv) {
     (*server)->Shutdown();
   }
 
-  auto raw_of = [&](int concurrency) {
-    for (const Figures& f : results) {
-      if (f.mode == "raw_libpq" && f.concurrency == concurrency) return f;
+  // Martin, where given: the same tiles of the same edges over HTTP.
+  std::string martin_note = "not measured: no --martin binary given";
+  if (const std::string martin = absl::GetFlag(FLAGS_martin); !martin.empty()) {
+    const std::filesystem::path work =
+        std::filesystem::temp_directory_path() / absl::StrCat("semedge-bench-tiles-", getpid());
+    std::filesystem::create_directories(work);
+    if (absl::Status view = conn->ExecScript(kMartinViewSql); !view.ok()) {
+      std::cerr << "bench: " << view << "\n";
+      return 1;
     }
-    return Figures();
+    absl::StatusOr<int> port = semedge::eval::PickFreePort();
+    if (!port.ok()) return 1;
+    std::ofstream(work / "martin.yaml") << MartinConfig(*port, (*pg)->url(), db_connections);
+    absl::StatusOr<std::unique_ptr<semedge::eval::ServiceProcess>> process = semedge::eval::ServiceProcess::Start(
+        "martin", martin, {"--config", (work / "martin.yaml").string()}, (work / "martin.log").string());
+    if (!process.ok()) {
+      std::cerr << "bench: " << process.status() << "\n";
+      return 1;
+    }
+    std::vector<std::unique_ptr<httplib::Client>> clients;
+    for (int i = 0; i < max_concurrency; ++i) {
+      clients.push_back(std::make_unique<httplib::Client>("127.0.0.1", *port));
+      clients.back()->set_keep_alive(true);
+      clients.back()->set_tcp_nodelay(true);
+      clients.back()->set_decompress(false);
+    }
+    const httplib::Headers headers = {{"Accept-Encoding", "identity"}};
+    // An empty tile is 204 No Content from Martin.
+    auto fetch = [&](int w, const TileKey& key, size_t* size) {
+      auto res = clients[w]->Get(absl::StrCat("/edges/", key.z, "/", key.x, "/", key.y).c_str(), headers);
+      if (!res || (res->status != 200 && res->status != 204)) return false;
+      *size = res->body.size();
+      return true;
+    };
+    bool up = false;
+    for (int i = 0; i < 300 && !up && (*process)->Running(); ++i) {
+      auto res = clients[0]->Get("/health");
+      up = res && res->status == 200;
+      if (!up) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+    if (!up) {
+      std::cerr << "bench: Martin did not come up:\n" << (*process)->LogTail() << "\n";
+      return 1;
+    }
+    int64_t nonempty = 0;
+    for (const TileKey& key : tiles) {
+      size_t size = 0;
+      if (fetch(0, key, &size) && size > 0) ++nonempty;
+    }
+    std::cout << fmt::format("martin: {} of {} tiles have features\n", nonempty, tiles.size());
+    for (int concurrency : concurrencies) {
+      results.push_back(Measure("martin", concurrency, seconds, tiles, fetch));
+    }
+    martin_note = fmt::format("Martin ({}) serving the view martin_edges (the published edges, one layer), cache off, "
+                              "pool {} connections; peak {:.0f} MiB", martin, db_connections, (*process)->PeakRssMib());
+    (void)(*process)->Stop();
+    std::filesystem::remove_all(work);
+  }
+
+  auto tiles_per_s_of = [&](const std::string& mode, int concurrency) {
+    for (const Figures& f : results) {
+      if (f.mode == mode && f.concurrency == concurrency) return f.tiles_per_s;
+    }
+    return 0.0;
   };
-  std::cout << fmt::format("{:<14} {:>5} {:>9} {:>7} {:>9} {:>9} {:>10} {:>9} {:>13}\n", "mode", "conc", "requests",
-                           "errors", "p50_ms", "p99_ms", "tiles/s", "bytes", "vs_raw_tps");
+  std::cout << fmt::format("{:<14} {:>5} {:>9} {:>7} {:>9} {:>9} {:>10} {:>9} {:>11} {:>14}\n", "mode", "conc",
+                           "requests", "errors", "p50_ms", "p99_ms", "tiles/s", "bytes", "vs_raw_tps", "vs_martin_tps");
   nlohmann::json json_results = nlohmann::json::array();
   for (const Figures& f : results) {
-    const Figures raw = raw_of(f.concurrency);
-    const double ratio = raw.tiles_per_s > 0 ? f.tiles_per_s / raw.tiles_per_s : 0.0;
-    std::cout << fmt::format("{:<14} {:>5} {:>9} {:>7} {:>9.3f} {:>9.3f} {:>10.0f} {:>9.0f} {:>12.2f}x\n", f.mode,
-                             f.concurrency, f.requests, f.errors, f.p50_ms, f.p99_ms, f.tiles_per_s, f.mean_bytes,
-                             ratio);
+    const double raw = tiles_per_s_of("raw_libpq", f.concurrency);
+    const double martin = tiles_per_s_of("martin", f.concurrency);
+    const double ratio = raw > 0 ? f.tiles_per_s / raw : 0.0;
+    const double vs_martin = martin > 0 ? f.tiles_per_s / martin : 0.0;
+    std::cout << fmt::format("{:<14} {:>5} {:>9} {:>7} {:>9.3f} {:>9.3f} {:>10.0f} {:>9.0f} {:>10.2f}x {:>13}\n",
+                             f.mode, f.concurrency, f.requests, f.errors, f.p50_ms, f.p99_ms, f.tiles_per_s,
+                             f.mean_bytes, ratio, martin > 0 ? fmt::format("{:.2f}x", vs_martin) : "-");
     json_results.push_back({{"mode", f.mode},
                             {"concurrency", f.concurrency},
                             {"requests", f.requests},
@@ -262,7 +384,8 @@ int main(int argc, char** argv) {
                             {"p99_ms", f.p99_ms},
                             {"tiles_per_s", f.tiles_per_s},
                             {"mean_bytes", f.mean_bytes},
-                            {"tiles_per_s_vs_raw", ratio}});
+                            {"tiles_per_s_vs_raw", ratio},
+                            {"tiles_per_s_vs_martin", martin > 0 ? nlohmann::json(vs_martin) : nlohmann::json()}});
   }
   if (const std::string out = absl::GetFlag(FLAGS_out); !out.empty()) {
     const nlohmann::json json = {{"benchmark", "tiles"},
@@ -273,8 +396,9 @@ int main(int argc, char** argv) {
                                           {"requested_tiles", tiles.size()},
                                           {"zooms", {15, 16, 17}}}},
                                  {"hardware_threads", std::thread::hardware_concurrency()},
-                                 {"baseline", "raw_libpq: the canonical per-class ST_AsMVT query, binary results, "
+                                 {"baseline", "raw_libpq: the canonical per-class ST_AsMVT query, prepared, binary results, "
                                               "one libpq connection per worker"},
+                                 {"martin", martin_note},
                                  {"results", json_results}};
     std::ofstream(out) << json.dump(2) << "\n";
     std::cout << "wrote " << out << "\n";
