@@ -59,6 +59,10 @@ semedge_add_executable(NAME semedge-bench-tiles
     absl::flags_parse
     Threads::Threads
 )
+# Its default map is made by semedge-eval (--map reconstructed).
+if(TARGET semedge_sim_app)
+  add_dependencies(semedge-bench-tiles semedge-eval)
+endif()
 
 # --- semedge-bench-load: semedge-ingest under a fleet of vehicles (scripts/bench.sh load).
 if(TARGET semedge_sim_app)

@@ -17,6 +17,7 @@
 #include <fstream>
 #include <iostream>
 #include <random>
+#include <set>
 #include <thread>
 #include <vector>
 
@@ -28,6 +29,7 @@
 #include "common/db/embedded_postgis.h"
 #include "common/db/migrations.h"
 #include "common/util/logging.h"
+#include "common/util/status_macros.h"
 #include "fmt/format.h"
 #include "nlohmann/json.hpp"
 #include "services/tiles/tiles_core.h"
@@ -37,9 +39,14 @@
 #include "tools/eval/scenario/service_process.h"
 
 ABSL_FLAG(std::string, out, "", "write the figures as JSON here");
-ABSL_FLAG(int, tiles_per_side, 6, "the map covers this many processing tiles in x and in y");
-ABSL_FLAG(int, edges_per_tile, 100, "edges per processing tile");
-ABSL_FLAG(int, vertices_per_edge, 24, "vertices of each edge");
+ABSL_FLAG(std::string, map, "reconstructed",
+          "'reconstructed': the map that semedge-eval makes of drives in the built-in town (--map_sessions "
+          "drives of --map_km km); 'synthetic': striped edges over --tiles_per_side^2 processing tiles");
+ABSL_FLAG(int, map_sessions, 8, "drives of the reconstructed map");
+ABSL_FLAG(double, map_km, 1.5, "km per drive of the reconstructed map");
+ABSL_FLAG(int, tiles_per_side, 6, "the synthetic map covers this many processing tiles in x and in y");
+ABSL_FLAG(int, edges_per_tile, 100, "edges per processing tile (synthetic map)");
+ABSL_FLAG(int, vertices_per_edge, 24, "vertices of each edge (synthetic map)");
 ABSL_FLAG(double, seconds, 2.5, "measuring time of each configuration");
 ABSL_FLAG(std::string, concurrency, "1,16,64", "client concurrencies to measure");
 ABSL_FLAG(int, db_connections, 0,
@@ -165,6 +172,99 @@ Figures Measure(const std::string& mode, int concurrency, double seconds, const 
   return figures;
 }
 
+// The map the tiles are cut from, and the tiles requested: the map at zooms 15 to 17.
+struct BenchMap {
+  int64_t edges = 0;
+  int processing_tiles = 0;
+  double area_km2 = 0.0;
+  std::vector<TileKey> requested;
+};
+
+// The tiles of zooms 15 to 17 over the given processing tiles, each once.
+std::vector<TileKey> RequestedTiles(const std::vector<TileKey>& processing) {
+  std::set<TileKey> tiles;
+  for (const TileKey& p : processing) {
+    for (int z = 15; z <= 17; ++z) {
+      const int shift = z - p.z;
+      if (shift <= 0) {
+        tiles.insert(TileKey{z, p.x >> -shift, p.y >> -shift});
+        continue;
+      }
+      for (int64_t x = p.x << shift; x < (p.x + 1) << shift; ++x) {
+        for (int64_t y = p.y << shift; y < (p.y + 1) << shift; ++y) tiles.insert(TileKey{z, x, y});
+      }
+    }
+  }
+  return {tiles.begin(), tiles.end()};
+}
+
+// A square of processing tiles, each with striped edges of all classes.
+absl::StatusOr<BenchMap> SyntheticMap(semedge::db::Connection& conn) {
+  BenchMap map;
+  const int side = absl::GetFlag(FLAGS_tiles_per_side);
+  std::vector<TileKey> processing;
+  for (int dx = 0; dx < side; ++dx) {
+    for (int dy = 0; dy < side; ++dy) {
+      const TileKey tile = semedge::tiles::testing::TestProcessingTile(dx, dy);
+      auto edges = semedge::tiles::testing::StripedEdges(tile, absl::GetFlag(FLAGS_edges_per_tile),
+                                                         semedge::tiles::KnownClasses(), 450.0,
+                                                         absl::GetFlag(FLAGS_vertices_per_edge));
+      map.edges += static_cast<int64_t>(edges.size());
+      SEMEDGE_RETURN_IF_ERROR(semedge::tiles::testing::PublishTile(conn, tile, 1, edges));
+      processing.push_back(tile);
+    }
+  }
+  const double tile_m =
+      semedge::geo::TileSizeMeters(semedge::geo::kProcessingZoom, semedge::tiles::testing::kTestLatitudeDeg);
+  map.processing_tiles = side * side;
+  map.area_km2 = map.processing_tiles * tile_m * tile_m / 1e6;
+  map.requested = RequestedTiles(processing);
+  return map;
+}
+
+// The map that the system makes of drives in the built-in town: semedge-eval (beside this
+// program) runs them through the services into the bench's database.
+absl::StatusOr<BenchMap> ReconstructedMap(semedge::db::Connection& conn, const std::string& db_url,
+                                          const char* argv0) {
+  const std::filesystem::path bin = std::filesystem::absolute(argv0).parent_path();
+  const std::filesystem::path out =
+      std::filesystem::temp_directory_path() / absl::StrCat("semedge-bench-tiles-map-", getpid());
+  std::filesystem::create_directories(out);
+  std::cout << fmt::format("map: semedge-eval drives {} sessions of {} km in the built-in town (log: {}/eval.log)\n",
+                           absl::GetFlag(FLAGS_map_sessions), absl::GetFlag(FLAGS_map_km), out.string())
+            << std::flush;
+  absl::StatusOr<std::unique_ptr<semedge::eval::ServiceProcess>> eval = semedge::eval::ServiceProcess::Start(
+      "semedge-eval", (bin / "semedge-eval").string(),
+      {"--world=builtin", absl::StrCat("--sessions=", absl::GetFlag(FLAGS_map_sessions)),
+       absl::StrCat("--km_per_session=", absl::GetFlag(FLAGS_map_km)), "--seed=1",
+       absl::StrCat("--db_url=", db_url), absl::StrCat("--out=", (out / "eval").string())},
+      (out / "eval.log").string());
+  if (!eval.ok()) return eval.status();
+  while ((*eval)->Running()) std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  if (absl::Status stopped = (*eval)->Stop(); !stopped.ok()) {
+    return absl::InternalError(absl::StrCat("semedge-eval failed:\n", (*eval)->LogTail()));
+  }
+  SEMEDGE_ASSIGN_OR_RETURN(semedge::db::Result rows, conn.Exec("SELECT z, x, y FROM tiles WHERE version > 0"));
+  BenchMap map;
+  std::vector<TileKey> processing;
+  double area_m2 = 0.0;
+  for (int r = 0; r < rows.rows(); ++r) {
+    const TileKey tile{static_cast<int>(rows.GetInt64(r, 0)), rows.GetInt64(r, 1), rows.GetInt64(r, 2)};
+    processing.push_back(tile);
+    const semedge::geo::LonLatBox box = semedge::geo::TileBounds(tile);
+    const double side_m = semedge::geo::TileSizeMeters(tile.z, 0.5 * (box.min_latitude_deg + box.max_latitude_deg));
+    area_m2 += side_m * side_m;
+  }
+  if (processing.empty()) return absl::InternalError("semedge-eval published no tile");
+  SEMEDGE_ASSIGN_OR_RETURN(semedge::db::Result edges, conn.Exec("SELECT count(*) FROM edges"));
+  map.edges = edges.GetInt64(0, 0);
+  map.processing_tiles = static_cast<int>(processing.size());
+  map.area_km2 = area_m2 / 1e6;
+  map.requested = RequestedTiles(processing);
+  std::filesystem::remove_all(out);
+  return map;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -196,41 +296,18 @@ int main(int argc, char** argv) {
     return 1;
   }
 
-  // The synthetic map: a square of processing tiles, each with striped edges of all classes.
-  const int side = absl::GetFlag(FLAGS_tiles_per_side);
-  const TileKey origin = semedge::tiles::testing::TestProcessingTile();
-  int64_t edge_count = 0;
-  for (int dx = 0; dx < side; ++dx) {
-    for (int dy = 0; dy < side; ++dy) {
-      const TileKey tile = semedge::tiles::testing::TestProcessingTile(dx, dy);
-      auto edges = semedge::tiles::testing::StripedEdges(tile, absl::GetFlag(FLAGS_edges_per_tile),
-                                                         semedge::tiles::KnownClasses(), 450.0,
-                                                         absl::GetFlag(FLAGS_vertices_per_edge));
-      edge_count += static_cast<int64_t>(edges.size());
-      if (absl::Status status = semedge::tiles::testing::PublishTile(*conn, tile, 1, edges); !status.ok()) {
-        std::cerr << "bench: " << status << "\n";
-        return 1;
-      }
-    }
+  absl::StatusOr<BenchMap> map = absl::GetFlag(FLAGS_map) == "synthetic"
+                                     ? SyntheticMap(*conn)
+                                     : ReconstructedMap(*conn, (*pg)->url(), argv[0]);
+  if (!map.ok()) {
+    std::cerr << "bench: " << map.status() << "\n";
+    return 1;
   }
   conn->ExecScript("ANALYZE").IgnoreError();
-  const double tile_m = semedge::geo::TileSizeMeters(semedge::geo::kProcessingZoom, semedge::tiles::testing::kTestLatitudeDeg);
-  const double area_km2 = side * side * tile_m * tile_m / 1e6;
-
-  // The requested tiles: the map at zooms 15 to 17.
-  std::vector<TileKey> tiles;
-  for (int z = 15; z <= 17; ++z) {
-    const int shift = z - origin.z;
-    const int64_t x0 = shift >= 0 ? origin.x << shift : origin.x >> -shift;
-    const int64_t y0 = shift >= 0 ? origin.y << shift : origin.y >> -shift;
-    const int64_t x1 = shift >= 0 ? (origin.x + side) << shift : (origin.x + side - 1) >> -shift;
-    const int64_t y1 = shift >= 0 ? (origin.y + side) << shift : (origin.y + side - 1) >> -shift;
-    for (int64_t x = x0; x < std::max(x1, x0 + 1); ++x) {
-      for (int64_t y = y0; y < std::max(y1, y0 + 1); ++y) tiles.push_back(TileKey{z, x, y});
-    }
-  }
-  std::cout << fmt::format("map: {} edges over {:.1f} km2 ({}x{} processing tiles); {} tiles at z15-17\n",
-                           edge_count, area_km2, side, side, tiles.size());
+  const std::vector<TileKey>& tiles = map->requested;
+  std::cout << fmt::format("map ({}): {} edges over {:.1f} km2 ({} processing tiles); {} tiles at z15-17\n",
+                           absl::GetFlag(FLAGS_map), map->edges, map->area_km2, map->processing_tiles,
+                           tiles.size());
 
   std::vector<Figures> results;
   // Raw libpq: one connection per worker, binary results.
@@ -389,10 +466,10 @@ int main(int argc, char** argv) {
   }
   if (const std::string out = absl::GetFlag(FLAGS_out); !out.empty()) {
     const nlohmann::json json = {{"benchmark", "tiles"},
-                                 {"map", {{"edges", edge_count},
-                                          {"area_km2", area_km2},
-                                          {"processing_tiles", side * side},
-                                          {"vertices_per_edge", absl::GetFlag(FLAGS_vertices_per_edge)},
+                                 {"map", {{"kind", absl::GetFlag(FLAGS_map)},
+                                          {"edges", map->edges},
+                                          {"area_km2", map->area_km2},
+                                          {"processing_tiles", map->processing_tiles},
                                           {"requested_tiles", tiles.size()},
                                           {"zooms", {15, 16, 17}}}},
                                  {"hardware_threads", std::thread::hardware_concurrency()},
