@@ -14,6 +14,9 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 #include <ceres/autodiff_cost_function.h>
+#include <ceres/sized_cost_function.h>
+
+#include <cmath>
 
 #include "common/geo/rigid3.h"
 
@@ -44,13 +47,52 @@ class ContourPointToSegmentCost {
         plane_a_(plane_a),
         plane_b_(plane_b) {}
 
+  // The cost with closed-form Jacobians (no dual numbers at every evaluation).
   static ceres::CostFunction* Create(const geo::Rigid3d& camera_from_tile,
                                      const Intrinsics& intrinsics,
                                      const Eigen::Vector2d& observed_px,
                                      const Eigen::Vector3d& plane_a,
-                                     const Eigen::Vector3d& plane_b) {
+                                     const Eigen::Vector3d& plane_b);
+  // The same by automatic differentiation of operator(), for checking the closed form.
+  static ceres::CostFunction* CreateAutoDiff(const geo::Rigid3d& camera_from_tile,
+                                             const Intrinsics& intrinsics,
+                                             const Eigen::Vector2d& observed_px,
+                                             const Eigen::Vector3d& plane_a,
+                                             const Eigen::Vector3d& plane_b) {
     return new ceres::AutoDiffCostFunction<ContourPointToSegmentCost, 1, 2, 2>(
         new ContourPointToSegmentCost(camera_from_tile, intrinsics, observed_px, plane_a, plane_b));
+  }
+
+  // The residual of operator() and, where asked (non-null), its 1x2 Jacobians with respect to
+  // the two vertices; false where a vertex lies behind the camera.
+  bool Evaluate(const double* xy_a, const double* xy_b, double* residual, double* jacobian_a,
+                double* jacobian_b) const {
+    double a_px[2];
+    double b_px[2];
+    Eigen::Matrix2d da;  // d a_px / d xy_a
+    Eigen::Matrix2d db;
+    if (!ProjectWithJacobian(xy_a, plane_a_, a_px, &da) || !ProjectWithJacobian(xy_b, plane_b_, b_px, &db)) {
+      return false;
+    }
+    const double dx = b_px[0] - a_px[0];
+    const double dy = b_px[1] - a_px[1];
+    const double length = std::sqrt(dx * dx + dy * dy + 1e-12);
+    const double qx = observed_px_.x() - a_px[0];
+    const double qy = observed_px_.y() - a_px[1];
+    const double cross = dx * qy - dy * qx;
+    residual[0] = cross / length;
+    const double k = cross / (length * length * length);
+    if (jacobian_a != nullptr) {
+      const Eigen::RowVector2d dr_da((dy - qy) / length + k * dx, (qx - dx) / length + k * dy);
+      Eigen::Map<Eigen::RowVector2d> out(jacobian_a);
+      out = dr_da * da;
+    }
+    if (jacobian_b != nullptr) {
+      const Eigen::RowVector2d dr_db(qy / length - k * dx, -qx / length - k * dy);
+      Eigen::Map<Eigen::RowVector2d> out(jacobian_b);
+      out = dr_db * db;
+    }
+    return true;
   }
 
   template <typename T>
@@ -82,6 +124,25 @@ class ContourPointToSegmentCost {
     return true;
   }
 
+  // Project() in doubles, with d px / d xy.
+  bool ProjectWithJacobian(const double* xy, const Eigen::Vector3d& plane, double* px, Eigen::Matrix2d* jacobian) const {
+    const Eigen::Vector3d point(xy[0], xy[1], plane(0) + plane(1) * xy[0] + plane(2) * xy[1]);
+    const Eigen::Vector3d p = rotation_ * point + translation_;
+    if (p.z() < 1e-3) return false;
+    const double inverse_z = 1.0 / p.z();
+    px[0] = intrinsics_.fx_px * p.x() * inverse_z + intrinsics_.cx_px;
+    px[1] = intrinsics_.fy_px * p.y() * inverse_z + intrinsics_.cy_px;
+    // d p / d xy: the point moves along (1, 0, c1) and (0, 1, c2) on the plane.
+    Eigen::Matrix<double, 3, 2> dp;
+    dp.col(0) = rotation_.col(0) + plane(1) * rotation_.col(2);
+    dp.col(1) = rotation_.col(1) + plane(2) * rotation_.col(2);
+    Eigen::Matrix<double, 2, 3> dpx;
+    dpx << intrinsics_.fx_px * inverse_z, 0.0, -intrinsics_.fx_px * p.x() * inverse_z * inverse_z,  //
+        0.0, intrinsics_.fy_px * inverse_z, -intrinsics_.fy_px * p.y() * inverse_z * inverse_z;
+    *jacobian = dpx * dp;
+    return true;
+  }
+
   Eigen::Matrix3d rotation_;
   Eigen::Vector3d translation_;
   Intrinsics intrinsics_;
@@ -89,6 +150,28 @@ class ContourPointToSegmentCost {
   Eigen::Vector3d plane_a_;
   Eigen::Vector3d plane_b_;
 };
+
+// ContourPointToSegmentCost for Ceres, with its closed-form Jacobians.
+class ContourPointToSegmentCostFunction final : public ceres::SizedCostFunction<1, 2, 2> {
+ public:
+  explicit ContourPointToSegmentCostFunction(const ContourPointToSegmentCost& cost) : cost_(cost) {}
+  bool Evaluate(double const* const* parameters, double* residuals, double** jacobians) const override {
+    return cost_.Evaluate(parameters[0], parameters[1], residuals, jacobians != nullptr ? jacobians[0] : nullptr,
+                          jacobians != nullptr ? jacobians[1] : nullptr);
+  }
+
+ private:
+  ContourPointToSegmentCost cost_;
+};
+
+inline ceres::CostFunction* ContourPointToSegmentCost::Create(const geo::Rigid3d& camera_from_tile,
+                                                              const Intrinsics& intrinsics,
+                                                              const Eigen::Vector2d& observed_px,
+                                                              const Eigen::Vector3d& plane_a,
+                                                              const Eigen::Vector3d& plane_b) {
+  return new ContourPointToSegmentCostFunction(
+      ContourPointToSegmentCost(camera_from_tile, intrinsics, observed_px, plane_a, plane_b));
+}
 
 // Smoothness: weight * ((x_previous - 2 x + x_next) - reference) in the horizontal plane,
 // scaled to pixels (weight in px per metre). The reference is the second difference of the

@@ -35,6 +35,16 @@ TEST(RefineCostFunctors, PointToSegmentMatchesNumericDerivatives) {
   double a2[2] = {14.0, -3.0};
   double b2[2] = {14.2, -1.0};
   slam::testing::ExpectSameJacobians(*analytic, numeric, {a2, b2});
+  // The closed form and automatic differentiation of the same residual agree too.
+  const std::unique_ptr<ceres::CostFunction> autodiff(
+      ContourPointToSegmentCost::CreateAutoDiff(CameraFromTile(), intrinsics, observed, plane_a, plane_b));
+  slam::testing::ExpectSameJacobians(*analytic, *autodiff, {a, b});
+  slam::testing::ExpectSameJacobians(*analytic, *autodiff, {a2, b2});
+  // A vertex behind the camera: no residual.
+  double behind[2] = {-5.0, 0.0};
+  double residual = 0.0;
+  const double* parameters[] = {behind, b};
+  EXPECT_FALSE(analytic->Evaluate(parameters, &residual, nullptr));
 }
 
 TEST(RefineCostFunctors, PointToSegmentIsSignedDistanceInPixels) {
