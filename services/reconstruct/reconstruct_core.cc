@@ -100,19 +100,27 @@ class VoteGrid {
  public:
   static int64_t Pack(int64_t bx, int64_t by) { return (bx << 32) ^ (by & 0xffffffff); }
 
+  // The cell of (ix, iy) in its block.
+  static size_t IndexInBlock(int64_t ix, int64_t iy) {
+    return static_cast<size_t>((iy & (kBlockSize - 1)) * kBlockSize + (ix & (kBlockSize - 1)));
+  }
+  static CellVotes& InBlock(Block& block, int64_t ix, int64_t iy) { return block[IndexInBlock(ix, iy)]; }
+  static const CellVotes& InBlock(const Block& block, int64_t ix, int64_t iy) { return block[IndexInBlock(ix, iy)]; }
+
   CellVotes* Cell(int64_t ix, int64_t iy, bool create) {
-    const int64_t key = Pack(ix >> kBlockBits, iy >> kBlockBits);
-    auto it = blocks_.find(key);
-    if (it == blocks_.end()) {
-      if (!create) return nullptr;
-      it = blocks_.emplace(key, std::make_unique<Block>()).first;
-    }
-    return &(*it->second)[(iy & (kBlockSize - 1)) * kBlockSize + (ix & (kBlockSize - 1))];
+    Block* block = create ? BlockAt(ix >> kBlockBits, iy >> kBlockBits) : FindBlock(ix >> kBlockBits, iy >> kBlockBits);
+    return block != nullptr ? &InBlock(*block, ix, iy) : nullptr;
+  }
+  // The block (bx, by), created empty if it was not there.
+  Block* BlockAt(int64_t bx, int64_t by) {
+    std::unique_ptr<Block>& block = blocks_[Pack(bx, by)];
+    if (block == nullptr) block = std::make_unique<Block>();
+    return block.get();
   }
   const CellVotes* Find(int64_t ix, int64_t iy) const {
     const auto it = blocks_.find(Pack(ix >> kBlockBits, iy >> kBlockBits));
     if (it == blocks_.end()) return nullptr;
-    return &(*it->second)[(iy & (kBlockSize - 1)) * kBlockSize + (ix & (kBlockSize - 1))];
+    return &InBlock(*it->second, ix, iy);
   }
   Block* FindBlock(int64_t bx, int64_t by) {
     const auto it = blocks_.find(Pack(bx, by));
@@ -556,7 +564,7 @@ class Reconstruction {
       // Cells in a row mostly share their block: look a block up once per run of them.
       int64_t block_x = std::numeric_limits<int64_t>::min();
       int64_t block_y = std::numeric_limits<int64_t>::min();
-      CellVotes* block = nullptr;
+      Block* block = nullptr;
       for (int64_t index : touched_) {
         Nearest& best = nearest_[index];
         const int64_t ix = box.x0 + index % width;
@@ -565,9 +573,9 @@ class Reconstruction {
           if ((ix >> kBlockBits) != block_x || (iy >> kBlockBits) != block_y) {
             block_x = ix >> kBlockBits;
             block_y = iy >> kBlockBits;
-            block = grid.Cell(block_x << kBlockBits, block_y << kBlockBits, /*create=*/true);
+            block = grid.BlockAt(block_x, block_y);
           }
-          CellVotes* cell = block + (iy & (kBlockSize - 1)) * kBlockSize + (ix & (kBlockSize - 1));
+          CellVotes* cell = &VoteGrid::InBlock(*block, ix, iy);
           cell->touched = Increment(cell->touched);
           if (!best.beyond_cut) {
             if (best.inside) {

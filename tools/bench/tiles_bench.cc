@@ -172,6 +172,35 @@ Figures Measure(const std::string& mode, int concurrency, double seconds, const 
   return figures;
 }
 
+// Keep-alive HTTP clients to 127.0.0.1:port, one per worker, and a fetch for Measure() of
+// the tile URL `prefix`/z/x/y`suffix`, raw bytes (no compression asked); `empty_ok`: 204 No
+// Content is an empty tile (Martin), not an error.
+struct TileClients {
+  TileClients(int port, int count, std::string prefix, std::string suffix, bool empty_ok)
+      : prefix_(std::move(prefix)), suffix_(std::move(suffix)), empty_ok_(empty_ok) {
+    for (int i = 0; i < count; ++i) {
+      clients_.push_back(std::make_unique<httplib::Client>("127.0.0.1", port));
+      clients_.back()->set_keep_alive(true);
+      clients_.back()->set_tcp_nodelay(true);
+      clients_.back()->set_decompress(false);
+    }
+  }
+  bool operator()(int w, const TileKey& key, size_t* size) {
+    auto res = clients_[w]->Get(absl::StrCat(prefix_, key.z, "/", key.x, "/", key.y, suffix_).c_str(), headers_);
+    if (!res || !(res->status == 200 || (empty_ok_ && res->status == 204))) return false;
+    *size = res->body.size();
+    return true;
+  }
+  httplib::Client& client(int w) { return *clients_[w]; }
+
+ private:
+  std::vector<std::unique_ptr<httplib::Client>> clients_;
+  const httplib::Headers headers_ = {{"Accept-Encoding", "identity"}};
+  std::string prefix_;
+  std::string suffix_;
+  bool empty_ok_;
+};
+
 // The map the tiles are cut from, and the tiles requested: the map at zooms 15 to 17.
 struct BenchMap {
   int64_t edges = 0;
@@ -352,20 +381,8 @@ int main(int argc, char** argv) {
       std::cerr << "bench: " << server.status() << "\n";
       return 1;
     }
-    std::vector<std::unique_ptr<httplib::Client>> clients;
-    for (int i = 0; i < max_concurrency; ++i) {
-      clients.push_back(std::make_unique<httplib::Client>("127.0.0.1", (*server)->port()));
-      clients.back()->set_keep_alive(true);
-      clients.back()->set_tcp_nodelay(true);
-      clients.back()->set_decompress(false);
-    }
-    const httplib::Headers headers = {{"Accept-Encoding", "identity"}};
-    auto fetch = [&](int w, const TileKey& key, size_t* size) {
-      auto res = clients[w]->Get(absl::StrCat("/tiles/", key.z, "/", key.x, "/", key.y, ".mvt").c_str(), headers);
-      if (!res || res->status != 200) return false;
-      *size = res->body.size();
-      return true;
-    };
+    TileClients clients((*server)->port(), max_concurrency, "/tiles/", ".mvt", /*empty_ok=*/false);
+    auto fetch = [&](int w, const TileKey& key, size_t* size) { return clients(w, key, size); };
     if (cached) {
       size_t ignored = 0;
       for (const TileKey& key : tiles) fetch(0, key, &ignored);
@@ -395,24 +412,11 @@ int main(int argc, char** argv) {
       std::cerr << "bench: " << process.status() << "\n";
       return 1;
     }
-    std::vector<std::unique_ptr<httplib::Client>> clients;
-    for (int i = 0; i < max_concurrency; ++i) {
-      clients.push_back(std::make_unique<httplib::Client>("127.0.0.1", *port));
-      clients.back()->set_keep_alive(true);
-      clients.back()->set_tcp_nodelay(true);
-      clients.back()->set_decompress(false);
-    }
-    const httplib::Headers headers = {{"Accept-Encoding", "identity"}};
-    // An empty tile is 204 No Content from Martin.
-    auto fetch = [&](int w, const TileKey& key, size_t* size) {
-      auto res = clients[w]->Get(absl::StrCat("/edges/", key.z, "/", key.x, "/", key.y).c_str(), headers);
-      if (!res || (res->status != 200 && res->status != 204)) return false;
-      *size = res->body.size();
-      return true;
-    };
+    TileClients clients(*port, max_concurrency, "/edges/", "", /*empty_ok=*/true);
+    auto fetch = [&](int w, const TileKey& key, size_t* size) { return clients(w, key, size); };
     bool up = false;
     for (int i = 0; i < 300 && !up && (*process)->Running(); ++i) {
-      auto res = clients[0]->Get("/health");
+      auto res = clients.client(0).Get("/health");
       up = res && res->status == 200;
       if (!up) std::this_thread::sleep_for(std::chrono::milliseconds(100));
     }

@@ -188,6 +188,7 @@ absl::Status RunWorkers(const ScenarioOptions& options,
                         int count,
                         const std::vector<std::string>& extra_args,
                         const std::string& db_url,
+                        db::Connection& conn,
                         const fs::path& logs,
                         ScenarioResult* result,
                         std::vector<std::unique_ptr<ServiceProcess>>* workers) {
@@ -202,9 +203,7 @@ absl::Status RunWorkers(const ScenarioOptions& options,
     if (!worker.ok()) return worker.status();
     workers->push_back(std::move(*worker));
   }
-  absl::StatusOr<db::Connection> conn = db::Connection::Open(db_url);
-  if (!conn.ok()) return conn.status();
-  if (absl::Status done = AwaitJobs(options, kind, *conn, *workers, Clock::time_point::max()); !done.ok()) return done;
+  if (absl::Status done = AwaitJobs(options, kind, conn, *workers, Clock::time_point::max()); !done.ok()) return done;
   for (auto& worker : *workers) result->peak_rss_mib[worker->name()] = worker->PeakRssMib();
   return absl::OkStatus();
 }
@@ -533,22 +532,22 @@ absl::StatusOr<ScenarioResult> RunScenario(const ScenarioOptions& options, const
         timer.Done(kind);
       }
     } else {
-      Say(options, absl::StrCat("merging with ", options.merge_workers, " semedge-merge workers"));
-      if (absl::Status merged = RunWorkers(options, "merge", options.merge_workers,
-                                           {absl::StrCat("--margin_m=", options.merge_margin_m)}, db_url,
-                                           out / "logs", &result, &merge_workers);
-          !merged.ok()) {
-        return merged;
+      struct Stage {
+        const char* kind;
+        int count;
+        std::vector<std::unique_ptr<ServiceProcess>>* workers;
+      };
+      for (const Stage& stage : {Stage{"merge", options.merge_workers, &merge_workers},
+                                 Stage{"reconstruct", options.reconstruct_workers, &reconstruct_workers}}) {
+        Say(options, absl::StrCat(stage.kind, " with ", stage.count, " semedge-", stage.kind, " workers"));
+        if (absl::Status done = RunWorkers(options, stage.kind, stage.count,
+                                           {absl::StrCat("--margin_m=", options.merge_margin_m)}, db_url, *conn,
+                                           out / "logs", &result, stage.workers);
+            !done.ok()) {
+          return done;
+        }
+        timer.Done(stage.kind);
       }
-      timer.Done("merge");
-      Say(options, absl::StrCat("reconstructing with ", options.reconstruct_workers, " semedge-reconstruct workers"));
-      if (absl::Status reconstructed = RunWorkers(options, "reconstruct", options.reconstruct_workers,
-                                                  {absl::StrCat("--margin_m=", options.merge_margin_m)}, db_url,
-                                                  out / "logs", &result, &reconstruct_workers);
-          !reconstructed.ok()) {
-        return reconstructed;
-      }
-      timer.Done("reconstruct");
     }
 
     absl::StatusOr<db::Result> jobs = conn->Exec("SELECT kind || ':' || state, count(*) FROM jobs GROUP BY 1 ORDER BY 1");
