@@ -402,12 +402,13 @@ LoopClosureSet FindClosures(const Prepared& prepared, const MergeCore::Options& 
     grid[cell_of(prepared.nodes[n].rough.translation)].push_back(n);
   }
   const double max_heading_rad = options.max_candidate_heading_deg * kDegToRad;
-  std::set<std::pair<int, int>> tried;
-  for (int q = 0; q < static_cast<int>(prepared.nodes.size()); ++q) {
-    const Node& query = prepared.nodes[q];
-    const std::pair<int64_t, int64_t> cell = cell_of(query.rough.translation);
-    // Nearest keyframe per other submap: (distance, node).
+  // Per other submap, its keyframe nearest to `centre` (distance, node) among those heading
+  // within the gate of `yaw_rad`; the nearest submaps first, at most `limit` of them (so
+  // that the work grows linearly with the sessions in a tile).
+  auto nearest_per_submap = [&](const Node& query, const Eigen::Vector3d& centre, double yaw_rad,
+                                int limit) {
     std::map<int, std::pair<double, int>> nearest;
+    const std::pair<int64_t, int64_t> cell = cell_of(centre);
     for (int64_t dx = -1; dx <= 1; ++dx) {
       for (int64_t dy = -1; dy <= 1; ++dy) {
         const auto it = grid.find({cell.first + dx, cell.second + dy});
@@ -417,23 +418,36 @@ LoopClosureSet FindClosures(const Prepared& prepared, const MergeCore::Options& 
           if (candidate.submap == query.submap) continue;
           if (options.hold_warm_started && candidate.warm && query.warm) continue;
           if (!options.match_within_session && candidate.session == query.session) continue;
-          const double distance_m =
-              (candidate.rough.translation - query.rough.translation).head<2>().norm();
+          const double distance_m = (candidate.rough.translation - centre).head<2>().norm();
           if (distance_m > options.max_candidate_distance_m) continue;
-          if (AngleBetween(candidate.yaw_rad, query.yaw_rad) > max_heading_rad) continue;
+          if (AngleBetween(candidate.yaw_rad, yaw_rad) > max_heading_rad) continue;
           auto [entry, inserted] = nearest.emplace(candidate.submap, std::make_pair(distance_m, r));
           if (!inserted && std::make_pair(distance_m, r) < entry->second)
             entry->second = {distance_m, r};
         }
       }
     }
-    // The nearest submaps first, at most max_candidates_per_keyframe of them (so that the
-    // work grows linearly with the sessions in a tile).
     std::vector<std::pair<double, int>> candidates;
     for (const auto& entry : nearest) candidates.push_back(entry.second);
     std::sort(candidates.begin(), candidates.end());
-    if (static_cast<int>(candidates.size()) > options.max_candidates_per_keyframe) {
-      candidates.resize(options.max_candidates_per_keyframe);
+    if (static_cast<int>(candidates.size()) > limit) candidates.resize(limit);
+    return candidates;
+  };
+  std::set<std::pair<int, int>> tried;
+  for (int q = 0; q < static_cast<int>(prepared.nodes.size()); ++q) {
+    const Node& query = prepared.nodes[q];
+    std::vector<std::pair<double, int>> candidates = nearest_per_submap(
+        query, query.rough.translation, query.yaw_rad, options.max_candidates_per_keyframe);
+    if (options.max_opposite_candidates_per_keyframe > 0) {
+      // Driving the other way, the keyframe that looks back at what this one sees lies
+      // ahead of it.
+      const Eigen::Vector3d ahead =
+          query.rough.translation + options.opposite_candidate_ahead_m *
+                                        Eigen::Vector3d(std::cos(query.yaw_rad), std::sin(query.yaw_rad), 0.0);
+      for (const std::pair<double, int>& opposite :
+           nearest_per_submap(query, ahead, query.yaw_rad + M_PI, options.max_opposite_candidates_per_keyframe)) {
+        candidates.push_back(opposite);
+      }
     }
     for (const std::pair<double, int>& best : candidates) {
       if (!tried.insert({std::min(q, best.second), std::max(q, best.second)}).second) continue;
@@ -1235,6 +1249,12 @@ absl::Status MergeCore::Options::Validate() const {
   }
   if (max_candidates_per_keyframe < 1) {
     return absl::InvalidArgumentError("max_candidates_per_keyframe: need at least 1");
+  }
+  if (max_opposite_candidates_per_keyframe < 0) {
+    return absl::InvalidArgumentError("max_opposite_candidates_per_keyframe: must not be negative");
+  }
+  if (!(opposite_candidate_ahead_m >= 0.0 && std::isfinite(opposite_candidate_ahead_m))) {
+    return absl::InvalidArgumentError("opposite_candidate_ahead_m: must be finite and not negative");
   }
   if (max_covisible_keyframes < 0)
     return absl::InvalidArgumentError("max_covisible_keyframes: must not be negative");

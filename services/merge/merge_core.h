@@ -7,7 +7,8 @@
 //  1. Rough global poses from the submaps' anchors (or from the previous solution).
 //  2. For each keyframe, the nearest keyframe of every other submap (other sessions, and
 //     the session's own other submaps) by rough position, within distance and heading
-//     gates; descriptor matching (Hamming, ratio and mutual checks) of its landmarks
+//     gates, and of submaps driving the other way the keyframe that looks back at what it
+//     sees (the landmarks beside a road are seen from both ways); descriptor matching (Hamming, ratio and mutual checks) of its landmarks
 //     against those of the other keyframe and its covisible keyframes; RANSAC PnP (OpenCV)
 //     of its keypoints against the matched landmarks; accepted on inlier count and
 //     reprojection error -> loop closures (relative poses).
@@ -244,6 +245,13 @@ class MergeCore {
     // Other submaps matched per keyframe at most, the nearest first: with many sessions in a
     // tile a few links per keyframe suffice, and the matching stays linear in the sessions.
     int max_candidates_per_keyframe = 6;
+    // Also match keyframes of other submaps driving the opposite way (a landmark beside the
+    // road is seen from both directions): per keyframe, at most this many submaps (0: none),
+    // by their keyframe nearest to the point this far ahead of it, m, within the distance
+    // and heading gates (against the reversed heading).
+    // The two views overlap best about twice the mid range of the landmarks apart.
+    int max_opposite_candidates_per_keyframe = 2;
+    double opposite_candidate_ahead_m = 35.0;
     // Also close loops between submaps of one session (consecutive submaps share no
     // landmarks and no odometry otherwise; where a submap's last keyframes carry no
     // observations, as the simulator's do, such closures rarely verify).
@@ -268,8 +276,9 @@ class MergeCore {
     double min_pnp_inlier_ratio = 0.3;
     // Largest root mean square reprojection error of the inliers, px.
     double max_pnp_rms_error_px = 2.5;
-    // Largest distance between the two keyframes of a closure, m.
-    double max_closure_distance_m = 30.0;
+    // Largest distance between the two keyframes of a closure, m (those of opposite ways
+    // lie about opposite_candidate_ahead_m apart).
+    double max_closure_distance_m = 60.0;
 
     // --- Consensus vote per submap pair: two closures agree when the relative placements
     // of the two submaps they imply differ by less than

@@ -1,6 +1,6 @@
 // The merge core on drives recorded with the vehicle simulator in the built-in town: sessions
-// pulled together, wrong closures rejected, absolute error against GPS averaging,
-// determinism, warm start, region, speed.
+// pulled together (also where they drive a road the opposite ways), wrong closures rejected,
+// absolute error against GPS averaging, determinism, warm start, region, speed.
 
 #include "services/merge/merge_core.h"
 
@@ -218,6 +218,79 @@ TEST_F(MergeCoreSimTest, PullsTwoSessionsWithAKnownOffsetTogether) {
   }
   EXPECT_TRUE(found_pair);
   EXPECT_GT(summary.num_inter_session_observations, 1000);
+}
+
+// Pairs of keyframes of different sessions driving a road the opposite ways (truth: within
+// 6 m, headings over 150 deg apart): the error of their estimated horizontal offset.
+testing::ErrorStats OppositeDirectionError(const testing::PoseMap& estimated,
+                                           const std::map<KeyframeId, geo::Rigid3d>& truth,
+                                           const std::map<KeyframeId, std::string>& session_of) {
+  auto heading = [](const geo::Rigid3d& pose) {
+    const Eigen::Vector3d forward = pose.rotation * Eigen::Vector3d::UnitX();
+    return std::atan2(forward.y(), forward.x());
+  };
+  std::vector<double> errors_m;
+  for (const auto& [a, pose_a] : estimated) {
+    for (const auto& [b, pose_b] : estimated) {
+      if (!(a < b) || session_of.at(a) == session_of.at(b)) continue;
+      const geo::Rigid3d& true_a = truth.at(a);
+      const geo::Rigid3d& true_b = truth.at(b);
+      const Eigen::Vector2d true_offset = (true_b.translation - true_a.translation).head<2>();
+      if (true_offset.norm() > 6.0) continue;
+      if (std::abs(std::remainder(heading(true_a) - heading(true_b), 2.0 * M_PI)) < 150.0 * M_PI / 180.0) {
+        continue;
+      }
+      errors_m.push_back(((pose_b.translation - pose_a.translation).head<2>() - true_offset).norm());
+    }
+  }
+  return testing::Stats(errors_m);
+}
+
+TEST_F(MergeCoreSimTest, RegistersSessionsDrivingTheOtherWay) {
+  // Drives s318-1 and s352-1 share 116 keyframes of road driven the opposite ways and none
+  // driven the same way (found by recording the routes of seeds 300-359).
+  testing::Recording recording;
+  for (const uint64_t seed : {318, 352}) {
+    absl::StatusOr<testing::Recording> recorded = testing::RecordSessions(
+        *world_, seed, 2, kKmPerSession, (*root_ / absl::StrCat("opposite", seed)).string());
+    ASSERT_TRUE(recorded.ok()) << recorded.status();
+    testing::Append(std::move(*recorded), &recording);
+  }
+  const std::map<KeyframeId, geo::Rigid3d> truth = testing::TruthInTile(recording, *world_, *frame_);
+  const MergeRequest request = Request(testing::SubmapsOf(recording, {"s318-1", "s352-1"}));
+  const MergeCore core(MergeCore::Options{});
+  absl::StatusOr<LoopClosureSet> closures = core.FindLoopClosures(request);
+  ASSERT_TRUE(closures.ok()) << closures.status();
+  // Verified closures between keyframes that truly face opposite ways are right.
+  std::vector<double> closure_errors_m;
+  for (const LoopClosure& closure : closures->closures) {
+    const geo::Rigid3d true_reference_from_query = truth.at(closure.reference).Inverse() * truth.at(closure.query);
+    const Eigen::Vector3d forward = true_reference_from_query.rotation * Eigen::Vector3d::UnitX();
+    if (forward.x() > std::cos(150.0 * M_PI / 180.0)) continue;
+    closure_errors_m.push_back(
+        (closure.reference_from_query.translation - true_reference_from_query.translation).norm());
+  }
+  const testing::ErrorStats closure_error = testing::Stats(closure_errors_m);
+  std::printf("opposite-direction closures: %s\n", closure_error.ToString().c_str());
+  EXPECT_GE(closure_error.count, 12);
+  EXPECT_LT(closure_error.median_m, 0.3);
+
+  // Without them, the two ways of the road are held together only by GPS.
+  absl::StatusOr<MergeResult> with = core.Optimize(request, *closures);
+  ASSERT_TRUE(with.ok()) << with.status();
+  MergeCore::Options same_way_only;
+  same_way_only.max_opposite_candidates_per_keyframe = 0;
+  absl::StatusOr<MergeResult> without = MergeCore(same_way_only).Merge(request);
+  ASSERT_TRUE(without.ok()) << without.status();
+  const testing::ErrorStats error_with =
+      OppositeDirectionError(testing::AlignedPoses(*with), truth, testing::SessionOf(*with));
+  const testing::ErrorStats error_without =
+      OppositeDirectionError(testing::AlignedPoses(*without), truth, testing::SessionOf(*without));
+  std::printf("opposite-direction keyframe pairs, offset error: with %s\n  without %s\n",
+              error_with.ToString().c_str(), error_without.ToString().c_str());
+  ASSERT_GE(error_with.count, 50);
+  EXPECT_LT(error_with.mean_m, 0.2);
+  EXPECT_GT(error_without.mean_m, 1.0);
 }
 
 TEST_F(MergeCoreSimTest, RejectsInjectedWrongClosures) {
@@ -513,6 +586,9 @@ TEST(MergeCore, RejectsInvalidOptions) {
   EXPECT_FALSE(options.Validate().ok());
   options = MergeCore::Options();
   options.min_pnp_inliers = 3;
+  EXPECT_FALSE(options.Validate().ok());
+  options = MergeCore::Options();
+  options.max_opposite_candidates_per_keyframe = -1;
   EXPECT_FALSE(options.Validate().ok());
   options = MergeCore::Options();
   options.matching.max_ratio = 1.5;

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstddef>
 #include <limits>
+#include <map>
 
 #include <Eigen/Cholesky>
 
@@ -76,6 +77,37 @@ absl::StatusOr<Rigid2d> Procrustes2d(const std::vector<Eigen::Vector2d>& points_
   b_from_a.yaw_rad = (dot == 0.0 && cross == 0.0) ? 0.0 : std::atan2(cross, dot);
   b_from_a.translation_m = mean_b - b_from_a.Rotation() * mean_a;
   return b_from_a;
+}
+
+absl::StatusOr<TileAlignedErrors> TileAlignedPointErrors(const std::vector<Eigen::Vector2d>& reference,
+                                                         const std::vector<Eigen::Vector2d>& estimate,
+                                                         const TileOfFn& tile_of, int min_points) {
+  if (reference.size() != estimate.size()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("points: ", reference.size(), " references and ", estimate.size(), " estimates, need equal"));
+  }
+  if (min_points < 2) return absl::InvalidArgumentError(absl::StrCat("min_points: ", min_points, ", need >= 2"));
+  std::map<TileId, std::vector<size_t>> tiles;
+  for (size_t i = 0; i < reference.size(); ++i) tiles[tile_of(reference[i])].push_back(i);
+  TileAlignedErrors result;
+  for (const auto& [tile, members] : tiles) {
+    if (static_cast<int>(members.size()) < min_points) {
+      result.num_points_left_out += static_cast<int64_t>(members.size());
+      continue;
+    }
+    std::vector<Eigen::Vector2d> from;
+    std::vector<Eigen::Vector2d> to;
+    for (const size_t i : members) {
+      from.push_back(estimate[i]);
+      to.push_back(reference[i]);
+    }
+    const Rigid2d reference_from_estimate = *Procrustes2d(from, to);
+    for (size_t k = 0; k < members.size(); ++k) {
+      result.errors_m.push_back((reference_from_estimate * from[k] - to[k]).norm());
+    }
+    ++result.num_tiles;
+  }
+  return result;
 }
 
 TileOfFn SquareTiles(double tile_size_m) {

@@ -49,6 +49,20 @@ TileOfFn SquareTiles(double tile_size_m);
 TileId SquareTileId(int32_t ix, int32_t iy);
 void SquareTileIndices(TileId tile, int32_t* ix, int32_t* iy);
 
+// Horizontal errors of estimated points after the best rigid 2D alignment of each tile's
+// points onto their references (Procrustes2d): the shape of a trajectory within each tile,
+// free of the offset and turn the tile has as a whole. Point i belongs to the tile of
+// reference[i]; tiles with fewer than min_points points are left out.
+struct TileAlignedErrors {
+  // One error per point of a kept tile, metres, in input order.
+  std::vector<double> errors_m;
+  int num_tiles = 0;
+  int64_t num_points_left_out = 0;
+};
+absl::StatusOr<TileAlignedErrors> TileAlignedPointErrors(const std::vector<Eigen::Vector2d>& reference,
+                                                         const std::vector<Eigen::Vector2d>& estimate,
+                                                         const TileOfFn& tile_of, int min_points);
+
 // Rigidly aligns points in the horizontal plane onto reference segments of the same class,
 // ICP-style: each iteration takes for every point the nearest reference segment within the
 // gate and solves for the rigid update, rotating about the centroid of the current points.

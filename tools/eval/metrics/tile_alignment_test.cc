@@ -126,6 +126,37 @@ TEST(TileAligner, ValidatesOptions) {
   EXPECT_FALSE(options.Validate().ok());
 }
 
+TEST(TileAlignedPointErrors, RemovesEachTilesOwnMotionAndKeepsTheShape) {
+  // Two 100 m tiles, each estimate moved by its own rigid motion; one point of the second
+  // tile also bent 0.3 m sideways, one point alone in a third tile.
+  std::vector<Eigen::Vector2d> reference;
+  std::vector<Eigen::Vector2d> estimate;
+  const Rigid2d first{0.2, {3.0, -1.0}};
+  const Rigid2d second{-0.1, {-2.0, 4.0}};
+  for (int i = 0; i < 10; ++i) {
+    reference.push_back({5.0 + 9.0 * i, 20.0 + (i % 3)});
+    estimate.push_back(first * reference.back());
+  }
+  for (int i = 0; i < 10; ++i) {
+    reference.push_back({105.0 + 9.0 * i, 50.0 - (i % 2)});
+    estimate.push_back(second * Eigen::Vector2d(reference.back() + Eigen::Vector2d(0.0, i == 4 ? 0.3 : 0.0)));
+  }
+  reference.push_back({250.0, 10.0});
+  estimate.push_back({251.0, 10.0});
+  const absl::StatusOr<TileAlignedErrors> errors = TileAlignedPointErrors(reference, estimate, SquareTiles(100.0), 3);
+  ASSERT_TRUE(errors.ok()) << errors.status();
+  EXPECT_EQ(errors->num_tiles, 2);
+  EXPECT_EQ(errors->num_points_left_out, 1);
+  ASSERT_EQ(errors->errors_m.size(), 20u);
+  for (int i = 0; i < 10; ++i) EXPECT_LT(errors->errors_m[i], 1e-9);
+  // The bent point keeps most of its 0.3 m; the tile's fit spreads the rest over its points.
+  EXPECT_GT(errors->errors_m[14], 0.2);
+  EXPECT_LT(errors->errors_m[14], 0.3);
+  EXPECT_LT(errors->errors_m[10], 0.05);
+  EXPECT_FALSE(TileAlignedPointErrors(reference, {}, SquareTiles(100.0), 3).ok());
+  EXPECT_FALSE(TileAlignedPointErrors(reference, estimate, SquareTiles(100.0), 1).ok());
+}
+
 TEST(SquareTiles, PacksGridIndicesIncludingNegativeOnes) {
   const TileOfFn tile_of = SquareTiles(400.0);
   int32_t ix = 0;

@@ -90,7 +90,19 @@ double Median(std::vector<double> values) {
   return n % 2 == 1 ? values[n / 2] : 0.5 * (values[n / 2 - 1] + values[n / 2]);
 }
 
-ErrorStats StatsOf(const std::vector<double>& errors_m) {
+absl::Status CheckFinite(const Trajectory& trajectory, absl::string_view name) {
+  for (size_t i = 0; i < trajectory.size(); ++i) {
+    if (!trajectory[i].position_in_world.allFinite()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(name, "[", i, "].position_in_world: not finite"));
+    }
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+ErrorStats ComputeErrorStats(const std::vector<double>& errors_m) {
   ErrorStats stats;
   stats.count = static_cast<int64_t>(errors_m.size());
   if (errors_m.empty()) return stats;
@@ -112,18 +124,6 @@ ErrorStats StatsOf(const std::vector<double>& errors_m) {
   stats.max_m = *hi;
   return stats;
 }
-
-absl::Status CheckFinite(const Trajectory& trajectory, absl::string_view name) {
-  for (size_t i = 0; i < trajectory.size(); ++i) {
-    if (!trajectory[i].position_in_world.allFinite()) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(name, "[", i, "].position_in_world: not finite"));
-    }
-  }
-  return absl::OkStatus();
-}
-
-}  // namespace
 
 std::string FormatTum(const Trajectory& trajectory) {
   std::string text = "# timestamp tx ty tz qx qy qz qw\n";
@@ -340,7 +340,7 @@ absl::StatusOr<AteResult> ComputeAte(const Trajectory& reference,
   for (size_t i = 0; i < matches.size(); ++i) {
     result.unaligned_errors_m.push_back((estimate_points[i] - reference_points[i]).norm());
   }
-  result.unaligned = StatsOf(result.unaligned_errors_m);
+  result.unaligned = ComputeErrorStats(result.unaligned_errors_m);
 
   absl::StatusOr<Eigen::Isometry3d> alignment = UmeyamaRigid(estimate_points, reference_points);
   if (alignment.ok()) {
@@ -351,7 +351,7 @@ absl::StatusOr<AteResult> ComputeAte(const Trajectory& reference,
       result.aligned_errors_m.push_back(
           (*alignment * estimate_points[i] - reference_points[i]).norm());
     }
-    result.aligned = StatsOf(result.aligned_errors_m);
+    result.aligned = ComputeErrorStats(result.aligned_errors_m);
   } else {
     result.message = absl::StrCat("no alignment: ", alignment.status().message());
   }

@@ -57,6 +57,9 @@ struct ErrorStats {
   double max_m = 0.0;
 };
 
+// The statistics of `errors_m` (all zero when empty).
+ErrorStats ComputeErrorStats(const std::vector<double>& errors_m);
+
 // Absolute trajectory error of the positions, as `evo_ape tum reference.txt estimate.txt`
 // (pose relation "translation part": |p_estimate - p_reference| per matched pose) without and
 // with `--align` (SE(3) Umeyama of the estimate onto the reference, no scale).

@@ -27,6 +27,8 @@ namespace fs = std::filesystem;
 // footprint used for "the area seen by at least one keyframe".
 constexpr double kFootprintAheadM = 15.0;
 constexpr double kFootprintRadiusM = 17.0;
+// Tiles with fewer keyframes are left out of the per-tile keyframe alignment.
+constexpr int kMinKeyframesPerAlignedTile = 10;
 
 std::vector<Edge> GroundTruth(const vehicle_sim::World& world) {
   std::vector<Edge> edges;
@@ -109,6 +111,11 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
 
   // Map edges against the ground truth: absolute, and relative (each processing tile
   // rigidly aligned first: the shape, free of the remaining GPS offset).
+  const TileOfFn processing_tile_of = [&world](const Eigen::Vector2d& point_m) {
+    const vehicle_sim::GeodeticPoint p = world.frame().ToGeodetic(Eigen::Vector3d(point_m.x(), point_m.y(), 0.0));
+    const geo::TileKey tile = geo::TileContaining(p.longitude_deg, p.latitude_deg, geo::kProcessingZoom);
+    return TileId{tile.x * (int64_t{1} << 32) + tile.y};
+  };
   std::optional<EdgeAccuracy> absolute;
   std::optional<RelativeAccuracy> relative;
   if (result.reconstructed) {
@@ -119,11 +126,7 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
     if (!computed.ok()) return computed.status();
     absolute = std::move(*computed);
     RelativeEvalOptions relative_options;
-    relative_options.tile_of = [&world](const Eigen::Vector2d& point_m) {
-      const vehicle_sim::GeodeticPoint p = world.frame().ToGeodetic(Eigen::Vector3d(point_m.x(), point_m.y(), 0.0));
-      const geo::TileKey tile = geo::TileContaining(p.longitude_deg, p.latitude_deg, geo::kProcessingZoom);
-      return TileId{tile.x * (int64_t{1} << 32) + tile.y};
-    };
+    relative_options.tile_of = processing_tile_of;
     absl::StatusOr<RelativeAccuracy> aligned =
         EvaluateEdgesRelative(ground_truth, reconstructed, *seen, relative_options);
     if (!aligned.ok()) return aligned.status();
@@ -146,6 +149,28 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
     if (!computed.ok()) return computed.status();
     merged_ate = std::move(*computed);
   }
+
+  // Keyframe positions within each processing tile, rigidly aligned per tile: the shape
+  // error the poses bring into the map (before and after merge).
+  const auto tile_relative = [&](const std::vector<KeyframePose>& poses) -> absl::StatusOr<nlohmann::json> {
+    if (poses.empty()) return nlohmann::json();
+    std::vector<Eigen::Vector2d> reference;
+    std::vector<Eigen::Vector2d> estimate;
+    for (size_t i = 0; i < poses.size(); ++i) {
+      reference.push_back(result.truth[i].position.head<2>());
+      estimate.push_back(poses[i].position.head<2>());
+    }
+    absl::StatusOr<TileAlignedErrors> errors =
+        TileAlignedPointErrors(reference, estimate, processing_tile_of, kMinKeyframesPerAlignedTile);
+    if (!errors.ok()) return errors.status();
+    const ErrorStats stats = ComputeErrorStats(errors->errors_m);
+    return nlohmann::json{{"mean_m", stats.mean_m}, {"median_m", stats.median_m}, {"rmse_m", stats.rmse_m},
+                          {"max_m", stats.max_m}, {"keyframes", stats.count}, {"tiles", errors->num_tiles}};
+  };
+  absl::StatusOr<nlohmann::json> frontend_relative = tile_relative(result.frontend);
+  if (!frontend_relative.ok()) return frontend_relative.status();
+  absl::StatusOr<nlohmann::json> merged_relative = tile_relative(result.merged);
+  if (!merged_relative.ok()) return merged_relative.status();
 
   // report.json
   nlohmann::json& j = report.json;
@@ -177,6 +202,8 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
                      {"ate_merged_aligned_m", merged_ate && merged_ate->has_alignment
                                                   ? nlohmann::json(merged_ate->aligned.rmse_m)
                                                   : nlohmann::json()},
+                     {"relative_frontend", *frontend_relative},
+                     {"relative_merged", *merged_relative},
                      {"registration_success", merged_ate ? nlohmann::json(result.registration_success())
                                                          : nlohmann::json()},
                      {"tiles_merged", result.tiles_merged},
@@ -306,6 +333,13 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
                         result.frontend.size(), result.submaps_stored);
   absl::StrAppendFormat(&t, "  %-34s %.2f m (aligned %.2f m)\n", "keyframe ATE, frontend", ate->unaligned.rmse_m,
                         ate->has_alignment ? ate->aligned.rmse_m : NAN);
+  for (const auto& [name, stats] : {std::pair{"keyframes per tile aligned, frontend", &*frontend_relative},
+                                     std::pair{"keyframes per tile aligned, merged", &*merged_relative}}) {
+    if (!stats->is_object()) continue;
+    absl::StrAppendFormat(&t, "  %-34s mean %.3f m, median %.3f m, max %.3f m (%d tiles)\n", name,
+                          (*stats)["mean_m"].get<double>(), (*stats)["median_m"].get<double>(),
+                          (*stats)["max_m"].get<double>(), (*stats)["tiles"].get<int>());
+  }
   if (merged_ate) {
     absl::StrAppendFormat(&t, "  %-34s %.2f m (aligned %.2f m), %d tiles\n", "keyframe ATE, merged",
                           merged_ate->unaligned.rmse_m, merged_ate->has_alignment ? merged_ate->aligned.rmse_m : NAN,
