@@ -49,7 +49,8 @@ struct GpsFix {
   Eigen::Vector3d sigma_enu_m = Eigen::Vector3d::Constant(1.5);
 };
 
-// Wheel odometry integrated since the previous keyframe.
+// Wheel odometry integrated since the previous keyframe (at a submap's first keyframe: since
+// the last keyframe of the session's previous submap; zero where there is none).
 struct Odometry {
   double distance_m = 0.0;
   double yaw_change_rad = 0.0;

@@ -663,6 +663,47 @@ void AddTrajectoryFactors(const Prepared& prepared,
     }
   }
 
+  // Wheel odometry across a submap boundary: a submap's first keyframe carries the odometry
+  // since the last keyframe of the session's previous submap. Left out where it contradicts
+  // the two keyframes' rough distance (older recordings carry zero there).
+  if (options.wheel_odometry && options.link_consecutive_submaps) {
+    std::map<std::pair<int, uint32_t>, int> submap_of_sequence;
+    for (size_t s = 0; s < prepared.submaps.size(); ++s) {
+      submap_of_sequence[{prepared.submaps[s].session, prepared.submaps[s].submap->sequence}] = static_cast<int>(s);
+    }
+    for (const SubmapData& data : prepared.submaps) {
+      if (data.submap->sequence == 0 || data.node_of_keyframe.empty()) continue;
+      const auto previous_submap = submap_of_sequence.find({data.session, data.submap->sequence - 1});
+      if (previous_submap == submap_of_sequence.end()) continue;
+      const SubmapData& previous_data = prepared.submaps[previous_submap->second];
+      if (previous_data.node_of_keyframe.empty()) continue;
+      const int previous = previous_data.node_of_keyframe.back();
+      const int node = data.node_of_keyframe.front();
+      if (previous < 0 || node < 0 || prepared.nodes[node].stamp_ns <= prepared.nodes[previous].stamp_ns) continue;
+      const submap::Odometry& odometry = prepared.KeyframeOf(node).odometry;
+      const double rough_distance_m =
+          (prepared.nodes[node].rough.translation - prepared.nodes[previous].rough.translation).head<2>().norm();
+      if (std::abs(odometry.distance_m - rough_distance_m) >
+          options.link_max_distance_disagreement_m + 0.1 * rough_distance_m) {
+        continue;
+      }
+      slam::WheelOdometryMeasurement measurement;
+      measurement.distance_m = odometry.distance_m;
+      measurement.yaw_change_rad = odometry.yaw_change_rad;
+      measurement.duration_s = (prepared.nodes[node].stamp_ns - prepared.nodes[previous].stamp_ns) * 1e-9;
+      slam::WheelOdometrySigmas sigmas = options.odometry_sigmas;
+      sigmas.distance_m += options.odometry_distance_sigma_per_m * measurement.distance_m;
+      problem->AddResidualBlock(slam::WheelOdometryCostFunctor::Create(measurement, sigmas),
+                                nullptr,
+                                variables->poses[previous].rotation(),
+                                variables->poses[previous].translation(),
+                                variables->poses[node].rotation(),
+                                variables->poses[node].translation(),
+                                variables->odometry_calibration.data());
+      problem->SetParameterBlockConstant(variables->odometry_calibration.data());
+    }
+  }
+
   if (options.gravity_prior_sigma_rad > 0.0) {
     for (size_t n = 0; n < prepared.nodes.size(); ++n) {
       const Eigen::Vector3d up_in_vehicle =
@@ -1249,6 +1290,9 @@ absl::Status MergeCore::Options::Validate() const {
   }
   if (max_candidates_per_keyframe < 1) {
     return absl::InvalidArgumentError("max_candidates_per_keyframe: need at least 1");
+  }
+  if (!(link_max_distance_disagreement_m >= 0.0 && std::isfinite(link_max_distance_disagreement_m))) {
+    return absl::InvalidArgumentError("link_max_distance_disagreement_m: must be finite and not negative");
   }
   if (max_opposite_candidates_per_keyframe < 0) {
     return absl::InvalidArgumentError("max_opposite_candidates_per_keyframe: must not be negative");

@@ -312,6 +312,12 @@ class MergeCore {
     // Also the wheel odometry between consecutive keyframes (slam::WheelOdometryCostFunctor):
     // its heading change is better than the submap's relative rotation.
     bool wheel_odometry = true;
+    // Also the wheel odometry from the last keyframe of a session's submap to the first of
+    // its next one (Odometry of a submap's first keyframe), so that a session's submaps stay
+    // joined; left out where it disagrees with their rough distance by more than
+    // link_max_distance_disagreement_m plus 10 %.
+    bool link_consecutive_submaps = true;
+    double link_max_distance_disagreement_m = 1.5;
     // Its standard deviations; the distance's grows by the per-metre part (the odometer's
     // residual scale error).
     slam::WheelOdometrySigmas odometry_sigmas = DefaultOdometrySigmas();

@@ -293,6 +293,49 @@ TEST_F(MergeCoreSimTest, RegistersSessionsDrivingTheOtherWay) {
   EXPECT_GT(error_without.mean_m, 1.0);
 }
 
+TEST_F(MergeCoreSimTest, JoinsASessionsSubmapsByTheirOdometry) {
+  // Session A's two submaps without GPS, the second moved 3 m off, no matching: only the
+  // odometry from the first submap's last keyframe to the second's first joins them.
+  std::vector<submap::Submap> submaps;
+  for (const submap::Submap* original : testing::SubmapsOf(*recording_, {kSessionA})) submaps.push_back(*original);
+  ASSERT_EQ(submaps.size(), 2u);
+  ASSERT_EQ(submaps[1].sequence, 1u);
+  ASSERT_GT(submaps[1].keyframes.front().odometry.distance_m, 1.0);
+  for (submap::Submap& submap : submaps) {
+    for (submap::Keyframe& keyframe : submap.keyframes) keyframe.gps.reset();
+  }
+  const geo::Wgs84 moved = frame_->ToWgs84(
+      frame_->ToTile({submaps[1].anchor.latitude_deg, submaps[1].anchor.longitude_deg, submaps[1].anchor.altitude_m}) +
+      Eigen::Vector3d(3.0, 0.0, 0.0));
+  submaps[1].anchor.latitude_deg = moved.latitude_deg;
+  submaps[1].anchor.longitude_deg = moved.longitude_deg;
+  const KeyframeId last{submaps[0].submap_id, static_cast<int>(submaps[0].keyframes.size()) - 1};
+  const KeyframeId first{submaps[1].submap_id, 0};
+  const Eigen::Vector3d true_step = truth_->at(first).translation - truth_->at(last).translation;
+  auto step_error = [&](const MergeCore::Options& options) {
+    absl::StatusOr<MergeResult> result = MergeCore(options).Merge(Request({&submaps[0], &submaps[1]}));
+    EXPECT_TRUE(result.ok()) << result.status();
+    if (!result.ok()) return -1.0;
+    EXPECT_TRUE(result->summary.success) << result->summary.reason;
+    const Eigen::Vector3d step =
+        result->Find(first)->tile_from_vehicle.translation - result->Find(last)->tile_from_vehicle.translation;
+    return (step - true_step).head<2>().norm();
+  };
+  MergeCore::Options options;
+  options.match_within_session = false;
+  const double joined_m = step_error(options);
+  options.link_consecutive_submaps = false;
+  const double apart_m = step_error(options);
+  std::printf("step across the submap boundary, error: joined %.3f m, not joined %.3f m\n", joined_m, apart_m);
+  EXPECT_LT(joined_m, 0.3);
+  EXPECT_GT(apart_m, 2.0);
+  // A first keyframe without odometry (zero, as older recordings have it) is not taken for
+  // a standstill.
+  options.link_consecutive_submaps = true;
+  submaps[1].keyframes.front().odometry = submap::Odometry();
+  EXPECT_GT(step_error(options), 2.0);
+}
+
 TEST_F(MergeCoreSimTest, RejectsInjectedWrongClosures) {
   const MergeRequest request = SessionsRequest({kSessionA, kSessionB});
   const MergeCore core(MergeCore::Options{});
@@ -589,6 +632,9 @@ TEST(MergeCore, RejectsInvalidOptions) {
   EXPECT_FALSE(options.Validate().ok());
   options = MergeCore::Options();
   options.max_opposite_candidates_per_keyframe = -1;
+  EXPECT_FALSE(options.Validate().ok());
+  options = MergeCore::Options();
+  options.link_max_distance_disagreement_m = NAN;
   EXPECT_FALSE(options.Validate().ok());
   options = MergeCore::Options();
   options.matching.max_ratio = 1.5;

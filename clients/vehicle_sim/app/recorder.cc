@@ -387,7 +387,17 @@ class SessionRecorder {
       }
     }
 
+    // The first keyframe's odometry runs from the last uploaded keyframe of the previous
+    // submap (zero for the drive's first).
     submap::Odometry since_previous;
+    if (begin > 0) {
+      size_t last = begin - 1;
+      while (last > 0 && !all[last].uploaded) --last;
+      for (size_t i = last + 1; i <= begin; ++i) {
+        since_previous.distance_m += all[i].odometry.distance_m;
+        since_previous.yaw_change_rad += all[i].odometry.yaw_change_rad;
+      }
+    }
     for (size_t k = 0; k < estimate->enu_from_vehicle.size(); ++k) {
       const KeyframeRecord& record = all[begin + k];
       if (k > 0) {
