@@ -250,7 +250,7 @@ class MergeCore {
     // by their keyframe nearest to the point this far ahead of it, m, within the distance
     // and heading gates (against the reversed heading).
     // The two views overlap best about twice the mid range of the landmarks apart.
-    int max_opposite_candidates_per_keyframe = 2;
+    int max_opposite_candidates_per_keyframe = 1;
     double opposite_candidate_ahead_m = 35.0;
     // Also close loops between submaps of one session (consecutive submaps share no
     // landmarks and no odometry otherwise; where a submap's last keyframes carry no
