@@ -613,8 +613,32 @@ Variables InitialVariables(const Prepared& prepared) {
   return variables;
 }
 
-// The factors every stage shares: the submaps' own relative poses, GPS and the gravity
-// prior.
+// The wheel odometry that keyframe `node` carries, from keyframe `previous`.
+void AddWheelOdometryFactor(const Prepared& prepared,
+                            const MergeCore::Options& options,
+                            int previous,
+                            int node,
+                            Variables* variables,
+                            ceres::Problem* problem) {
+  const submap::Odometry& odometry = prepared.KeyframeOf(node).odometry;
+  slam::WheelOdometryMeasurement measurement;
+  measurement.distance_m = odometry.distance_m;
+  measurement.yaw_change_rad = odometry.yaw_change_rad;
+  measurement.duration_s = (prepared.nodes[node].stamp_ns - prepared.nodes[previous].stamp_ns) * 1e-9;
+  slam::WheelOdometrySigmas sigmas = options.odometry_sigmas;
+  sigmas.distance_m += options.odometry_distance_sigma_per_m * measurement.distance_m;
+  problem->AddResidualBlock(slam::WheelOdometryCostFunctor::Create(measurement, sigmas),
+                            nullptr,
+                            variables->poses[previous].rotation(),
+                            variables->poses[previous].translation(),
+                            variables->poses[node].rotation(),
+                            variables->poses[node].translation(),
+                            variables->odometry_calibration.data());
+  problem->SetParameterBlockConstant(variables->odometry_calibration.data());
+}
+
+// The factors every stage shares: the submaps' own relative poses, wheel odometry (also
+// across a session's submaps), GPS and the gravity prior.
 void AddTrajectoryFactors(const Prepared& prepared,
                           const MergeCore::Options& options,
                           Variables* variables,
@@ -630,22 +654,7 @@ void AddTrajectoryFactors(const Prepared& prepared,
       if (previous >= 0 && options.wheel_odometry &&
           prepared.nodes[previous].keyframe + 1 == static_cast<int>(k)) {
         // The keyframe's odometry runs from the previous keyframe of the submap.
-        const submap::Keyframe& keyframe = prepared.KeyframeOf(node);
-        slam::WheelOdometryMeasurement measurement;
-        measurement.distance_m = keyframe.odometry.distance_m;
-        measurement.yaw_change_rad = keyframe.odometry.yaw_change_rad;
-        measurement.duration_s =
-            (prepared.nodes[node].stamp_ns - prepared.nodes[previous].stamp_ns) * 1e-9;
-        slam::WheelOdometrySigmas sigmas = options.odometry_sigmas;
-        sigmas.distance_m += options.odometry_distance_sigma_per_m * measurement.distance_m;
-        problem->AddResidualBlock(slam::WheelOdometryCostFunctor::Create(measurement, sigmas),
-                                  nullptr,
-                                  variables->poses[previous].rotation(),
-                                  variables->poses[previous].translation(),
-                                  variables->poses[node].rotation(),
-                                  variables->poses[node].translation(),
-                                  variables->odometry_calibration.data());
-        problem->SetParameterBlockConstant(variables->odometry_calibration.data());
+        AddWheelOdometryFactor(prepared, options, previous, node, variables, problem);
       }
       if (previous >= 0) {
         const geo::Rigid3d a_from_b = prepared.KeyframeOf(previous).anchor_from_vehicle.Inverse() *
@@ -687,20 +696,7 @@ void AddTrajectoryFactors(const Prepared& prepared,
           options.link_max_distance_disagreement_m + 0.1 * rough_distance_m) {
         continue;
       }
-      slam::WheelOdometryMeasurement measurement;
-      measurement.distance_m = odometry.distance_m;
-      measurement.yaw_change_rad = odometry.yaw_change_rad;
-      measurement.duration_s = (prepared.nodes[node].stamp_ns - prepared.nodes[previous].stamp_ns) * 1e-9;
-      slam::WheelOdometrySigmas sigmas = options.odometry_sigmas;
-      sigmas.distance_m += options.odometry_distance_sigma_per_m * measurement.distance_m;
-      problem->AddResidualBlock(slam::WheelOdometryCostFunctor::Create(measurement, sigmas),
-                                nullptr,
-                                variables->poses[previous].rotation(),
-                                variables->poses[previous].translation(),
-                                variables->poses[node].rotation(),
-                                variables->poses[node].translation(),
-                                variables->odometry_calibration.data());
-      problem->SetParameterBlockConstant(variables->odometry_calibration.data());
+      AddWheelOdometryFactor(prepared, options, previous, node, variables, problem);
     }
   }
 
