@@ -379,7 +379,11 @@ ClosureOutcome TryClosure(const Prepared& prepared,
   const geo::Rigid3d query_from_reference =
       query_data.submap->calibration.camera_from_vehicle.Inverse() * camera_from_reference;
   closure->reference_from_query = query_from_reference.Inverse();
-  if (closure->reference_from_query.translation.norm() > options.max_closure_distance_m) {
+  const bool opposite_ways = AngleBetween(prepared.nodes[query_node].yaw_rad,
+                                          prepared.nodes[reference_node].yaw_rad) > 0.5 * M_PI;
+  const double expected_distance_m = opposite_ways ? options.opposite_candidate_ahead_m : 0.0;
+  if (closure->reference_from_query.translation.norm() >
+      expected_distance_m + options.max_closure_distance_m) {
     return ClosureOutcome::kLargeError;
   }
   std::sort(pairs.begin(), pairs.end());
@@ -441,11 +445,12 @@ LoopClosureSet FindClosures(const Prepared& prepared, const MergeCore::Options& 
     if (options.max_opposite_candidates_per_keyframe > 0) {
       // Driving the other way, the keyframe that looks back at what this one sees lies
       // ahead of it.
+      const Eigen::Vector3d forward(std::cos(query.yaw_rad), std::sin(query.yaw_rad), 0.0);
       const Eigen::Vector3d ahead =
-          query.rough.translation + options.opposite_candidate_ahead_m *
-                                        Eigen::Vector3d(std::cos(query.yaw_rad), std::sin(query.yaw_rad), 0.0);
+          query.rough.translation + options.opposite_candidate_ahead_m * forward;
       for (const std::pair<double, int>& opposite :
-           nearest_per_submap(query, ahead, query.yaw_rad + M_PI, options.max_opposite_candidates_per_keyframe)) {
+           nearest_per_submap(query, ahead, query.yaw_rad + M_PI,
+                              options.max_opposite_candidates_per_keyframe)) {
         candidates.push_back(opposite);
       }
     }
@@ -624,7 +629,8 @@ void AddWheelOdometryFactor(const Prepared& prepared,
   slam::WheelOdometryMeasurement measurement;
   measurement.distance_m = odometry.distance_m;
   measurement.yaw_change_rad = odometry.yaw_change_rad;
-  measurement.duration_s = (prepared.nodes[node].stamp_ns - prepared.nodes[previous].stamp_ns) * 1e-9;
+  measurement.duration_s =
+      (prepared.nodes[node].stamp_ns - prepared.nodes[previous].stamp_ns) * 1e-9;
   slam::WheelOdometrySigmas sigmas = options.odometry_sigmas;
   sigmas.distance_m += options.odometry_distance_sigma_per_m * measurement.distance_m;
   problem->AddResidualBlock(slam::WheelOdometryCostFunctor::Create(measurement, sigmas),
@@ -635,6 +641,52 @@ void AddWheelOdometryFactor(const Prepared& prepared,
                             variables->poses[node].translation(),
                             variables->odometry_calibration.data());
   problem->SetParameterBlockConstant(variables->odometry_calibration.data());
+}
+
+// The (last keyframe, first keyframe) node pairs of consecutive submaps of a session that
+// their wheel odometry joins: a submap's first keyframe carries the odometry since the last
+// keyframe of the session's previous submap. Left out, and counted in `num_skipped`, where it
+// contradicts the two keyframes' rough distance (older recordings carry zero there) or where
+// a session has two submaps of one sequence number.
+std::vector<std::pair<int, int>> SubmapLinks(const Prepared& prepared,
+                                             const MergeCore::Options& options,
+                                             int* num_skipped) {
+  std::vector<std::pair<int, int>> links;
+  if (!options.wheel_odometry || !options.link_consecutive_submaps) return links;
+  int skipped = 0;
+  std::map<std::pair<int, uint32_t>, std::vector<int>> submaps_of_sequence;
+  for (size_t s = 0; s < prepared.submaps.size(); ++s) {
+    const SubmapData& data = prepared.submaps[s];
+    submaps_of_sequence[{data.session, data.submap->sequence}].push_back(static_cast<int>(s));
+  }
+  for (const auto& [key, members] : submaps_of_sequence) {
+    const auto& [session, sequence] = key;
+    if (sequence == 0) continue;
+    const auto previous_submaps = submaps_of_sequence.find({session, sequence - 1});
+    if (previous_submaps == submaps_of_sequence.end()) continue;
+    if (members.size() > 1 || previous_submaps->second.size() > 1) {
+      ++skipped;
+      continue;
+    }
+    const SubmapData& data = prepared.submaps[members.front()];
+    const SubmapData& previous_data = prepared.submaps[previous_submaps->second.front()];
+    if (data.node_of_keyframe.empty() || previous_data.node_of_keyframe.empty()) continue;
+    const int previous = previous_data.node_of_keyframe.back();
+    const int node = data.node_of_keyframe.front();
+    if (previous < 0 || node < 0) continue;
+    const Node& a = prepared.nodes[previous];
+    const Node& b = prepared.nodes[node];
+    const double rough_distance_m = (b.rough.translation - a.rough.translation).head<2>().norm();
+    if (b.stamp_ns <= a.stamp_ns ||
+        std::abs(prepared.KeyframeOf(node).odometry.distance_m - rough_distance_m) >
+            options.link_max_distance_disagreement_m + 0.1 * rough_distance_m) {
+      ++skipped;
+      continue;
+    }
+    links.emplace_back(previous, node);
+  }
+  if (num_skipped != nullptr) *num_skipped = skipped;
+  return links;
 }
 
 // The factors every stage shares: the submaps' own relative poses, wheel odometry (also
@@ -672,32 +724,9 @@ void AddTrajectoryFactors(const Prepared& prepared,
     }
   }
 
-  // Wheel odometry across a submap boundary: a submap's first keyframe carries the odometry
-  // since the last keyframe of the session's previous submap. Left out where it contradicts
-  // the two keyframes' rough distance (older recordings carry zero there).
-  if (options.wheel_odometry && options.link_consecutive_submaps) {
-    std::map<std::pair<int, uint32_t>, int> submap_of_sequence;
-    for (size_t s = 0; s < prepared.submaps.size(); ++s) {
-      submap_of_sequence[{prepared.submaps[s].session, prepared.submaps[s].submap->sequence}] = static_cast<int>(s);
-    }
-    for (const SubmapData& data : prepared.submaps) {
-      if (data.submap->sequence == 0 || data.node_of_keyframe.empty()) continue;
-      const auto previous_submap = submap_of_sequence.find({data.session, data.submap->sequence - 1});
-      if (previous_submap == submap_of_sequence.end()) continue;
-      const SubmapData& previous_data = prepared.submaps[previous_submap->second];
-      if (previous_data.node_of_keyframe.empty()) continue;
-      const int previous = previous_data.node_of_keyframe.back();
-      const int node = data.node_of_keyframe.front();
-      if (previous < 0 || node < 0 || prepared.nodes[node].stamp_ns <= prepared.nodes[previous].stamp_ns) continue;
-      const submap::Odometry& odometry = prepared.KeyframeOf(node).odometry;
-      const double rough_distance_m =
-          (prepared.nodes[node].rough.translation - prepared.nodes[previous].rough.translation).head<2>().norm();
-      if (std::abs(odometry.distance_m - rough_distance_m) >
-          options.link_max_distance_disagreement_m + 0.1 * rough_distance_m) {
-        continue;
-      }
-      AddWheelOdometryFactor(prepared, options, previous, node, variables, problem);
-    }
+  // Wheel odometry across a submap boundary.
+  for (const auto& [previous, node] : SubmapLinks(prepared, options, nullptr)) {
+    AddWheelOdometryFactor(prepared, options, previous, node, variables, problem);
   }
 
   if (options.gravity_prior_sigma_rad > 0.0) {
@@ -1287,14 +1316,18 @@ absl::Status MergeCore::Options::Validate() const {
   if (max_candidates_per_keyframe < 1) {
     return absl::InvalidArgumentError("max_candidates_per_keyframe: need at least 1");
   }
-  if (!(link_max_distance_disagreement_m >= 0.0 && std::isfinite(link_max_distance_disagreement_m))) {
-    return absl::InvalidArgumentError("link_max_distance_disagreement_m: must be finite and not negative");
+  if (!(link_max_distance_disagreement_m >= 0.0 &&
+        std::isfinite(link_max_distance_disagreement_m))) {
+    return absl::InvalidArgumentError(
+        "link_max_distance_disagreement_m: must be finite and not negative");
   }
   if (max_opposite_candidates_per_keyframe < 0) {
-    return absl::InvalidArgumentError("max_opposite_candidates_per_keyframe: must not be negative");
+    return absl::InvalidArgumentError(
+        "max_opposite_candidates_per_keyframe: must not be negative");
   }
   if (!(opposite_candidate_ahead_m >= 0.0 && std::isfinite(opposite_candidate_ahead_m))) {
-    return absl::InvalidArgumentError("opposite_candidate_ahead_m: must be finite and not negative");
+    return absl::InvalidArgumentError(
+        "opposite_candidate_ahead_m: must be finite and not negative");
   }
   if (max_covisible_keyframes < 0)
     return absl::InvalidArgumentError("max_covisible_keyframes: must not be negative");
@@ -1400,7 +1433,7 @@ std::string MergeSummary::BriefReport() const {
       "  closures: %d pairs tried, %d verified, %d rejected by consensus, %d by gating, %d "
       "accepted "
       "(after the pose graph: rms %.3f m, %.4f rad)\n"
-      "  pose graph: %d rounds, %d iterations, cost %.1f -> %.1f\n"
+      "  pose graph: %d submap links (%d left out), %d rounds, %d iterations, cost %.1f -> %.1f\n"
       "  bundle: %d landmarks (%d merged, %d merges refused), %d observations (%d across sessions, "
       "%d removed), "
       "%d iterations, cost %.1f -> %.1f, rms %.3f px\n"
@@ -1421,6 +1454,8 @@ std::string MergeSummary::BriefReport() const {
       num_closures_accepted,
       closure_rms_translation_m,
       closure_rms_rotation_rad,
+      num_submap_links,
+      num_submap_links_skipped,
       pose_graph_rounds,
       pose_graph_iterations,
       pose_graph_initial_cost,
@@ -1505,6 +1540,8 @@ absl::StatusOr<MergeResult> MergeCore::Optimize(const MergeRequest& request,
   summary.num_submaps = static_cast<int>(prepared.submaps.size());
   summary.num_sessions = static_cast<int>(prepared.sessions.size());
   summary.num_keyframes = static_cast<int>(prepared.nodes.size());
+  summary.num_submap_links =
+      static_cast<int>(SubmapLinks(prepared, options_, &summary.num_submap_links_skipped).size());
   summary.num_keyframes_outside_region = prepared.num_outside_region;
   summary.num_keyframes_warm_started = prepared.num_warm_started;
   summary.matching_seconds = closure_set.seconds;

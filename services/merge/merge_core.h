@@ -8,14 +8,16 @@
 //  2. For each keyframe, the nearest keyframe of every other submap (other sessions, and
 //     the session's own other submaps) by rough position, within distance and heading
 //     gates, and of submaps driving the other way the keyframe that looks back at what it
-//     sees (the landmarks beside a road are seen from both ways); descriptor matching (Hamming, ratio and mutual checks) of its landmarks
-//     against those of the other keyframe and its covisible keyframes; RANSAC PnP (OpenCV)
-//     of its keypoints against the matched landmarks; accepted on inlier count and
-//     reprojection error -> loop closures (relative poses).
+//     sees (the landmarks beside a road are seen from both ways); descriptor matching
+//     (Hamming, ratio and mutual checks) of its landmarks against those of the other
+//     keyframe and its covisible keyframes; RANSAC PnP (OpenCV) of its keypoints against
+//     the matched landmarks; accepted on inlier count and reprojection error -> loop
+//     closures (relative poses).
 //  3. Outlier rejection: per submap pair, the closures must agree on how the two submaps
 //     sit relative to each other (a consensus vote); then a multi-session pose graph
 //     (Ceres, SE(3) with a quaternion manifold): the submaps' own relative poses between
-//     consecutive keyframes, GPS with a Gauss-Markov bias per session (or independent fixes
+//     consecutive keyframes and, by wheel odometry, between a session's consecutive
+//     submaps, GPS with a Gauss-Markov bias per session (or independent fixes
 //     with their covariance), a weak gravity prior, and the closures under a Huber loss,
 //     relaxed and gated in rounds so that wrong closures are dropped before they bend the
 //     map.
@@ -152,6 +154,10 @@ struct MergeSummary {
   double pose_graph_final_cost = 0.0;
   int pose_graph_iterations = 0;
   int pose_graph_rounds = 0;
+  // Consecutive submaps of a session joined by wheel odometry, and links left out
+  // (Options::link_consecutive_submaps).
+  int num_submap_links = 0;
+  int num_submap_links_skipped = 0;
   // Of the accepted closures after the pose graph: root mean square translation error, m,
   // and rotation error, rad.
   double closure_rms_translation_m = 0.0;
@@ -240,21 +246,23 @@ class MergeCore {
     // Largest horizontal distance between the rough positions of two keyframes, m (GPS
     // errors of two sessions add up: a few metres).
     double max_candidate_distance_m = 15.0;
-    // Largest difference of heading, deg (the landmarks seen driving the other way differ).
+    // Largest difference of heading, deg (the landmarks seen driving the other way differ
+    // in where they are seen from: see the opposite-way candidates below).
     double max_candidate_heading_deg = 45.0;
-    // Other submaps matched per keyframe at most, the nearest first: with many sessions in a
-    // tile a few links per keyframe suffice, and the matching stays linear in the sessions.
+    // Other submaps driving the same way matched per keyframe at most, the nearest first:
+    // with many sessions in a tile a few links per keyframe suffice, and the matching stays
+    // linear in the sessions.
     int max_candidates_per_keyframe = 6;
     // Also match keyframes of other submaps driving the opposite way (a landmark beside the
     // road is seen from both directions): per keyframe, at most this many submaps (0: none),
     // by their keyframe nearest to the point this far ahead of it, m, within the distance
-    // and heading gates (against the reversed heading).
-    // The two views overlap best about twice the mid range of the landmarks apart.
+    // and heading gates (against the reversed heading). The two views overlap best about
+    // twice the mid range of the landmarks apart.
     int max_opposite_candidates_per_keyframe = 1;
     double opposite_candidate_ahead_m = 35.0;
     // Also close loops between submaps of one session (consecutive submaps share no
-    // landmarks and no odometry otherwise; where a submap's last keyframes carry no
-    // observations, as the simulator's do, such closures rarely verify).
+    // landmarks, only the odometry of link_consecutive_submaps; where a submap's last
+    // keyframes carry no observations, as the simulator's do, such closures rarely verify).
     bool match_within_session = true;
 
     // --- Descriptor matching.
@@ -276,9 +284,9 @@ class MergeCore {
     double min_pnp_inlier_ratio = 0.3;
     // Largest root mean square reprojection error of the inliers, px.
     double max_pnp_rms_error_px = 2.5;
-    // Largest distance between the two keyframes of a closure, m (those of opposite ways
-    // lie about opposite_candidate_ahead_m apart).
-    double max_closure_distance_m = 60.0;
+    // Largest distance between the two keyframes of a closure, m, beyond the distance
+    // expected (opposite_candidate_ahead_m for keyframes facing opposite ways, else 0).
+    double max_closure_distance_m = 30.0;
 
     // --- Consensus vote per submap pair: two closures agree when the relative placements
     // of the two submaps they imply differ by less than
@@ -315,9 +323,11 @@ class MergeCore {
     // Also the wheel odometry from the last keyframe of a session's submap to the first of
     // its next one (Odometry of a submap's first keyframe), so that a session's submaps stay
     // joined; left out where it disagrees with their rough distance by more than
-    // link_max_distance_disagreement_m plus 10 %.
+    // link_max_distance_disagreement_m plus 10 % (older recordings carry zero there; rough
+    // positions of two submaps differ by their GPS errors), or where a session has two
+    // submaps of one sequence number.
     bool link_consecutive_submaps = true;
-    double link_max_distance_disagreement_m = 1.5;
+    double link_max_distance_disagreement_m = 2.5;
     // Its standard deviations; the distance's grows by the per-metre part (the odometer's
     // residual scale error).
     slam::WheelOdometrySigmas odometry_sigmas = DefaultOdometrySigmas();

@@ -304,19 +304,23 @@ TEST_F(MergeCoreSimTest, JoinsASessionsSubmapsByTheirOdometry) {
   for (submap::Submap& submap : submaps) {
     for (submap::Keyframe& keyframe : submap.keyframes) keyframe.gps.reset();
   }
-  const geo::Wgs84 moved = frame_->ToWgs84(
-      frame_->ToTile({submaps[1].anchor.latitude_deg, submaps[1].anchor.longitude_deg, submaps[1].anchor.altitude_m}) +
-      Eigen::Vector3d(3.0, 0.0, 0.0));
-  submaps[1].anchor.latitude_deg = moved.latitude_deg;
-  submaps[1].anchor.longitude_deg = moved.longitude_deg;
   const KeyframeId last{submaps[0].submap_id, static_cast<int>(submaps[0].keyframes.size()) - 1};
   const KeyframeId first{submaps[1].submap_id, 0};
+  // Sideways, so that the rough distance across the boundary stays near the odometry's.
+  const Eigen::Vector3d sideways = truth_->at(last).rotation * Eigen::Vector3d::UnitY();
+  const submap::AnchorPose& anchor = submaps[1].anchor;
+  const geo::Wgs84 moved = frame_->ToWgs84(
+      frame_->ToTile({anchor.latitude_deg, anchor.longitude_deg, anchor.altitude_m}) + 3.0 * sideways);
+  submaps[1].anchor.latitude_deg = moved.latitude_deg;
+  submaps[1].anchor.longitude_deg = moved.longitude_deg;
   const Eigen::Vector3d true_step = truth_->at(first).translation - truth_->at(last).translation;
+  int num_links = -1;
   auto step_error = [&](const MergeCore::Options& options) {
     absl::StatusOr<MergeResult> result = MergeCore(options).Merge(Request({&submaps[0], &submaps[1]}));
     EXPECT_TRUE(result.ok()) << result.status();
     if (!result.ok()) return -1.0;
     EXPECT_TRUE(result->summary.success) << result->summary.reason;
+    num_links = result->summary.num_submap_links;
     const Eigen::Vector3d step =
         result->Find(first)->tile_from_vehicle.translation - result->Find(last)->tile_from_vehicle.translation;
     return (step - true_step).head<2>().norm();
@@ -324,8 +328,10 @@ TEST_F(MergeCoreSimTest, JoinsASessionsSubmapsByTheirOdometry) {
   MergeCore::Options options;
   options.match_within_session = false;
   const double joined_m = step_error(options);
+  EXPECT_EQ(num_links, 1);
   options.link_consecutive_submaps = false;
   const double apart_m = step_error(options);
+  EXPECT_EQ(num_links, 0);
   std::printf("step across the submap boundary, error: joined %.3f m, not joined %.3f m\n", joined_m, apart_m);
   EXPECT_LT(joined_m, 0.3);
   EXPECT_GT(apart_m, 2.0);
@@ -333,7 +339,8 @@ TEST_F(MergeCoreSimTest, JoinsASessionsSubmapsByTheirOdometry) {
   // a standstill.
   options.link_consecutive_submaps = true;
   submaps[1].keyframes.front().odometry = submap::Odometry();
-  EXPECT_GT(step_error(options), 2.0);
+  EXPECT_NEAR(step_error(options), apart_m, 1e-6);
+  EXPECT_EQ(num_links, 0);
 }
 
 TEST_F(MergeCoreSimTest, RejectsInjectedWrongClosures) {
@@ -635,6 +642,9 @@ TEST(MergeCore, RejectsInvalidOptions) {
   EXPECT_FALSE(options.Validate().ok());
   options = MergeCore::Options();
   options.link_max_distance_disagreement_m = NAN;
+  EXPECT_FALSE(options.Validate().ok());
+  options = MergeCore::Options();
+  options.opposite_candidate_ahead_m = -1.0;
   EXPECT_FALSE(options.Validate().ok());
   options = MergeCore::Options();
   options.matching.max_ratio = 1.5;

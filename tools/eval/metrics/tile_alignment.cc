@@ -90,6 +90,7 @@ absl::StatusOr<TileAlignedErrors> TileAlignedPointErrors(const std::vector<Eigen
   std::map<TileId, std::vector<size_t>> tiles;
   for (size_t i = 0; i < reference.size(); ++i) tiles[tile_of(reference[i])].push_back(i);
   TileAlignedErrors result;
+  std::vector<double> error_of_point(reference.size(), -1.0);
   for (const auto& [tile, members] : tiles) {
     if (static_cast<int>(members.size()) < min_points) {
       result.num_points_left_out += static_cast<int64_t>(members.size());
@@ -103,9 +104,12 @@ absl::StatusOr<TileAlignedErrors> TileAlignedPointErrors(const std::vector<Eigen
     }
     const Rigid2d reference_from_estimate = *Procrustes2d(from, to);
     for (size_t k = 0; k < members.size(); ++k) {
-      result.errors_m.push_back((reference_from_estimate * from[k] - to[k]).norm());
+      error_of_point[members[k]] = (reference_from_estimate * from[k] - to[k]).norm();
     }
     ++result.num_tiles;
+  }
+  for (const double error_m : error_of_point) {
+    if (error_m >= 0.0) result.errors_m.push_back(error_m);
   }
   return result;
 }

@@ -54,7 +54,7 @@ void SquareTileIndices(TileId tile, int32_t* ix, int32_t* iy);
 // free of the offset and turn the tile has as a whole. Point i belongs to the tile of
 // reference[i]; tiles with fewer than min_points points are left out.
 struct TileAlignedErrors {
-  // One error per point of a kept tile, metres, in input order.
+  // One error per point of a kept tile, metres, in the order of the input points.
   std::vector<double> errors_m;
   int num_tiles = 0;
   int64_t num_points_left_out = 0;

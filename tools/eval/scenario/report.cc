@@ -333,8 +333,8 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
                         result.frontend.size(), result.submaps_stored);
   absl::StrAppendFormat(&t, "  %-34s %.2f m (aligned %.2f m)\n", "keyframe ATE, frontend", ate->unaligned.rmse_m,
                         ate->has_alignment ? ate->aligned.rmse_m : NAN);
-  for (const auto& [name, stats] : {std::pair{"keyframes per tile aligned, frontend", &*frontend_relative},
-                                     std::pair{"keyframes per tile aligned, merged", &*merged_relative}}) {
+  for (const auto& [name, stats] : {std::pair{"keyframe error per tile, frontend", &*frontend_relative},
+                                     std::pair{"keyframe error per tile, merged", &*merged_relative}}) {
     if (!stats->is_object()) continue;
     absl::StrAppendFormat(&t, "  %-34s mean %.3f m, median %.3f m, max %.3f m (%d tiles)\n", name,
                           (*stats)["mean_m"].get<double>(), (*stats)["median_m"].get<double>(),
