@@ -286,21 +286,31 @@ container_of() {
 # during_job KIND VERB COMMAND...: runs COMMAND CONTAINER_ID on the container of the first
 # running job of KIND and prints "job_id worker_id container_id", its messages on stderr (run
 # it in the background before the workers start: a merge takes a few seconds only). VERB
-# names the act in the messages.
+# names the act in the messages. A job can finish between the query and the act; with
+# FAULT_UNDO set (a command taking CONTAINER_ID that reverses COMMAND), the act is undone and
+# tried again on the next running job, up to 5 times.
 during_job() {
-  local kind="$1" verb="$2" found job worker cid
+  local kind="$1" verb="$2" found job worker cid try
   shift 2
-  found="$(running_job "$kind" 300)"
-  [ -n "$found" ] || { say "no $kind job ran within 300 s" >&2; return 1; }
-  job="${found%% *}"
-  worker="${found#* }"
-  cid="$(container_of "$kind" "$worker")" || { say "no $kind container is worker $worker" >&2; return 1; }
-  "$@" "$cid" >/dev/null || { say "$* ${cid:0:12} failed" >&2; return 1; }
-  # The job it holds now: the one found may have finished between the query and the act.
-  job="$(pg "SELECT job_id FROM jobs WHERE lease_owner = '$worker' AND state = 'running' ORDER BY job_id LIMIT 1")"
-  [ -n "$job" ] || { say "worker $worker held no running job any more when it was $verb" >&2; return 1; }
-  say >&2 "$verb $kind container ${cid:0:12} (worker $worker) during job $job: $(pg "SELECT state || ', attempt ' || attempts FROM jobs WHERE job_id = $job")"
-  echo "$job $worker $cid"
+  for try in 1 2 3 4 5; do
+    found="$(running_job "$kind" 300)"
+    [ -n "$found" ] || { say "no $kind job ran within 300 s" >&2; return 1; }
+    job="${found%% *}"
+    worker="${found#* }"
+    cid="$(container_of "$kind" "$worker")" || { say "no $kind container is worker $worker" >&2; return 1; }
+    "$@" "$cid" >/dev/null || { say "$* ${cid:0:12} failed" >&2; return 1; }
+    # The job it holds now: the one found may have finished between the query and the act.
+    job="$(pg "SELECT job_id FROM jobs WHERE lease_owner = '$worker' AND state = 'running' ORDER BY job_id LIMIT 1")"
+    if [ -n "$job" ]; then
+      say >&2 "$verb $kind container ${cid:0:12} (worker $worker) during job $job: $(pg "SELECT state || ', attempt ' || attempts FROM jobs WHERE job_id = $job")"
+      echo "$job $worker $cid"
+      return 0
+    fi
+    say "worker $worker held no running job any more when it was $verb (try $try)" >&2
+    [ -n "${FAULT_UNDO:-}" ] || return 1
+    "$FAULT_UNDO" "$cid" >/dev/null || { say "$FAULT_UNDO ${cid:0:12} failed" >&2; return 1; }
+  done
+  return 1
 }
 
 # check_taken_over KIND JOB WORKER CID: the job was finished by another worker after the

@@ -50,7 +50,7 @@ wait_taken_over() {
   done
 }
 
-start_workers_with_fault "cut off" cut_off
+FAULT_UNDO=reconnect start_workers_with_fault "cut off" cut_off
 
 for kind in merge reconstruct; do
   if [ "$kind" = merge ]; then job=$MERGE_JOB worker=$MERGE_WORKER; else job=$REC_JOB worker=$REC_WORKER; fi
