@@ -255,6 +255,8 @@ void Worker::Process(const Job& job) {
       logger_->info("job_abandoned job_id={} kind={} tile={} attempt={}", job.job_id, kind, tile, job.attempt);
     } else if (IsLeaseLost(released)) {
       ++counters_.lease_lost;
+      logger_->warn("job_dropped job_id={} kind={} tile={} attempt={} reason=lease_lost", job.job_id, kind, tile,
+                    job.attempt);
     } else {
       // The lease runs out by itself; another worker takes the job then.
       logger_->warn("job_release_failed job_id={} error=\"{}\"", job.job_id, released.ToString());
@@ -270,7 +272,10 @@ void Worker::Fail(const Job& job, const absl::Status& error) {
   const absl::StatusOr<FailOutcome> outcome = queue_->Fail(job, error.ToString());
   if (!outcome.ok()) {
     if (IsLeaseLost(outcome.status())) {
+      // Another worker took the job while this one could not reach the database.
       ++counters_.lease_lost;
+      logger_->warn("job_dropped job_id={} kind={} tile={} attempt={} reason=lease_lost error=\"{}\"", job.job_id,
+                    kind, tile, job.attempt, error.ToString());
     } else {
       // The lease runs out by itself; the job is retried then.
       logger_->warn("job_fail_unrecorded job_id={} error=\"{}\" db_error=\"{}\"", job.job_id, error.ToString(),

@@ -6,6 +6,8 @@
 #include <thread>
 
 #include <gtest/gtest.h>
+#include <spdlog/sinks/ringbuffer_sink.h>
+#include <spdlog/spdlog.h>
 
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
@@ -217,6 +219,34 @@ TEST_F(WorkerTest, AHandlerThatLostItsLeaseIsCancelledAndPublishesNothing) {
   EXPECT_EQ(TileVersion(tile), 0);
   EXPECT_EQ(Column(job_id, "lease_owner"), "other");
   EXPECT_EQ(worker.Stop(Worker::StopMode::kFinish).completed, 0);
+}
+
+TEST_F(WorkerTest, AFailureAfterATakeOverIsDroppedAndLogged) {
+  JobQueue queue(NoBackoff(), &pool_);
+  const int64_t job_id = InsertJob(JobKind::kMerge, TestTile(0));
+  auto sink = std::make_shared<spdlog::sinks::ringbuffer_sink_mt>(64);
+  auto logger = std::make_shared<spdlog::logger>("worker_test", sink);
+  std::atomic<bool> ran{false};
+  Worker worker(FastOptions("m1"), &queue, [&](const Job&, const JobControl&) -> absl::StatusOr<JobResult> {
+    // As if the database had been out of reach until another worker took the job over.
+    Sql("UPDATE jobs SET lease_owner = 'other', attempts = attempts + 1,"
+        " lease_expires_at = now() + interval '1 hour' WHERE job_id = $1",
+        {Int(job_id)});
+    ran = true;
+    return absl::UnavailableError("database: connection lost");
+  }, logger);
+  ASSERT_TRUE(worker.Start().ok());
+  ASSERT_TRUE(Eventually([&] { return worker.summary().lease_lost == 1; }));
+  const WorkerSummary summary = worker.Stop(Worker::StopMode::kFinish);
+  EXPECT_TRUE(ran.load());
+  EXPECT_EQ(summary.failed, 0);
+  EXPECT_EQ(Column(job_id, "lease_owner"), "other");
+  EXPECT_EQ(Column(job_id, "state"), "running");
+  bool logged = false;
+  for (const std::string& line : sink->last_formatted()) {
+    logged = logged || absl::StrContains(line, absl::StrCat("job_dropped job_id=", job_id));
+  }
+  EXPECT_TRUE(logged) << "the worker's log says nothing about the dropped job";
 }
 
 TEST_F(WorkerTest, StopFinishesTheCurrentJob) {
