@@ -233,9 +233,7 @@ void Worker::Process(const Job& job) {
                     job.attempt, SecondsSince(started),
                     result->follow_up.has_value() ? JobKindName(*result->follow_up) : "none");
     } else if (IsLeaseLost(completed)) {
-      ++counters_.lease_lost;
-      logger_->warn("job_dropped job_id={} kind={} tile={} attempt={} reason=lease_lost", job.job_id, kind, tile,
-                    job.attempt);
+      Drop(job, absl::OkStatus());
     } else {
       Fail(job, completed);
     }
@@ -243,9 +241,7 @@ void Worker::Process(const Job& job) {
   }
   if (control.LeaseLost()) {
     // The job is another worker's now; there is nothing to record.
-    ++counters_.lease_lost;
-    logger_->warn("job_dropped job_id={} kind={} tile={} attempt={} reason=lease_lost error=\"{}\"", job.job_id, kind,
-                  tile, job.attempt, result.status().ToString());
+    Drop(job, result.status());
     return;
   }
   if (abandon_) {
@@ -254,9 +250,7 @@ void Worker::Process(const Job& job) {
       ++counters_.abandoned;
       logger_->info("job_abandoned job_id={} kind={} tile={} attempt={}", job.job_id, kind, tile, job.attempt);
     } else if (IsLeaseLost(released)) {
-      ++counters_.lease_lost;
-      logger_->warn("job_dropped job_id={} kind={} tile={} attempt={} reason=lease_lost", job.job_id, kind, tile,
-                    job.attempt);
+      Drop(job, absl::OkStatus());
     } else {
       // The lease runs out by itself; another worker takes the job then.
       logger_->warn("job_release_failed job_id={} error=\"{}\"", job.job_id, released.ToString());
@@ -266,6 +260,17 @@ void Worker::Process(const Job& job) {
   Fail(job, result.status());
 }
 
+void Worker::Drop(const Job& job, const absl::Status& error) {
+  ++counters_.lease_lost;
+  if (error.ok()) {
+    logger_->warn("job_dropped job_id={} kind={} tile={} attempt={} reason=lease_lost", job.job_id,
+                  JobKindName(job.kind), job.tile.ToString(), job.attempt);
+  } else {
+    logger_->warn("job_dropped job_id={} kind={} tile={} attempt={} reason=lease_lost error=\"{}\"", job.job_id,
+                  JobKindName(job.kind), job.tile.ToString(), job.attempt, error.ToString());
+  }
+}
+
 void Worker::Fail(const Job& job, const absl::Status& error) {
   const std::string_view kind = JobKindName(job.kind);
   const std::string tile = job.tile.ToString();
@@ -273,9 +278,7 @@ void Worker::Fail(const Job& job, const absl::Status& error) {
   if (!outcome.ok()) {
     if (IsLeaseLost(outcome.status())) {
       // Another worker took the job while this one could not reach the database.
-      ++counters_.lease_lost;
-      logger_->warn("job_dropped job_id={} kind={} tile={} attempt={} reason=lease_lost error=\"{}\"", job.job_id,
-                    kind, tile, job.attempt, error.ToString());
+      Drop(job, error);
     } else {
       // The lease runs out by itself; the job is retried then.
       logger_->warn("job_fail_unrecorded job_id={} error=\"{}\" db_error=\"{}\"", job.job_id, error.ToString(),

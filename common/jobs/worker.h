@@ -149,6 +149,9 @@ class Worker {
   void Process(const Job& job);
   absl::StatusOr<JobResult> RunHandler(const Job& job, const JobControl& control);
   void Fail(const Job& job, const absl::Status& error);
+  // Counts and logs a job this worker gives up because another took it over (`error`: what
+  // the attempt ended with, if anything).
+  void Drop(const Job& job, const absl::Status& error);
 
   const Options options_;
   JobQueue* const queue_;

@@ -102,6 +102,10 @@ struct Prepared {
   std::map<std::string, int> submap_by_id;
   // In submap order, then keyframe order.
   std::vector<Node> nodes;
+  // The (last keyframe, first keyframe) nodes of consecutive submaps that wheel odometry
+  // joins (SubmapLinks), and the links left out.
+  std::vector<std::pair<int, int>> submap_links;
+  int num_submap_links_skipped = 0;
   int num_outside_region = 0;
   int num_warm_started = 0;
 };
@@ -645,13 +649,14 @@ void AddWheelOdometryFactor(const Prepared& prepared,
 
 // The (last keyframe, first keyframe) node pairs of consecutive submaps of a session that
 // their wheel odometry joins: a submap's first keyframe carries the odometry since the last
-// keyframe of the session's previous submap. Left out, and counted in `num_skipped`, where it
+// keyframe of the session's previous submap. Left out, and counted in `*num_skipped`, where it
 // contradicts the two keyframes' rough distance (older recordings carry zero there) or where
 // a session has two submaps of one sequence number.
 std::vector<std::pair<int, int>> SubmapLinks(const Prepared& prepared,
                                              const MergeCore::Options& options,
                                              int* num_skipped) {
   std::vector<std::pair<int, int>> links;
+  *num_skipped = 0;
   if (!options.wheel_odometry || !options.link_consecutive_submaps) return links;
   int skipped = 0;
   std::map<std::pair<int, uint32_t>, std::vector<int>> submaps_of_sequence;
@@ -685,7 +690,7 @@ std::vector<std::pair<int, int>> SubmapLinks(const Prepared& prepared,
     }
     links.emplace_back(previous, node);
   }
-  if (num_skipped != nullptr) *num_skipped = skipped;
+  *num_skipped = skipped;
   return links;
 }
 
@@ -725,7 +730,7 @@ void AddTrajectoryFactors(const Prepared& prepared,
   }
 
   // Wheel odometry across a submap boundary.
-  for (const auto& [previous, node] : SubmapLinks(prepared, options, nullptr)) {
+  for (const auto& [previous, node] : prepared.submap_links) {
     AddWheelOdometryFactor(prepared, options, previous, node, variables, problem);
   }
 
@@ -1532,6 +1537,8 @@ absl::StatusOr<MergeResult> MergeCore::Optimize(const MergeRequest& request,
   const Clock::time_point start = Clock::now();
   absl::StatusOr<Prepared> prepared_or = Prepare(request);
   if (!prepared_or.ok()) return prepared_or.status();
+  prepared_or->submap_links =
+      SubmapLinks(*prepared_or, options_, &prepared_or->num_submap_links_skipped);
   const Prepared& prepared = *prepared_or;
 
   MergeResult result;
@@ -1540,8 +1547,8 @@ absl::StatusOr<MergeResult> MergeCore::Optimize(const MergeRequest& request,
   summary.num_submaps = static_cast<int>(prepared.submaps.size());
   summary.num_sessions = static_cast<int>(prepared.sessions.size());
   summary.num_keyframes = static_cast<int>(prepared.nodes.size());
-  summary.num_submap_links =
-      static_cast<int>(SubmapLinks(prepared, options_, &summary.num_submap_links_skipped).size());
+  summary.num_submap_links = static_cast<int>(prepared.submap_links.size());
+  summary.num_submap_links_skipped = prepared.num_submap_links_skipped;
   summary.num_keyframes_outside_region = prepared.num_outside_region;
   summary.num_keyframes_warm_started = prepared.num_warm_started;
   summary.matching_seconds = closure_set.seconds;
