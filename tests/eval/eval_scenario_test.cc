@@ -122,6 +122,12 @@ TEST_F(EvalScenarioTest, ServicesAndInprocReportTheSameData) {
   EXPECT_GT(merged["inter_session_pairs_tried"].get<int>(), 0);
   EXPECT_GT(merged["registration_success"].get<double>(), 0.0);
   EXPECT_LE(merged["registration_success"].get<double>(), 1.0);
+  // Where the two sessions share the road, the merge places them against each other far better
+  // than their GPS does.
+  EXPECT_GT(merged["inter_session_merged"]["pairs"].get<int64_t>(), 0);
+  EXPECT_EQ(merged["inter_session_merged"], inproc["trajectory"]["inter_session_merged"]);
+  EXPECT_LT(merged["inter_session_merged"]["mean_m"].get<double>(),
+            0.5 * merged["inter_session_frontend"]["mean_m"].get<double>());
   EXPECT_GT(services["peak_rss_mib"]["merge-0"].get<double>(), 1.0);
   EXPECT_GT(services["peak_rss_mib"]["reconstruct-0"].get<double>(), 1.0);
   EXPECT_GT(services["peak_rss_mib"]["tiles"].get<double>(), 1.0);

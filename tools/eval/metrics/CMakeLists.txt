@@ -7,6 +7,7 @@ semedge_add_library(NAME eval_metrics
     edge_sampler.cc
     gps_bound.cc
     segment_index.cc
+    session_agreement.cc
     tile_alignment.cc
     trajectory.cc
   PUBLIC_LINK
@@ -27,6 +28,7 @@ semedge_add_test(NAME eval_metrics_test
     edge_sampler_test.cc
     gps_bound_test.cc
     segment_index_test.cc
+    session_agreement_test.cc
     tile_alignment_test.cc
     trajectory_test.cc
   LINK

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <optional>
 
 #include "absl/strings/str_cat.h"
@@ -15,6 +16,7 @@
 #include "tools/eval/metrics/edge.h"
 #include "tools/eval/metrics/edge_accuracy.h"
 #include "tools/eval/metrics/gps_bound.h"
+#include "tools/eval/metrics/session_agreement.h"
 #include "tools/eval/metrics/trajectory.h"
 #include "tools/eval/scenario/plot.h"
 
@@ -172,6 +174,43 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
   absl::StatusOr<nlohmann::json> merged_relative = tile_relative(result.merged);
   if (!merged_relative.ok()) return merged_relative.status();
 
+  // Where sessions drive the same road: how far the poses place each session against the
+  // others nearby, against the truth (free of what they share, such as a tile's common GPS
+  // error).
+  std::vector<int> session_of_keyframe;
+  {
+    std::map<std::string, int> session_index;
+    for (const KeyframePose& pose : result.truth) {
+      const std::string session = pose.submap_id.substr(0, pose.submap_id.find(':'));
+      session_of_keyframe.push_back(session_index.emplace(session, session_index.size()).first->second);
+    }
+  }
+  const auto session_agreement = [&](const std::vector<KeyframePose>& poses) -> absl::StatusOr<nlohmann::json> {
+    if (poses.empty()) return nlohmann::json();
+    std::vector<Eigen::Vector2d> reference;
+    std::vector<Eigen::Vector2d> estimate;
+    for (size_t i = 0; i < poses.size(); ++i) {
+      reference.push_back(result.truth[i].position.head<2>());
+      estimate.push_back(poses[i].position.head<2>());
+    }
+    const SessionAgreementOptions agreement_options;
+    absl::StatusOr<SessionAgreement> agreement =
+        InterSessionAgreement(reference, estimate, session_of_keyframe, agreement_options);
+    if (!agreement.ok()) return agreement.status();
+    const ErrorStats stats = ComputeErrorStats(agreement->errors_m);
+    return nlohmann::json{{"mean_m", stats.mean_m},
+                          {"median_m", stats.median_m},
+                          {"rmse_m", stats.rmse_m},
+                          {"max_m", stats.max_m},
+                          {"pairs", stats.count},
+                          {"keyframes_paired", agreement->num_keyframes_paired},
+                          {"radius_m", agreement_options.radius_m}};
+  };
+  absl::StatusOr<nlohmann::json> frontend_agreement = session_agreement(result.frontend);
+  if (!frontend_agreement.ok()) return frontend_agreement.status();
+  absl::StatusOr<nlohmann::json> merged_agreement = session_agreement(result.merged);
+  if (!merged_agreement.ok()) return merged_agreement.status();
+
   // report.json
   nlohmann::json& j = report.json;
   j["mode"] = result.mode;
@@ -204,6 +243,8 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
                                                   : nlohmann::json()},
                      {"relative_frontend", *frontend_relative},
                      {"relative_merged", *merged_relative},
+                     {"inter_session_frontend", *frontend_agreement},
+                     {"inter_session_merged", *merged_agreement},
                      {"registration_success", merged_ate ? nlohmann::json(result.registration_success())
                                                          : nlohmann::json()},
                      {"tiles_merged", result.tiles_merged},
@@ -339,6 +380,14 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
     absl::StrAppendFormat(&t, "  %-34s mean %.3f m, median %.3f m, max %.3f m (%d tiles)\n", name,
                           (*stats)["mean_m"].get<double>(), (*stats)["median_m"].get<double>(),
                           (*stats)["max_m"].get<double>(), (*stats)["tiles"].get<int>());
+  }
+  for (const auto& [name, stats] : {std::pair{"between sessions, frontend", &*frontend_agreement},
+                                     std::pair{"between sessions, merged", &*merged_agreement}}) {
+    if (!stats->is_object()) continue;
+    absl::StrAppendFormat(&t, "  %-34s mean %.3f m, median %.3f m, max %.3f m (%d keyframe pairs within %.0f m)\n",
+                          name, (*stats)["mean_m"].get<double>(), (*stats)["median_m"].get<double>(),
+                          (*stats)["max_m"].get<double>(), (*stats)["pairs"].get<int64_t>(),
+                          (*stats)["radius_m"].get<double>());
   }
   if (merged_ate) {
     absl::StrAppendFormat(&t, "  %-34s %.2f m (aligned %.2f m), %d tiles\n", "keyframe ATE, merged",
