@@ -23,3 +23,6 @@ semedge_add_test(NAME submap_test
   LINK
     semedge::submap
 )
+# Format version 2 predicts keypoints in floating point on the vehicle and on the server: no
+# fused multiply-adds, so that both round alike whatever the target (proto/semedge/v1/submap.proto).
+set_source_files_properties(codec.cc PROPERTIES COMPILE_OPTIONS -ffp-contract=off)

@@ -1,8 +1,11 @@
 #include "common/submap/codec.h"
 
+#include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdint>
 #include <limits>
+#include <vector>
 
 #include <google/protobuf/arena.h>
 #include <google/protobuf/io/coded_stream.h>
@@ -159,7 +162,43 @@ CameraCalibration DecodeCalibration(const v1::CameraCalibration& in) {
   return out;
 }
 
-absl::Status EncodeKeyframes(const Submap& in, v1::Submap* out) {
+absl::Status CheckFormatVersion(int version) {
+  if (version < kOldestFormatVersion || version > kFormatVersion) {
+    return absl::InvalidArgumentError(absl::StrCat("format_version: ", version, " is not supported (supported: ",
+                                                   kOldestFormatVersion, " to ", kFormatVersion, ")"));
+  }
+  return absl::OkStatus();
+}
+
+// From format version 2 on, keypoints are sent as residuals against their landmark's projection.
+constexpr int kFirstResidualKeypointVersion = 2;
+
+// The keypoint that the landmark's position predicts in the keyframe, in 1/8 px
+// (proto/semedge/v1/submap.proto, Observations). From decoded values only, so that the encoder
+// and the decoder compute the same; vehicle_from_anchor is the inverse of the decoded
+// anchor_from_vehicle (Rigid3d::Inverse).
+std::array<int64_t, 2> PredictedKeypoint(const CameraCalibration& calibration,
+                                         const geo::Rigid3d& vehicle_from_anchor,
+                                         const Eigen::Vector3d& landmark_in_anchor) {
+  const Eigen::Vector3d in_camera = calibration.camera_from_vehicle * (vehicle_from_anchor * landmark_in_anchor);
+  if (!(in_camera.z() > 1e-3)) return {0, 0};
+  const auto clamped = [](double value, double size) {
+    // Written so that NaN becomes 0.
+    return value > 0.0 ? std::min(value, size) : 0.0;
+  };
+  const double u = clamped(calibration.fx_px * in_camera.x() / in_camera.z() + calibration.cx_px,
+                           calibration.width_px);
+  const double v = clamped(calibration.fy_px * in_camera.y() / in_camera.z() + calibration.cy_px,
+                           calibration.height_px);
+  return {std::llround(u * kEighthPx), std::llround(v * kEighthPx)};
+}
+
+// `landmarks`: the landmarks' positions as the decoder will see them (for format version 2).
+absl::Status EncodeKeyframes(const Submap& in,
+                             const std::vector<Eigen::Vector3d>& landmarks,
+                             v1::Submap* out) {
+  const CameraCalibration calibration = DecodeCalibration(out->calibration());
+  const bool residual_keypoints = in.format_version >= kFirstResidualKeypointVersion;
   int64_t previous_stamp_us = 0;
   int64_t previous_position[3] = {0, 0, 0};
   int64_t previous_rotation[3] = {0, 0, 0};
@@ -197,6 +236,13 @@ absl::Status EncodeKeyframes(const Submap& in, v1::Submap* out) {
     kf_out->set_rotation_delta_ry_urad(static_cast<int32_t>(rotation[1] - previous_rotation[1]));
     kf_out->set_rotation_delta_rz_urad(static_cast<int32_t>(rotation[2] - previous_rotation[2]));
     std::copy(rotation, rotation + 3, previous_rotation);
+    // The pose as the decoder will see it.
+    const geo::Rigid3d vehicle_from_anchor =
+        geo::Rigid3d(DecodeRotationVector(rotation[0], rotation[1], rotation[2]),
+                     Eigen::Vector3d(static_cast<double>(position[0]), static_cast<double>(position[1]),
+                                     static_cast<double>(position[2])) /
+                         kMm)
+            .Inverse();
 
     if (kf.gps) {
       const std::string gp = p + ".gps";
@@ -238,8 +284,20 @@ absl::Status EncodeKeyframes(const Submap& in, v1::Submap* out) {
         previous_index = o.landmark_index;
         SEMEDGE_ASSIGN_OR_RETURN(uint32_t u, QuantizeU32(o.keypoint_px.x(), kEighthPx, op + ".keypoint_px"));
         SEMEDGE_ASSIGN_OR_RETURN(uint32_t v, QuantizeU32(o.keypoint_px.y(), kEighthPx, op + ".keypoint_px"));
-        obs->add_u_eighth_px(u);
-        obs->add_v_eighth_px(v);
+        if (!residual_keypoints) {
+          obs->add_u_eighth_px(u);
+          obs->add_v_eighth_px(v);
+          continue;
+        }
+        std::array<int64_t, 2> predicted = {0, 0};
+        if (o.landmark_index < landmarks.size()) {
+          predicted = PredictedKeypoint(calibration, vehicle_from_anchor, landmarks[o.landmark_index]);
+        }
+        const std::string residual_path = op + ".keypoint_px (residual against the landmark's projection)";
+        SEMEDGE_ASSIGN_OR_RETURN(int32_t du, Delta(u, predicted[0], residual_path));
+        SEMEDGE_ASSIGN_OR_RETURN(int32_t dv, Delta(v, predicted[1], residual_path));
+        obs->add_u_residual_eighth_px(du);
+        obs->add_v_residual_eighth_px(dv);
       }
     }
 
@@ -271,7 +329,9 @@ absl::Status EncodeKeyframes(const Submap& in, v1::Submap* out) {
   return absl::OkStatus();
 }
 
+// After the calibration and the landmarks (format version 2 predicts keypoints from them).
 absl::Status DecodeKeyframes(const v1::Submap& in, Submap* out) {
+  const bool residual_keypoints = in.format_version() >= kFirstResidualKeypointVersion;
   Accumulator stamp_us(kAccumulatorLimit);
   Accumulator position[3] = {Accumulator(kAccumulatorLimit), Accumulator(kAccumulatorLimit),
                              Accumulator(kAccumulatorLimit)};
@@ -319,11 +379,27 @@ absl::Status DecodeKeyframes(const v1::Submap& in, Submap* out) {
 
     const v1::Observations& obs = kf.observations();
     const FieldPath observations = p.Field("observations");
-    if (obs.u_eighth_px_size() != obs.landmark_delta_size() || obs.v_eighth_px_size() != obs.landmark_delta_size()) {
-      return absl::InvalidArgumentError(absl::StrCat(observations.ToString(), ": ", obs.landmark_delta_size(),
-                                                     " landmarks but ", obs.u_eighth_px_size(), " u and ",
-                                                     obs.v_eighth_px_size(), " v coordinates"));
+    // The keypoint fields of the other format version first: an encoder of another version is
+    // the likeliest cause of a mismatch.
+    const std::pair<const char*, int> other_version_fields[] = {
+        {residual_keypoints ? "u_eighth_px" : "u_residual_eighth_px",
+         residual_keypoints ? obs.u_eighth_px_size() : obs.u_residual_eighth_px_size()},
+        {residual_keypoints ? "v_eighth_px" : "v_residual_eighth_px",
+         residual_keypoints ? obs.v_eighth_px_size() : obs.v_residual_eighth_px_size()}};
+    for (const auto& [field, count] : other_version_fields) {
+      if (count == 0) continue;
+      return absl::InvalidArgumentError(absl::StrCat(observations.Field(field).ToString(), ": ", count,
+                                                     " values, but format version ", in.format_version(), " sends ",
+                                                     residual_keypoints ? "u/v_residual_eighth_px" : "u/v_eighth_px"));
     }
+    const int num_u = residual_keypoints ? obs.u_residual_eighth_px_size() : obs.u_eighth_px_size();
+    const int num_v = residual_keypoints ? obs.v_residual_eighth_px_size() : obs.v_eighth_px_size();
+    if (num_u != obs.landmark_delta_size() || num_v != obs.landmark_delta_size()) {
+      return absl::InvalidArgumentError(absl::StrCat(observations.ToString(), ": ", obs.landmark_delta_size(),
+                                                     " landmarks but ", num_u, " u and ", num_v, " v ",
+                                                     residual_keypoints ? "residuals" : "coordinates"));
+    }
+    const geo::Rigid3d vehicle_from_anchor = kf_out.anchor_from_vehicle.Inverse();
     Accumulator landmark_index(std::numeric_limits<uint32_t>::max());
     kf_out.observations.resize(obs.landmark_delta_size());
     for (int j = 0; j < obs.landmark_delta_size(); ++j) {
@@ -334,7 +410,19 @@ absl::Status DecodeKeyframes(const v1::Submap& in, Submap* out) {
         return absl::InvalidArgumentError(observation.Field("landmark_index").ToString() + ": negative landmark index");
       }
       kf_out.observations[j].landmark_index = static_cast<uint32_t>(index);
-      kf_out.observations[j].keypoint_px = Eigen::Vector2d(obs.u_eighth_px(j), obs.v_eighth_px(j)) / kEighthPx;
+      if (!residual_keypoints) {
+        kf_out.observations[j].keypoint_px = Eigen::Vector2d(obs.u_eighth_px(j), obs.v_eighth_px(j)) / kEighthPx;
+        continue;
+      }
+      // Out of range is Validate()'s to report.
+      std::array<int64_t, 2> predicted = {0, 0};
+      if (static_cast<size_t>(index) < out->landmarks.size()) {
+        predicted = PredictedKeypoint(out->calibration, vehicle_from_anchor, out->landmarks[index].position_in_anchor);
+      }
+      kf_out.observations[j].keypoint_px =
+          Eigen::Vector2d(static_cast<double>(predicted[0] + obs.u_residual_eighth_px(j)),
+                          static_cast<double>(predicted[1] + obs.v_residual_eighth_px(j))) /
+          kEighthPx;
     }
 
     const FieldPath contours = p.Field("contours");
@@ -368,6 +456,7 @@ absl::Status DecodeKeyframes(const v1::Submap& in, Submap* out) {
 }  // namespace
 
 absl::StatusOr<v1::Submap> ToProto(const Submap& submap) {
+  SEMEDGE_RETURN_IF_ERROR(CheckFormatVersion(submap.format_version));
   v1::Submap out;
   out.set_format_version(static_cast<v1::FormatVersion>(submap.format_version));
   out.set_submap_id(submap.submap_id);
@@ -388,8 +477,9 @@ absl::StatusOr<v1::Submap> ToProto(const Submap& submap) {
   anchor->set_enu_from_anchor_ry_urad(ry);
   anchor->set_enu_from_anchor_rz_urad(rz);
 
-  SEMEDGE_RETURN_IF_ERROR(EncodeKeyframes(submap, &out));
-
+  // Landmarks first: format version 2 predicts the keypoints from their decoded positions.
+  std::vector<Eigen::Vector3d> landmarks;
+  landmarks.reserve(submap.landmarks.size());
   int64_t previous[3] = {0, 0, 0};
   for (size_t i = 0; i < submap.landmarks.size(); ++i) {
     const Landmark& lm = submap.landmarks[i];
@@ -406,12 +496,17 @@ absl::StatusOr<v1::Submap> ToProto(const Submap& submap) {
     lm_out->set_position_delta_y_mm(dy);
     lm_out->set_position_delta_z_mm(dz);
     std::copy(q, q + 3, previous);
+    landmarks.emplace_back(static_cast<double>(q[0]) / kMm, static_cast<double>(q[1]) / kMm,
+                           static_cast<double>(q[2]) / kMm);
     lm_out->set_orb_descriptor(lm.descriptor.data(), lm.descriptor.size());
   }
+  SEMEDGE_RETURN_IF_ERROR(EncodeKeyframes(submap, landmarks, &out));
   return out;
 }
 
 absl::StatusOr<Submap> FromProto(const v1::Submap& in) {
+  // The version says how to read the rest.
+  SEMEDGE_RETURN_IF_ERROR(CheckFormatVersion(in.format_version()));
   Submap out;
   out.format_version = in.format_version();
   out.submap_id = in.submap_id();
@@ -430,8 +525,6 @@ absl::StatusOr<Submap> FromProto(const v1::Submap& in) {
     return absl::InvalidArgumentError(absl::StrCat("anchor.stamp_ns: ", anchor.stamp_ns(),
                                                    " is outside [0, 2^62]"));
   }
-
-  SEMEDGE_RETURN_IF_ERROR(DecodeKeyframes(in, &out));
 
   Accumulator position[3] = {Accumulator(kAccumulatorLimit), Accumulator(kAccumulatorLimit),
                              Accumulator(kAccumulatorLimit)};
@@ -452,6 +545,7 @@ absl::StatusOr<Submap> FromProto(const v1::Submap& in) {
     }
     std::copy(lm.orb_descriptor().begin(), lm.orb_descriptor().end(), out.landmarks[i].descriptor.begin());
   }
+  SEMEDGE_RETURN_IF_ERROR(DecodeKeyframes(in, &out));
   return out;
 }
 

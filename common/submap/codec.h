@@ -14,7 +14,8 @@ namespace semedge::submap {
 // Quantization steps are those of proto/semedge/v1/submap.proto: mm for positions,
 // microradians for rotations, microseconds for time, 1/8 px for keypoints, 1/4 px for
 // contour points, 1e-7 deg for GPS. Consecutive contour points that quantize to the same
-// value are sent once.
+// value are sent once. Submap::format_version picks the encoding (2, the default: keypoints
+// as residuals against their landmark's projection; 1: as they are); decoding reads both.
 //
 //   absl::StatusOr<std::string> blob = EncodeCompressed(submap);
 //   absl::StatusOr<Submap> back = DecodeCompressed(*blob, CodecOptions());
@@ -38,8 +39,9 @@ struct CodecOptions {
 absl::StatusOr<v1::Submap> ToProto(const Submap& submap);
 
 // Decodes a wire message. Fails with INVALID_ARGUMENT and the field path on structural errors
-// (wrong descriptor length, odd coordinate counts, mismatched lists, overflowing sums). Does
-// not check semantic rules: call Validate() on the result.
+// (a format version it does not read, wrong descriptor length, odd coordinate counts,
+// mismatched lists, overflowing sums). Does not check semantic rules: call Validate() on the
+// result.
 absl::StatusOr<Submap> FromProto(const v1::Submap& message);
 
 absl::StatusOr<std::string> EncodeCompressed(const Submap& submap,

@@ -1,5 +1,7 @@
 #include "common/submap/codec.h"
 
+#include <random>
+
 #include <gtest/gtest.h>
 
 #include "absl/strings/match.h"
@@ -107,6 +109,96 @@ TEST(Codec, CompressesRealisticSubmapsToTensOfKilobytes) {
   EXPECT_LT(blob->size(), 400'000u);
 }
 
+// Format version 2 codes a keypoint against its landmark's projection: where keypoints lie
+// within a pixel of it, as bundle adjustment leaves them, the observations take far fewer
+// bytes, and both versions decode to the same keypoints.
+TEST(Codec, Version2CodesKeypointsAgainstTheirProjection) {
+  Submap submap = RandomSubmap(RandomSubmapOptions());
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> pixel_noise(-1.0, 1.0);
+  // Observations whose landmark does not project into the image are dropped.
+  int moved = 0;
+  for (Keyframe& kf : submap.keyframes) {
+    std::vector<Observation> kept;
+    for (Observation o : kf.observations) {
+      const Eigen::Vector3d p = submap.calibration.camera_from_vehicle *
+                                (kf.anchor_from_vehicle.Inverse() * submap.landmarks[o.landmark_index].position_in_anchor);
+      if (p.z() < 1.0) continue;
+      const Eigen::Vector2d projected(submap.calibration.fx_px * p.x() / p.z() + submap.calibration.cx_px,
+                                      submap.calibration.fy_px * p.y() / p.z() + submap.calibration.cy_px);
+      const Eigen::Vector2d keypoint = projected + Eigen::Vector2d(pixel_noise(rng), pixel_noise(rng));
+      if (keypoint.x() < 0 || keypoint.y() < 0 || keypoint.x() > submap.calibration.width_px ||
+          keypoint.y() > submap.calibration.height_px) {
+        continue;
+      }
+      o.keypoint_px = keypoint;
+      kept.push_back(o);
+      ++moved;
+    }
+    kf.observations = std::move(kept);
+  }
+  ASSERT_GT(moved, 100);
+  submap.format_version = 2;
+  ASSERT_TRUE(Validate(submap).ok()) << Validate(submap);
+  Submap old = submap;
+  old.format_version = 1;
+
+  const absl::StatusOr<v1::Submap> message_v2 = ToProto(submap);
+  const absl::StatusOr<v1::Submap> message_v1 = ToProto(old);
+  ASSERT_TRUE(message_v2.ok() && message_v1.ok());
+  size_t observation_bytes_v1 = 0;
+  size_t observation_bytes_v2 = 0;
+  for (int i = 0; i < message_v2->keyframes_size(); ++i) {
+    EXPECT_EQ(message_v2->keyframes(i).observations().u_eighth_px_size(), 0);
+    EXPECT_EQ(message_v1->keyframes(i).observations().u_residual_eighth_px_size(), 0);
+    observation_bytes_v1 += message_v1->keyframes(i).observations().ByteSizeLong();
+    observation_bytes_v2 += message_v2->keyframes(i).observations().ByteSizeLong();
+  }
+  EXPECT_LT(observation_bytes_v2, 0.75 * observation_bytes_v1);
+
+  const absl::StatusOr<std::string> blob_v2 = EncodeCompressed(submap);
+  const absl::StatusOr<std::string> blob_v1 = EncodeCompressed(old);
+  ASSERT_TRUE(blob_v2.ok() && blob_v1.ok());
+  EXPECT_LT(blob_v2->size(), blob_v1->size());
+  const absl::StatusOr<Submap> decoded_v2 = DecodeCompressed(*blob_v2);
+  const absl::StatusOr<Submap> decoded_v1 = DecodeCompressed(*blob_v1);
+  ASSERT_TRUE(decoded_v2.ok()) << decoded_v2.status();
+  ASSERT_TRUE(decoded_v1.ok()) << decoded_v1.status();
+  EXPECT_EQ(decoded_v2->format_version, 2);
+  EXPECT_EQ(decoded_v1->format_version, 1);
+  EXPECT_TRUE(Validate(*decoded_v1).ok()) << Validate(*decoded_v1);
+  ExpectNear(submap, *decoded_v2);
+  for (size_t i = 0; i < submap.keyframes.size(); ++i) {
+    for (size_t j = 0; j < submap.keyframes[i].observations.size(); ++j) {
+      EXPECT_EQ(decoded_v2->keyframes[i].observations[j].keypoint_px, decoded_v1->keyframes[i].observations[j].keypoint_px);
+    }
+  }
+}
+
+TEST(Codec, RejectsKeypointsOfTheOtherVersion) {
+  const Submap submap = RandomSubmap(RandomSubmapOptions());
+  v1::Submap message = *ToProto(submap);
+  message.mutable_keyframes(3)->mutable_observations()->add_u_eighth_px(1);
+  message.mutable_keyframes(3)->mutable_observations()->add_v_eighth_px(1);
+  EXPECT_EQ(FromProto(message).status().message(),
+            "keyframes[3].observations.u_eighth_px: 1 values, but format version 2 sends u/v_residual_eighth_px");
+
+  Submap old = submap;
+  old.format_version = 1;
+  message = *ToProto(old);
+  message.mutable_keyframes(2)->mutable_observations()->add_v_residual_eighth_px(1);
+  EXPECT_EQ(FromProto(message).status().message(),
+            "keyframes[2].observations.v_residual_eighth_px: 1 values, but format version 1 sends u/v_eighth_px");
+
+  // Neither encodes nor decodes a version it does not know.
+  Submap future = submap;
+  future.format_version = 3;
+  EXPECT_EQ(ToProto(future).status().message(), "format_version: 3 is not supported (supported: 1 to 2)");
+  message = *ToProto(submap);
+  message.set_format_version(static_cast<v1::FormatVersion>(3));
+  EXPECT_EQ(FromProto(message).status().message(), "format_version: 3 is not supported (supported: 1 to 2)");
+}
+
 TEST(Codec, RejectsGarbageAndTruncation) {
   const absl::StatusOr<std::string> blob = EncodeCompressed(RandomSubmap(RandomSubmapOptions()));
   ASSERT_TRUE(blob.ok());
@@ -168,8 +260,18 @@ TEST(Codec, NamesStructuralErrorsByPath) {
             "keyframes[2].contours[1].points: 49 coordinates, need an even count (u, v pairs)");
 
   message = *ToProto(RandomSubmap(RandomSubmapOptions()));
-  message.mutable_keyframes(3)->mutable_observations()->add_u_eighth_px(1);
-  EXPECT_TRUE(absl::StartsWith(FromProto(message).status().message(), "keyframes[3].observations: "));
+  const int num_observations = message.keyframes(3).observations().landmark_delta_size();
+  message.mutable_keyframes(3)->mutable_observations()->add_u_residual_eighth_px(1);
+  EXPECT_EQ(FromProto(message).status().message(),
+            absl::StrCat("keyframes[3].observations: ", num_observations, " landmarks but ", num_observations + 1,
+                         " u and ", num_observations, " v residuals"));
+  Submap old = RandomSubmap(RandomSubmapOptions());
+  old.format_version = 1;
+  message = *ToProto(old);
+  message.mutable_keyframes(3)->mutable_observations()->add_v_eighth_px(1);
+  EXPECT_EQ(FromProto(message).status().message(),
+            absl::StrCat("keyframes[3].observations: ", num_observations, " landmarks but ", num_observations, " u and ",
+                         num_observations + 1, " v coordinates"));
 
   message = *ToProto(RandomSubmap(RandomSubmapOptions()));
   message.mutable_keyframes(1)->set_position_delta_x_mm(2'000'000'000);

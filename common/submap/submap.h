@@ -16,7 +16,9 @@ namespace semedge::submap {
 // The decoded, unquantized form of a semedge.v1.Submap (proto/semedge/v1/submap.proto gives
 // the frames). Codec: EncodeCompressed / DecodeCompressed in common/submap/codec.h.
 
-inline constexpr int kFormatVersion = 1;
+// The format version encoders write, and the oldest one decoders still read.
+inline constexpr int kFormatVersion = 2;
+inline constexpr int kOldestFormatVersion = 1;
 inline constexpr int kDescriptorBytes = 32;
 
 using Descriptor = std::array<uint8_t, kDescriptorBytes>;

@@ -196,9 +196,9 @@ CodecOptions WithCountLimits(CodecOptions codec, const ValidationLimits& limits)
 }
 
 absl::Status Validate(const Submap& submap, const ValidationLimits& limits) {
-  if (submap.format_version != kFormatVersion) {
-    return Invalid(FieldPath("format_version"),
-                   absl::StrCat(submap.format_version, " is not supported (supported: ", kFormatVersion, ")"));
+  if (submap.format_version < kOldestFormatVersion || submap.format_version > kFormatVersion) {
+    return Invalid(FieldPath("format_version"), absl::StrCat(submap.format_version, " is not supported (supported: ",
+                                                             kOldestFormatVersion, " to ", kFormatVersion, ")"));
   }
   SEMEDGE_RETURN_IF_ERROR(CheckId(FieldPath("submap_id"), submap.submap_id, limits.max_id_length));
   SEMEDGE_RETURN_IF_ERROR(CheckId(FieldPath("vehicle_id"), submap.vehicle_id, limits.max_id_length));
@@ -223,9 +223,8 @@ absl::Status Validate(const Submap& submap, const ValidationLimits& limits) {
     return Invalid(FieldPath("keyframes[].contours"),
                    absl::StrCat(contours, " contours in all, at most ", limits.max_contours_per_submap));
   }
-  for (size_t i = 0; i < submap.keyframes.size(); ++i) {
-    SEMEDGE_RETURN_IF_ERROR(ValidateKeyframe(keyframes.Index(i), submap, i, limits));
-  }
+  // Landmarks first: from format version 2 on, a bad landmark also moves the keypoints decoded
+  // from its projection; it is reported as itself, not as a keypoint outside the image.
   for (size_t i = 0; i < submap.landmarks.size(); ++i) {
     const Eigen::Vector3d& position = submap.landmarks[i].position_in_anchor;
     if (!position.allFinite() || position.norm() > limits.max_distance_from_anchor_m) {
@@ -233,6 +232,9 @@ absl::Status Validate(const Submap& submap, const ValidationLimits& limits) {
       return Invalid(landmark.Field("position_in_anchor"),
                      absl::StrCat(position.norm(), " m from the anchor, at most ", limits.max_distance_from_anchor_m));
     }
+  }
+  for (size_t i = 0; i < submap.keyframes.size(); ++i) {
+    SEMEDGE_RETURN_IF_ERROR(ValidateKeyframe(keyframes.Index(i), submap, i, limits));
   }
   return absl::OkStatus();
 }

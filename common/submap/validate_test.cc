@@ -25,7 +25,8 @@ const double kInf = std::numeric_limits<double>::infinity();
 
 std::vector<Rule> Rules() {
   return {
-      {"format_version", [](Submap& s) { s.format_version = 2; }, "format_version: 2 is not supported"},
+      {"format_version_future", [](Submap& s) { s.format_version = 3; }, "format_version: 3 is not supported"},
+      {"format_version_zero", [](Submap& s) { s.format_version = 0; }, "format_version: 0 is not supported"},
       {"submap_id_empty", [](Submap& s) { s.submap_id.clear(); }, "submap_id: empty"},
       {"submap_id_long", [](Submap& s) { s.submap_id = std::string(129, 'a'); }, "submap_id: 129 characters, at most 128"},
       {"submap_id_charset", [](Submap& s) { s.submap_id = "a'; DROP TABLE submaps;--"; }, "submap_id: character 1 is not one of"},
@@ -99,6 +100,15 @@ TEST(Validate, AcceptsGeneratedSubmaps) {
     options.seed = seed;
     EXPECT_TRUE(Validate(RandomSubmap(options)).ok());
   }
+}
+
+TEST(Validate, AcceptsEveryFormatVersionTheDecoderReads) {
+  for (int version = kOldestFormatVersion; version <= kFormatVersion; ++version) {
+    Submap submap = RandomSubmap(RandomSubmapOptions());
+    submap.format_version = version;
+    EXPECT_TRUE(Validate(submap).ok()) << version;
+  }
+  EXPECT_EQ(kOldestFormatVersion, 1);
 }
 
 TEST(ValidationLimits, RejectsNonsense) {

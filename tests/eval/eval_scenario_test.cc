@@ -126,6 +126,7 @@ TEST_F(EvalScenarioTest, ServicesAndInprocReportTheSameData) {
   // than their GPS does.
   EXPECT_GT(merged["inter_session_merged"]["pairs"].get<int64_t>(), 0);
   EXPECT_EQ(merged["inter_session_merged"], inproc["trajectory"]["inter_session_merged"]);
+  EXPECT_EQ(merged["inter_session_frontend"], inproc["trajectory"]["inter_session_frontend"]);
   EXPECT_LT(merged["inter_session_merged"]["mean_m"].get<double>(),
             0.5 * merged["inter_session_frontend"]["mean_m"].get<double>());
   EXPECT_GT(services["peak_rss_mib"]["merge-0"].get<double>(), 1.0);

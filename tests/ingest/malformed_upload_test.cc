@@ -182,12 +182,12 @@ std::vector<Case> Corpus() {
   message("too_many_observations", [](v1::Submap& m) {
     v1::Observations& o = Obs(m, 0);
     o.clear_landmark_delta();
-    o.clear_u_eighth_px();
-    o.clear_v_eighth_px();
+    o.clear_u_residual_eighth_px();
+    o.clear_v_residual_eighth_px();
     for (int i = 0; i <= 5000; ++i) {
       o.add_landmark_delta(1);
-      o.add_u_eighth_px(800);
-      o.add_v_eighth_px(800);
+      o.add_u_residual_eighth_px(800);
+      o.add_v_residual_eighth_px(800);
     }
   }, "keyframes[0].observations");
 
@@ -217,8 +217,12 @@ std::vector<Case> Corpus() {
   }, "keyframes[1].odometry");
 
   // Observations.
-  message("observation_lists_mismatched", [](v1::Submap& m) { Obs(m, 0).add_u_eighth_px(8); },
-          "keyframes[0].observations");
+  message("observation_lists_mismatched", [](v1::Submap& m) { Obs(m, 0).add_u_residual_eighth_px(8); },
+          "keyframes[0].observations: ");
+  message("observation_keypoints_of_version_1", [](v1::Submap& m) {
+    Obs(m, 0).add_u_eighth_px(8);
+    Obs(m, 0).add_v_eighth_px(8);
+  }, "keyframes[0].observations.u_eighth_px: ");
   message("observation_landmark_out_of_range", [](v1::Submap& m) {
     Obs(m, 0).set_landmark_delta(0, 1000000);
   }, "keyframes[0].observations[0].landmark_index");
@@ -226,8 +230,10 @@ std::vector<Case> Corpus() {
           "keyframes[0].observations[0].landmark_index");
   message("observation_landmark_repeated", [](v1::Submap& m) { Obs(m, 0).set_landmark_delta(1, 0); },
           "keyframes[0].observations[1].landmark_index");
-  message("keypoint_outside_image", [](v1::Submap& m) { Obs(m, 0).set_u_eighth_px(0, 4000000000u); },
-          "keyframes[0].observations[0]");
+  message("keypoint_outside_image", [](v1::Submap& m) { Obs(m, 0).set_u_residual_eighth_px(0, 2000000000); },
+          "keyframes[0].observations[0].keypoint_px");
+  message("keypoint_left_of_image", [](v1::Submap& m) { Obs(m, 0).set_u_residual_eighth_px(0, -2000000000); },
+          "keyframes[0].observations[0].keypoint_px");
 
   // Contours.
   message("contour_class_unspecified", [](v1::Submap& m) {

@@ -46,7 +46,7 @@ absl::Status WriteInput(const std::filesystem::path& path, char decoder, std::st
   return absl::OkStatus();
 }
 
-// A small valid submap; `i` varies its size and place.
+// A small valid submap; `i` varies its size, place and format version.
 submap::Submap SeedSubmap(int i, int count) {
   submap::RandomSubmapOptions options;
   options.seed = static_cast<uint64_t>(i) + 1;
@@ -59,7 +59,10 @@ submap::Submap SeedSubmap(int i, int count) {
   options.observations_per_keyframe = 4 + 4 * (i % 4);
   options.contours_per_keyframe = i % 4;
   options.points_per_contour = 3 + 5 * (i % 3);
-  return submap::RandomSubmap(options);
+  submap::Submap submap = submap::RandomSubmap(options);
+  // Every third in the oldest format version the decoder reads, so that both are covered.
+  if (i % 3 == 2) submap.format_version = submap::kOldestFormatVersion;
+  return submap;
 }
 
 absl::Status WriteSeeds(const std::filesystem::path& dir, int count) {

@@ -5,6 +5,11 @@
 
 namespace semedge::eval {
 
+// Packs the grid-cell coordinates (ix, iy) into one key (their low 32 bits each).
+inline uint64_t CellKey(int64_t ix, int64_t iy) {
+  return (static_cast<uint64_t>(static_cast<uint32_t>(ix)) << 32) | static_cast<uint64_t>(static_cast<uint32_t>(iy));
+}
+
 // Hash of a packed pair of grid-cell coordinates, for unordered maps of sparse grids. Packed
 // coordinates are far from uniform; splitmix64's finalizer spreads them.
 struct CellKeyHash {

@@ -8,11 +8,6 @@
 namespace semedge::eval {
 namespace {
 
-uint64_t CellKey(int64_t ix, int64_t iy) {
-  return (static_cast<uint64_t>(static_cast<uint32_t>(ix)) << 32) |
-         static_cast<uint64_t>(static_cast<uint32_t>(iy));
-}
-
 int64_t CellOf(double coordinate_m, double cell_size_m) {
   return static_cast<int64_t>(std::floor(coordinate_m / cell_size_m));
 }

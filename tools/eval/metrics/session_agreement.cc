@@ -3,34 +3,31 @@
 #include <cmath>
 #include <map>
 #include <unordered_map>
+#include <utility>
 
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
 #include "tools/eval/metrics/cell_key_hash.h"
 
 namespace semedge::eval {
-namespace {
-
-uint64_t CellKey(int64_t ix, int64_t iy) {
-  return (static_cast<uint64_t>(static_cast<uint32_t>(ix)) << 32) | static_cast<uint32_t>(iy);
-}
-
-}  // namespace
 
 absl::StatusOr<SessionAgreement> InterSessionAgreement(const std::vector<Eigen::Vector2d>& reference,
                                                        const std::vector<Eigen::Vector2d>& estimate,
                                                        const std::vector<int>& session,
                                                        const SessionAgreementOptions& options) {
   if (!(options.radius_m > 0.0 && std::isfinite(options.radius_m))) {
-    return absl::InvalidArgumentError("radius_m: must be positive and finite");
+    return absl::InvalidArgumentError(absl::StrCat("radius_m: ", options.radius_m, " must be positive and finite"));
   }
   if (estimate.size() != reference.size() || session.size() != reference.size()) {
     return absl::InvalidArgumentError(absl::StrCat(reference.size(), " reference positions, ", estimate.size(),
                                                    " estimated and ", session.size(), " sessions: need as many"));
   }
   for (size_t i = 0; i < reference.size(); ++i) {
-    if (!reference[i].allFinite() || !estimate[i].allFinite()) {
-      return absl::InvalidArgumentError(absl::StrCat("position ", i, ": not finite"));
+    for (const auto& [name, points] : {std::pair{"reference", &reference}, std::pair{"estimate", &estimate}}) {
+      const Eigen::Vector2d& p = (*points)[i];
+      if (!p.allFinite()) {
+        return absl::InvalidArgumentError(absl::StrCat(name, "[", i, "]: (", p.x(), ", ", p.y(), ") is not finite"));
+      }
     }
   }
 

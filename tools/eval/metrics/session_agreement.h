@@ -13,9 +13,10 @@ namespace semedge::eval {
 // i and every other session with a keyframe within radius_m of it (horizontally, by the
 // reference positions), take that session's nearest keyframe j; the error is the horizontal
 // length of (estimate_i - estimate_j) - (reference_i - reference_j): how far the estimate
-// has the two sessions placed against each other there. An offset or turn that both
-// sessions share, such as the tile's common GPS error, does not count; how far one session
-// lies from the other does, whatever its cause.
+// has the two sessions placed against each other there. An offset that both sessions share,
+// such as the tile's common GPS error, does not count, and a turn they share little (a
+// turn by theta adds about theta times their distance); how far one session lies from the
+// other counts, whatever its cause.
 //
 //   absl::StatusOr<SessionAgreement> agreement =
 //       InterSessionAgreement(truth_xy, merged_xy, session_of_keyframe, {});

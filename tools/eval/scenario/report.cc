@@ -197,6 +197,8 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
     absl::StatusOr<SessionAgreement> agreement =
         InterSessionAgreement(reference, estimate, session_of_keyframe, agreement_options);
     if (!agreement.ok()) return agreement.status();
+    // No two sessions on one road: nothing to say (null, not a perfect zero).
+    if (agreement->errors_m.empty()) return nlohmann::json();
     const ErrorStats stats = ComputeErrorStats(agreement->errors_m);
     return nlohmann::json{{"mean_m", stats.mean_m},
                           {"median_m", stats.median_m},
