@@ -6,6 +6,7 @@
 #include <fstream>
 #include <map>
 #include <optional>
+#include <utility>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
@@ -152,16 +153,21 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
     merged_ate = std::move(*computed);
   }
 
+  // The horizontal positions of the truth and of `poses` (in the truth's order).
+  const auto horizontal_positions = [&](const std::vector<KeyframePose>& poses) {
+    std::pair<std::vector<Eigen::Vector2d>, std::vector<Eigen::Vector2d>> positions;
+    for (size_t i = 0; i < poses.size(); ++i) {
+      positions.first.push_back(result.truth[i].position.head<2>());
+      positions.second.push_back(poses[i].position.head<2>());
+    }
+    return positions;
+  };
+
   // Keyframe positions within each processing tile, rigidly aligned per tile: the shape
   // error the poses bring into the map (before and after merge).
   const auto tile_relative = [&](const std::vector<KeyframePose>& poses) -> absl::StatusOr<nlohmann::json> {
     if (poses.empty()) return nlohmann::json();
-    std::vector<Eigen::Vector2d> reference;
-    std::vector<Eigen::Vector2d> estimate;
-    for (size_t i = 0; i < poses.size(); ++i) {
-      reference.push_back(result.truth[i].position.head<2>());
-      estimate.push_back(poses[i].position.head<2>());
-    }
+    const auto [reference, estimate] = horizontal_positions(poses);
     absl::StatusOr<TileAlignedErrors> errors =
         TileAlignedPointErrors(reference, estimate, processing_tile_of, kMinKeyframesPerAlignedTile);
     if (!errors.ok()) return errors.status();
@@ -187,12 +193,7 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
   }
   const auto session_agreement = [&](const std::vector<KeyframePose>& poses) -> absl::StatusOr<nlohmann::json> {
     if (poses.empty()) return nlohmann::json();
-    std::vector<Eigen::Vector2d> reference;
-    std::vector<Eigen::Vector2d> estimate;
-    for (size_t i = 0; i < poses.size(); ++i) {
-      reference.push_back(result.truth[i].position.head<2>());
-      estimate.push_back(poses[i].position.head<2>());
-    }
+    const auto [reference, estimate] = horizontal_positions(poses);
     const SessionAgreementOptions agreement_options;
     absl::StatusOr<SessionAgreement> agreement =
         InterSessionAgreement(reference, estimate, session_of_keyframe, agreement_options);
