@@ -15,6 +15,7 @@
 #include "absl/strings/str_cat.h"
 #include "common/geo/rigid3.h"
 #include "common/submap/field_path.h"
+#include "common/submap/validate.h"
 #include "common/util/status_macros.h"
 
 namespace semedge::submap {
@@ -160,14 +161,6 @@ CameraCalibration DecodeCalibration(const v1::CameraCalibration& in) {
       in.camera_from_vehicle_rz_urad());
   out.camera_height_m = in.camera_height_mm() / kMm;
   return out;
-}
-
-absl::Status CheckFormatVersion(int version) {
-  if (version < kOldestFormatVersion || version > kFormatVersion) {
-    return absl::InvalidArgumentError(absl::StrCat("format_version: ", version, " is not supported (supported: ",
-                                                   kOldestFormatVersion, " to ", kFormatVersion, ")"));
-  }
-  return absl::OkStatus();
 }
 
 // From format version 2 on, keypoints are sent as residuals against their landmark's projection.

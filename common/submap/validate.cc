@@ -195,11 +195,16 @@ CodecOptions WithCountLimits(CodecOptions codec, const ValidationLimits& limits)
   return codec;
 }
 
-absl::Status Validate(const Submap& submap, const ValidationLimits& limits) {
-  if (submap.format_version < kOldestFormatVersion || submap.format_version > kFormatVersion) {
-    return Invalid(FieldPath("format_version"), absl::StrCat(submap.format_version, " is not supported (supported: ",
-                                                             kOldestFormatVersion, " to ", kFormatVersion, ")"));
+absl::Status CheckFormatVersion(int version) {
+  if (version < kOldestFormatVersion || version > kFormatVersion) {
+    return Invalid(FieldPath("format_version"),
+                   absl::StrCat(version, " is not supported (supported: ", kOldestFormatVersion, " to ", kFormatVersion, ")"));
   }
+  return absl::OkStatus();
+}
+
+absl::Status Validate(const Submap& submap, const ValidationLimits& limits) {
+  SEMEDGE_RETURN_IF_ERROR(CheckFormatVersion(submap.format_version));
   SEMEDGE_RETURN_IF_ERROR(CheckId(FieldPath("submap_id"), submap.submap_id, limits.max_id_length));
   SEMEDGE_RETURN_IF_ERROR(CheckId(FieldPath("vehicle_id"), submap.vehicle_id, limits.max_id_length));
   SEMEDGE_RETURN_IF_ERROR(CheckId(FieldPath("session_id"), submap.session_id, limits.max_id_length));

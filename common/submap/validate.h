@@ -44,6 +44,10 @@ struct ValidationLimits {
 // "keyframes[12].contours[3].points: 1 point, need 2".
 absl::Status Validate(const Submap& submap, const ValidationLimits& limits = ValidationLimits());
 
+// OK for the format versions this build reads and writes (kOldestFormatVersion to
+// kFormatVersion), else INVALID_ARGUMENT naming format_version; the codec checks it first.
+absl::Status CheckFormatVersion(int version);
+
 // `codec` with the counts that its decode admits (CodecOptions::max_keyframes, ...) set to
 // those that `limits` admits, so that a decode refuses early only what Validate would refuse.
 CodecOptions WithCountLimits(CodecOptions codec, const ValidationLimits& limits);

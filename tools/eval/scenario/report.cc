@@ -45,6 +45,9 @@ std::vector<Edge> GroundTruth(const vehicle_sim::World& world) {
   return edges;
 }
 
+// The session of a keyframe's submap id ("session:sequence").
+std::string SessionOf(const std::string& submap_id) { return submap_id.substr(0, submap_id.find(':')); }
+
 std::vector<Eigen::Vector2d> Footprints(const std::vector<KeyframePose>& poses) {
   std::vector<Eigen::Vector2d> centres;
   centres.reserve(poses.size());
@@ -84,10 +87,7 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
   // Ground truth seen by the sessions: coverage per session gives each edge's session count.
   std::vector<Edge> ground_truth = GroundTruth(world);
   std::map<std::string, std::vector<KeyframePose>> truth_by_session;
-  for (size_t i = 0; i < result.truth.size(); ++i) {
-    const std::string& id = result.truth[i].submap_id;
-    truth_by_session[id.substr(0, id.find(':'))].push_back(result.truth[i]);
-  }
+  for (const KeyframePose& pose : result.truth) truth_by_session[SessionOf(pose.submap_id)].push_back(pose);
   absl::StatusOr<Coverage> seen = Coverage::FromDisks(Footprints(result.truth), kFootprintRadiusM);
   if (!seen.ok()) return seen.status();
   std::vector<Coverage> per_session;
@@ -187,8 +187,8 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
   {
     std::map<std::string, int> session_index;
     for (const KeyframePose& pose : result.truth) {
-      const std::string session = pose.submap_id.substr(0, pose.submap_id.find(':'));
-      session_of_keyframe.push_back(session_index.emplace(session, session_index.size()).first->second);
+      session_of_keyframe.push_back(
+          session_index.emplace(SessionOf(pose.submap_id), session_index.size()).first->second);
     }
   }
   const auto session_agreement = [&](const std::vector<KeyframePose>& poses) -> absl::StatusOr<nlohmann::json> {
