@@ -19,6 +19,7 @@
 #include "services/reconstruct/reconstruct_core.h"
 #include "services/reconstruct/reconstruct_sim_util.h"
 #include "tools/eval/metrics/coverage.h"
+#include "tools/eval/metrics/dash_recall.h"
 #include "tools/eval/metrics/edge.h"
 #include "tools/eval/metrics/edge_accuracy.h"
 
@@ -99,7 +100,10 @@ TEST_F(ReconstructSimTest, EdgesMatchGroundTruthWithTruePoses) {
       eval::EvaluateEdges(truth.edges, testing::ToEval(result->edges), *seen, eval::EdgeEvalOptions());
   ASSERT_TRUE(accuracy.ok()) << accuracy.status();
   std::printf("%s\n", accuracy->BriefReport().c_str());
-  const testing::DashRecall dashes = testing::DashesFound(truth, *seen, result->edges);
+  absl::StatusOr<eval::DashRecall> found =
+      eval::DashesFound(truth.dashes, testing::ToEval(result->edges), *seen, eval::DashRecallOptions());
+  ASSERT_TRUE(found.ok()) << found.status();
+  const eval::DashRecall& dashes = *found;
   const eval::ClassAccuracy& all = accuracy->all();
   std::printf("F1@0.05 %.3f F1@0.1 %.3f F1@0.2 %.3f mean %.4f m p95 %.4f m vertical %.4f m; dashes %d of %d separate "
               "(%d merged, %d missed)\n",

@@ -2,8 +2,8 @@
 
 // Scoring helpers shared by the end-to-end test (reconstruct_sim_test.cc) and the benchmark
 // (tools/bench/reconstruct_bench.cc): the world's ground truth in a tile frame, the ground
-// the keyframes saw, the conversion to eval::Edge, and the share of dashes found as separate
-// outlines.
+// the keyframes saw, and the conversion to eval::Edge. Dashes are scored by eval::DashesFound
+// (tools/eval/metrics/dash_recall.h), as semedge-eval scores them.
 
 #include <map>
 #include <string>
@@ -27,8 +27,8 @@ std::string ClassName(submap::SemanticClass semantic_class);
 
 struct GroundTruthInTile {
   std::vector<eval::Edge> edges;
-  // Centroids of the dashes (vehicle_sim::EdgeType::kDash) with their outlines.
-  std::vector<std::vector<Eigen::Vector3d>> dashes;
+  // The outlines of the dashes of dashed lines (vehicle_sim::EdgeType::kDash), also in edges.
+  std::vector<eval::Edge> dashes;
 };
 GroundTruthInTile GroundTruth(const vehicle_sim::World& world, const merge::TileFrame& frame);
 
@@ -37,18 +37,5 @@ GroundTruthInTile GroundTruth(const vehicle_sim::World& world, const merge::Tile
 absl::StatusOr<eval::Coverage> SeenCoverage(const std::map<merge::KeyframeId, geo::Rigid3d>& tile_from_vehicle);
 
 std::vector<eval::Edge> ToEval(const std::vector<ReconstructedEdge>& edges);
-
-struct DashRecall {
-  int seen = 0;       // ground-truth dashes wholly inside the coverage
-  int separate = 0;   // found as an outline of their own
-  int merged = 0;     // inside an outline that also holds another dash
-  int missed = 0;     // inside no outline
-  double recall() const { return seen > 0 ? static_cast<double>(separate) / seen : 0.0; }
-};
-// A seen dash is found separately when its centroid lies inside a closed lane-marking outline
-// that holds no other dash's centroid.
-DashRecall DashesFound(const GroundTruthInTile& truth,
-                       const eval::Coverage& seen,
-                       const std::vector<ReconstructedEdge>& edges);
 
 }  // namespace semedge::reconstruct::testing

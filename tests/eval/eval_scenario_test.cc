@@ -148,6 +148,19 @@ TEST_F(EvalScenarioTest, ServicesAndInprocReportTheSameData) {
     EXPECT_NEAR(a["rec_length_m"].get<double>(), b["rec_length_m"].get<double>(), 0.02) << kind;
     for (const char* t : {"0.05", "0.1", "0.2", "0.5"}) EXPECT_NEAR(a["f1"][t].get<double>(), b["f1"][t].get<double>(), 2e-3);
   }
+  // Dashes of dashed lines: every seen one is found apart, merged with another or missed, the
+  // same in both modes; after each tile's alignment a good share is found apart (0.49 with
+  // these two short drives; the standard scenario's figure is in scripts/bench.sh eval).
+  for (const char* kind : {"absolute", "relative"}) {
+    const nlohmann::json& a = services["accuracy"]["dashes"][kind];
+    ASSERT_TRUE(a.is_object()) << kind;
+    EXPECT_GT(a["seen"].get<int>(), 10) << kind;
+    EXPECT_EQ(a["separate"].get<int>() + a["merged"].get<int>() + a["missed"].get<int>(), a["seen"].get<int>());
+    EXPECT_EQ(a["seen"], inproc["accuracy"]["dashes"][kind]["seen"]) << kind;
+    EXPECT_NEAR(a["separate"].get<int>(), inproc["accuracy"]["dashes"][kind]["separate"].get<int>(), 1) << kind;
+  }
+  EXPECT_GT(services["accuracy"]["dashes"]["relative"]["recall"].get<double>(), 0.3)
+      << services["accuracy"]["dashes"].dump();
   // Two sessions: the map lies within decimetres of the truth, its shape closer still.
   EXPECT_GT(services["accuracy"]["absolute"]["all"]["f1"]["0.5"].get<double>(), 0.4);
   EXPECT_GT(services["accuracy"]["relative"]["all"]["f1"]["0.2"].get<double>(),

@@ -38,6 +38,7 @@
 #include "services/reconstruct/reconstruct_core.h"
 #include "services/reconstruct/reconstruct_sim_util.h"
 #include "tools/bench/bench_report.h"
+#include "tools/eval/metrics/dash_recall.h"
 #include "tools/eval/metrics/edge_accuracy.h"
 
 ABSL_FLAG(std::string, seeds, "28,266,207", "recorder seeds, comma separated");
@@ -275,7 +276,13 @@ int Run() {
   if (!absl::GetFlag(FLAGS_dump_dir).empty()) {
     Dump(absl::GetFlag(FLAGS_dump_dir), *world, frame, truth.edges, request, result->edges, *absolute);
   }
-  const testing::DashRecall dashes = testing::DashesFound(truth, *seen, result->edges);
+  absl::StatusOr<eval::DashRecall> found =
+      eval::DashesFound(truth.dashes, reconstructed, *seen, eval::DashRecallOptions());
+  if (!found.ok()) {
+    std::fprintf(stderr, "dashes: %s\n", std::string(found.status().message()).c_str());
+    return 1;
+  }
+  const eval::DashRecall& dashes = *found;
   const double ms_per_keyframe = 1e3 * summary.total_seconds / std::max(1, summary.num_keyframes);
   const eval::ClassAccuracy& all = relative->accuracy.all();
   std::printf(

@@ -2,6 +2,7 @@ semedge_add_library(NAME eval_metrics
   SRCS
     accuracy_json.cc
     coverage.cc
+    dash_recall.cc
     edge.cc
     edge_accuracy.cc
     edge_sampler.cc
@@ -24,6 +25,7 @@ semedge_add_test(NAME eval_metrics_test
   SRCS
     accuracy_json_test.cc
     coverage_test.cc
+    dash_recall_test.cc
     edge_accuracy_test.cc
     edge_sampler_test.cc
     gps_bound_test.cc

@@ -326,7 +326,7 @@ absl::StatusOr<RelativeAccuracy> EvaluateEdgesRelative(const std::vector<Edge>& 
 
   RelativeAccuracy result;
   const TileAligner aligner(&gt_index, options.alignment);
-  std::map<TileId, Rigid2d> gt_from_rec;
+  const std::map<TileId, Rigid2d>& gt_from_rec = result.gt_from_rec;
   std::vector<Eigen::Vector3d> points_m;
   std::vector<int> class_ids;
   for (const auto& [tile, indices] : samples_of_tile) {
@@ -342,7 +342,7 @@ absl::StatusOr<RelativeAccuracy> EvaluateEdgesRelative(const std::vector<Edge>& 
     report.num_samples = static_cast<int64_t>(indices.size());
     report.alignment = aligner.Align(points_m, class_ids);
     if (report.alignment.aligned) {
-      gt_from_rec[tile] = report.alignment.reference_from_input;
+      result.gt_from_rec[tile] = report.alignment.reference_from_input;
       ++result.num_tiles_aligned;
     } else {
       ++result.num_tiles_unaligned;
@@ -369,6 +369,20 @@ absl::StatusOr<RelativeAccuracy> EvaluateEdgesRelative(const std::vector<Edge>& 
   const SegmentIndex rec_index(std::move(rec_segments), num_classes, cell_m);
   result.accuracy = Score(*prepared, rec_points_m, &rec_tiles, gt_index, rec_index, options.eval);
   return result;
+}
+
+std::vector<Edge> MoveEdgesByTile(const std::vector<Edge>& edges, const RelativeAccuracy& relative,
+                                  const TileOfFn& tile_of) {
+  std::vector<Edge> moved = edges;
+  for (Edge& edge : moved) {
+    if (edge.points.empty()) continue;
+    Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+    for (const Eigen::Vector3d& p : edge.points) mean += p.head<2>();
+    const auto it = relative.gt_from_rec.find(tile_of(mean / static_cast<double>(edge.points.size())));
+    if (it == relative.gt_from_rec.end()) continue;
+    for (Eigen::Vector3d& p : edge.points) p = it->second * p;
+  }
+  return moved;
 }
 
 }  // namespace semedge::eval

@@ -136,11 +136,19 @@ struct RelativeAccuracy {
   std::vector<TileAlignmentReport> tiles;
   int num_tiles_aligned = 0;
   int num_tiles_unaligned = 0;
+  // The alignment of every aligned tile.
+  std::map<TileId, Rigid2d> gt_from_rec;
 };
 
 absl::StatusOr<RelativeAccuracy> EvaluateEdgesRelative(const std::vector<Edge>& ground_truth,
                                                        const std::vector<Edge>& reconstructed,
                                                        const Coverage& coverage,
                                                        const RelativeEvalOptions& options);
+
+// `edges` moved by the alignments of `relative`, each edge whole by the tile of the mean of its
+// vertices (edges of unaligned tiles stay as they are): for small outlines such as dashes,
+// which should not be torn apart at a tile border. tile_of as RelativeEvalOptions used.
+std::vector<Edge> MoveEdgesByTile(const std::vector<Edge>& edges, const RelativeAccuracy& relative,
+                                  const TileOfFn& tile_of);
 
 }  // namespace semedge::eval

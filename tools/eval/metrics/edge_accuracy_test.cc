@@ -295,6 +295,19 @@ TEST(EdgeAccuracyRelative, EachTileGetsItsOwnAlignment) {
   EXPECT_EQ(relative->num_tiles_aligned, 2);
   EXPECT_LT(relative->accuracy.all().p95_m, 1e-3);
   EXPECT_DOUBLE_EQ(relative->accuracy.all().recall[0], 1.0);
+  ASSERT_EQ(relative->gt_from_rec.size(), 2u);
+
+  // Edges moved by their tile's alignment land on the truth, each whole.
+  const std::vector<Edge> moved = MoveEdgesByTile(rec, *relative, SquareTiles(400.0));
+  ASSERT_EQ(moved.size(), gt.size());
+  double worst_m = 0.0;
+  for (size_t e = 0; e < moved.size(); ++e) {
+    ASSERT_EQ(moved[e].points.size(), gt[e].points.size());
+    for (size_t i = 0; i < moved[e].points.size(); ++i) {
+      worst_m = std::max(worst_m, (moved[e].points[i] - gt[e].points[i]).norm());
+    }
+  }
+  EXPECT_LT(worst_m, 1e-6);
 
   // A caller's tiling: everything in one tile cannot fit both offsets.
   RelativeEvalOptions one_tile;

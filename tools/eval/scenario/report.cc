@@ -14,6 +14,7 @@
 #include "common/geo/tile_math.h"
 #include "tools/eval/metrics/accuracy_json.h"
 #include "tools/eval/metrics/coverage.h"
+#include "tools/eval/metrics/dash_recall.h"
 #include "tools/eval/metrics/edge.h"
 #include "tools/eval/metrics/edge_accuracy.h"
 #include "tools/eval/metrics/gps_bound.h"
@@ -43,6 +44,28 @@ std::vector<Edge> GroundTruth(const vehicle_sim::World& world) {
     edges.push_back(std::move(edge));
   }
   return edges;
+}
+
+// The ground truth's dashes of dashed lines, as closed outlines.
+std::vector<Edge> GroundTruthDashes(const vehicle_sim::World& world) {
+  std::vector<Edge> dashes;
+  for (const vehicle_sim::GroundTruthEdge& gt : world.GroundTruthEdges()) {
+    if (gt.edge_type != vehicle_sim::EdgeType::kDash) continue;
+    Edge dash;
+    dash.edge_class = vehicle_sim::EdgeClassName(gt.edge_class);
+    dash.closed = gt.closed;
+    dash.points = gt.points_in_enu;
+    dashes.push_back(std::move(dash));
+  }
+  return dashes;
+}
+
+nlohmann::json DashesToJson(const DashRecall& dashes) {
+  return {{"seen", dashes.seen},
+          {"separate", dashes.separate},
+          {"merged", dashes.merged},
+          {"missed", dashes.missed},
+          {"recall", dashes.seen > 0 ? nlohmann::json(dashes.recall()) : nlohmann::json()}};
 }
 
 // The session of a keyframe's submap id ("session:sequence").
@@ -121,6 +144,10 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
   };
   std::optional<EdgeAccuracy> absolute;
   std::optional<RelativeAccuracy> relative;
+  // Dashes found as outlines of their own, where the map is (absolute) and after each tile's
+  // alignment (relative).
+  const DashRecallOptions dash_options;
+  std::optional<DashRecall> dashes_absolute, dashes_relative;
   if (result.reconstructed) {
     const std::vector<Edge> reconstructed = MapEdges(result.edges);
     EdgeEvalOptions eval_options;
@@ -134,6 +161,14 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
         EvaluateEdgesRelative(ground_truth, reconstructed, *seen, relative_options);
     if (!aligned.ok()) return aligned.status();
     relative = std::move(*aligned);
+    const std::vector<Edge> truth_dashes = GroundTruthDashes(world);
+    absl::StatusOr<DashRecall> found = DashesFound(truth_dashes, reconstructed, *seen, dash_options);
+    if (!found.ok()) return found.status();
+    dashes_absolute = *found;
+    found = DashesFound(truth_dashes, MoveEdgesByTile(reconstructed, *relative, processing_tile_of), *seen,
+                        dash_options);
+    if (!found.ok()) return found.status();
+    dashes_relative = *found;
   }
 
   // Trajectories.
@@ -235,6 +270,9 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
   if (relative) {
     j["accuracy"]["relative_tiles"] = {{"aligned", relative->num_tiles_aligned},
                                        {"unaligned", relative->num_tiles_unaligned}};
+    j["accuracy"]["dashes"] = {{"absolute", DashesToJson(*dashes_absolute)},
+                               {"relative", DashesToJson(*dashes_relative)},
+                               {"tolerance_m", dash_options.tolerance_m}};
   }
   j["map"] = {{"edges", result.edges.size()}};
   j["gps_bound_m"] = gps_bound.ok() ? nlohmann::json(*gps_bound) : nlohmann::json();
@@ -423,6 +461,11 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
                           absolute->all().rec_length_m, absolute->all().gt_length_m);
     accuracy_line("map accuracy, absolute", absolute->all(), absolute->thresholds_m);
     accuracy_line("map accuracy, relative", relative->accuracy.all(), relative->accuracy.thresholds_m);
+    for (const auto& [name, dashes] : {std::pair{"dashes apart, relative", &*dashes_relative},
+                                       std::pair{"dashes apart, absolute", &*dashes_absolute}}) {
+      absl::StrAppendFormat(&t, "  %-34s %.3f (%d of %d seen dashes; %d merged with another, %d missed)\n", name,
+                            dashes->recall(), dashes->separate, dashes->seen, dashes->merged, dashes->missed);
+    }
     for (const auto& [name, a] : absolute->classes) {
       if (name == std::string(kAllClasses)) continue;
       accuracy_line(absl::StrCat("  absolute, ", name).c_str(), a, absolute->thresholds_m);
