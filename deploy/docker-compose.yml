@@ -124,6 +124,9 @@ services:
     environment:
       SEMEDGE_DB_URL: postgresql://semedge_merge@postgis:5432/semedge
       SEMEDGE_DB_PASSWORD_FILE: /run/secrets/db_password_merge
+      # One thread per worker (scale with replicas): SuiteSparse's OpenMP threads would
+      # otherwise spin on the cores the other workers use.
+      OMP_NUM_THREADS: "1"
     secrets:
       - db_password_merge
     depends_on:
@@ -148,6 +151,7 @@ services:
     environment:
       SEMEDGE_DB_URL: postgresql://semedge_reconstruct@postgis:5432/semedge
       SEMEDGE_DB_PASSWORD_FILE: /run/secrets/db_password_reconstruct
+      OMP_NUM_THREADS: "1"  # as for merge
     secrets:
       - db_password_reconstruct
     depends_on:

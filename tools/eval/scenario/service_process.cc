@@ -32,6 +32,18 @@ absl::StatusOr<std::unique_ptr<ServiceProcess>> ServiceProcess::Start(const std:
   std::vector<char*> argv;
   for (std::string& arg : argv_storage) argv.push_back(arg.data());
   argv.push_back(nullptr);
+  // This environment, with one OpenMP thread unless it says otherwise: the workers run one
+  // thread each, and SuiteSparse's OpenMP threads would spin beside them. Built before the
+  // fork, as the child may only exec.
+  std::vector<char*> envp;
+  bool has_omp_threads = false;
+  for (char** variable = environ; *variable != nullptr; ++variable) {
+    envp.push_back(*variable);
+    has_omp_threads = has_omp_threads || std::strncmp(*variable, "OMP_NUM_THREADS=", 16) == 0;
+  }
+  std::string omp_threads = "OMP_NUM_THREADS=1";
+  if (!has_omp_threads) envp.push_back(omp_threads.data());
+  envp.push_back(nullptr);
   const pid_t pid = fork();
   if (pid < 0) {
     close(log);
@@ -42,7 +54,7 @@ absl::StatusOr<std::unique_ptr<ServiceProcess>> ServiceProcess::Start(const std:
     dup2(log, STDERR_FILENO);
     const int null = open("/dev/null", O_RDONLY);
     if (null >= 0) dup2(null, STDIN_FILENO);
-    execv(program.c_str(), argv.data());
+    execve(program.c_str(), argv.data(), envp.data());
     _exit(127);
   }
   close(log);
