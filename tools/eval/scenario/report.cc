@@ -34,9 +34,11 @@ constexpr double kFootprintRadiusM = 17.0;
 // Tiles with fewer keyframes are left out of the per-tile keyframe alignment.
 constexpr int kMinKeyframesPerAlignedTile = 10;
 
-std::vector<Edge> GroundTruth(const vehicle_sim::World& world) {
+// The ground truth's edges, or only the dashes of dashed lines (closed outlines).
+std::vector<Edge> GroundTruth(const vehicle_sim::World& world, bool dashes_only = false) {
   std::vector<Edge> edges;
   for (const vehicle_sim::GroundTruthEdge& gt : world.GroundTruthEdges()) {
+    if (dashes_only && gt.edge_type != vehicle_sim::EdgeType::kDash) continue;
     Edge edge;
     edge.edge_class = vehicle_sim::EdgeClassName(gt.edge_class);
     edge.closed = gt.closed;
@@ -44,20 +46,6 @@ std::vector<Edge> GroundTruth(const vehicle_sim::World& world) {
     edges.push_back(std::move(edge));
   }
   return edges;
-}
-
-// The ground truth's dashes of dashed lines, as closed outlines.
-std::vector<Edge> GroundTruthDashes(const vehicle_sim::World& world) {
-  std::vector<Edge> dashes;
-  for (const vehicle_sim::GroundTruthEdge& gt : world.GroundTruthEdges()) {
-    if (gt.edge_type != vehicle_sim::EdgeType::kDash) continue;
-    Edge dash;
-    dash.edge_class = vehicle_sim::EdgeClassName(gt.edge_class);
-    dash.closed = gt.closed;
-    dash.points = gt.points_in_enu;
-    dashes.push_back(std::move(dash));
-  }
-  return dashes;
 }
 
 nlohmann::json DashesToJson(const DashRecall& dashes) {
@@ -161,7 +149,7 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
         EvaluateEdgesRelative(ground_truth, reconstructed, *seen, relative_options);
     if (!aligned.ok()) return aligned.status();
     relative = std::move(*aligned);
-    const std::vector<Edge> truth_dashes = GroundTruthDashes(world);
+    const std::vector<Edge> truth_dashes = GroundTruth(world, /*dashes_only=*/true);
     absl::StatusOr<DashRecall> found = DashesFound(truth_dashes, reconstructed, *seen, dash_options);
     if (!found.ok()) return found.status();
     dashes_absolute = *found;
