@@ -32,10 +32,10 @@ case "$NAME" in
     MARTIN_ARGS=()
     [ -x "$MARTIN" ] && MARTIN_ARGS=(--martin "$MARTIN")
     exec build/bin/semedge-bench-tiles --out build/bench/tiles.json "${MARTIN_ARGS[@]}" "$@" ;;
-  # One thread, as the workers run (OMP_NUM_THREADS=1: SuiteSparse's OpenMP threads would
-  # otherwise spin beside it).
+  # One thread, as the workers run: merge and reconstruct solve with Ceres, whose SuiteSparse
+  # would otherwise start OpenMP threads that spin beside it (unless OMP_NUM_THREADS is set).
   sim | merge | reconstruct | load)
-    OMP_NUM_THREADS=1 exec "build/bin/semedge-bench-$NAME" --out "build/bench/$NAME.json" "$@" ;;
+    OMP_NUM_THREADS="${OMP_NUM_THREADS:-1}" exec "build/bin/semedge-bench-$NAME" --out "build/bench/$NAME.json" "$@" ;;
   # The standard scenario through the services: Vaduz, 20 sessions of 2 km, seed 1, GPS sigma
   # 1.5 m; the map's accuracy beside the GPS-averaging bound, the frontend's ATE beside the
   # merged one. The whole report is build/bench/eval/ (report.md, pictures).

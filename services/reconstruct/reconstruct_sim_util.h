@@ -9,8 +9,6 @@
 #include <string>
 #include <vector>
 
-#include <Eigen/Core>
-
 #include "absl/status/statusor.h"
 #include "clients/vehicle_sim/world/world.h"
 #include "common/geo/rigid3.h"

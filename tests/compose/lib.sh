@@ -194,9 +194,9 @@ native_reference() {
     --token_secret_file "$dir/token_secret.txt" 2>/dev/null | sed "s/^/$TEST_NAME:   /"
   [ "${PIPESTATUS[0]}" -eq 0 ] || fail "native replay failed"
   say "native reference: merge and reconstruct (one worker each)"
-  SEMEDGE_DB_URL="$NATIVE_DB_URL" "$bin/semedge-merge" --poll_ms 500 >"$dir/merge.log" 2>&1 &
+  SEMEDGE_DB_URL="$NATIVE_DB_URL" OMP_NUM_THREADS=1 "$bin/semedge-merge" --poll_ms 500 >"$dir/merge.log" 2>&1 &
   NATIVE_PIDS+=($!)
-  SEMEDGE_DB_URL="$NATIVE_DB_URL" "$bin/semedge-reconstruct" --poll_ms 500 >"$dir/reconstruct.log" 2>&1 &
+  SEMEDGE_DB_URL="$NATIVE_DB_URL" OMP_NUM_THREADS=1 "$bin/semedge-reconstruct" --poll_ms 500 >"$dir/reconstruct.log" 2>&1 &
   NATIVE_PIDS+=($!)
   local deadline=$((SECONDS + 600))
   until [ "$(native_psql "SELECT count(*) FROM jobs WHERE state IN ('pending', 'running')")" = 0 ]; do

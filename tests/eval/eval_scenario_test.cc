@@ -6,12 +6,15 @@
 
 #include <filesystem>
 #include <fstream>
+#include <iterator>
+#include <string>
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
+#include "tools/eval/metrics/dash_recall.h"
 #include "tools/eval/scenario/report.h"
 #include "tools/eval/scenario/scenario.h"
 #include "tools/eval/scenario/sweep.h"
@@ -148,19 +151,26 @@ TEST_F(EvalScenarioTest, ServicesAndInprocReportTheSameData) {
     EXPECT_NEAR(a["rec_length_m"].get<double>(), b["rec_length_m"].get<double>(), 0.02) << kind;
     for (const char* t : {"0.05", "0.1", "0.2", "0.5"}) EXPECT_NEAR(a["f1"][t].get<double>(), b["f1"][t].get<double>(), 2e-3);
   }
-  // Dashes of dashed lines: every seen one is found apart, merged with another or missed, the
-  // same in both modes; after each tile's alignment a good share is found apart (0.49 with
-  // these two short drives; the standard scenario's figure is in scripts/bench.sh eval).
+  // Dashes of dashed lines: the same in both modes; after each tile's alignment a good share
+  // is found apart (0.49 with these two short drives; the standard scenario's figure comes
+  // from scripts/bench.sh eval, in build/bench/eval.json).
+  ASSERT_TRUE(services["accuracy"]["dashes"].is_object());
+  EXPECT_EQ(services["accuracy"]["dashes"]["tolerance_m"].get<double>(), DashRecallOptions().tolerance_m);
   for (const char* kind : {"absolute", "relative"}) {
     const nlohmann::json& a = services["accuracy"]["dashes"][kind];
     ASSERT_TRUE(a.is_object()) << kind;
-    EXPECT_GT(a["seen"].get<int>(), 10) << kind;
-    EXPECT_EQ(a["separate"].get<int>() + a["merged"].get<int>() + a["missed"].get<int>(), a["seen"].get<int>());
+    ASSERT_GT(a["seen"].get<int>(), 10) << kind;
     EXPECT_EQ(a["seen"], inproc["accuracy"]["dashes"][kind]["seen"]) << kind;
     EXPECT_NEAR(a["separate"].get<int>(), inproc["accuracy"]["dashes"][kind]["separate"].get<int>(), 1) << kind;
   }
   EXPECT_GT(services["accuracy"]["dashes"]["relative"]["recall"].get<double>(), 0.3)
       << services["accuracy"]["dashes"].dump();
+  {
+    std::ifstream md(*root_ / "services" / "report.md");
+    const std::string text((std::istreambuf_iterator<char>(md)), std::istreambuf_iterator<char>());
+    EXPECT_NE(text.find("dashes apart, absolute"), std::string::npos);
+    EXPECT_NE(text.find("dashes apart, relative"), std::string::npos);
+  }
   // Two sessions: the map lies within decimetres of the truth, its shape closer still.
   EXPECT_GT(services["accuracy"]["absolute"]["all"]["f1"]["0.5"].get<double>(), 0.4);
   EXPECT_GT(services["accuracy"]["relative"]["all"]["f1"]["0.2"].get<double>(),

@@ -1,6 +1,7 @@
 #pragma once
 
 #include <algorithm>
+#include <cmath>
 #include <fstream>
 #include <string>
 #include <vector>
@@ -20,7 +21,10 @@ inline double Percentile(std::vector<double>& values, double q) {
 // A flat JSON object written key by key, for build/bench/NAME.json.
 class JsonReport {
  public:
-  void Add(const std::string& key, double value) { Append(absl::StrCat("\"", key, "\": ", value)); }
+  // A value that is not finite (no figure) is written as null.
+  void Add(const std::string& key, double value) {
+    Append(absl::StrCat("\"", key, "\": ", std::isfinite(value) ? absl::StrCat(value) : std::string("null")));
+  }
   void AddString(const std::string& key, const std::string& value) {
     Append(absl::StrCat("\"", key, "\": \"", value, "\""));
   }

@@ -286,7 +286,7 @@ int Run() {
   const double ms_per_keyframe = 1e3 * summary.total_seconds / std::max(1, summary.num_keyframes);
   const eval::ClassAccuracy& all = relative->accuracy.all();
   std::printf(
-      "relative F1@0.05 %.3f F1@0.1 %.3f F1@0.2 %.3f mean %.4f m vertical %.4f m | dashes %d of %d separate "
+      "relative F1@0.05 %.3f F1@0.1 %.3f F1@0.2 %.3f mean %.4f m vertical %.4f m | dashes (absolute) %d of %d apart "
       "(%d merged, %d missed) = %.3f | %.2f ms per keyframe (%d keyframes, %.2f s) | grid %.1f MB, peak RSS %.0f MB "
       "(%.0f MB before reconstructing)\n",
       all.f1[0], all.f1[1], all.f1[2], all.mean_m, all.mean_vertical_m, dashes.separate, dashes.seen, dashes.merged,

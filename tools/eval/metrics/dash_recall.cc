@@ -38,6 +38,7 @@ double DistanceToRing(const Eigen::Vector2d& p, const std::vector<Eigen::Vector3
 // tolerance) cover.
 class OutlineIndex {
  public:
+  // About a dash's length: most outlines fall in a few cells, and a lookup tests few.
   static constexpr double kCellM = 4.0;
 
   OutlineIndex(const std::vector<Edge>& edges, const DashRecallOptions& options)
@@ -82,7 +83,7 @@ class OutlineIndex {
 
 absl::Status DashRecallOptions::Validate() const {
   if (!(tolerance_m >= 0.0 && tolerance_m <= 10.0)) {
-    return absl::InvalidArgumentError("tolerance_m: must lie in [0, 10]");
+    return absl::InvalidArgumentError(absl::StrCat("tolerance_m: ", tolerance_m, ", need [0, 10]"));
   }
   if (marking_class.empty()) return absl::InvalidArgumentError("marking_class: empty");
   return absl::OkStatus();

@@ -23,19 +23,20 @@ namespace semedge::eval {
 //   if (dashes.ok()) std::cout << dashes->separate << " of " << dashes->seen;
 struct DashRecallOptions {
   // Metres. It forgives an outline a small offset from the truth (a centre just outside a
-  // 12 cm wide outline), and stays far below the gaps between dashes and the spacing of lines,
+  // 15 cm wide outline), and stays far below the gaps between dashes and the spacing of lines,
   // so that no outline holds a neighbouring dash by the tolerance alone.
   double tolerance_m = 0.25;
+  // The class (Edge::edge_class) of the reconstructed outlines that may hold dashes.
   std::string marking_class = "lane_marking";
 
   absl::Status Validate() const;
 };
 
 struct DashRecall {
-  int seen = 0;
-  int separate = 0;
-  int merged = 0;
-  int missed = 0;
+  int seen = 0;      // ground-truth dashes wholly inside the coverage
+  int separate = 0;  // held by an outline that holds no other dash
+  int merged = 0;    // held only by outlines that hold other dashes too
+  int missed = 0;    // held by no outline
   // separate / seen; NaN when no dash was seen.
   double recall() const;
 };

@@ -7,7 +7,7 @@
 namespace semedge::eval {
 namespace {
 
-// A closed rectangle along x: [x0, x1] x [y - 0.06, y + 0.06], like a 12 cm wide dash.
+// A closed rectangle along x: [x0, x1] x [y - 0.06, y + 0.06], a 12 cm wide dash.
 Edge Rectangle(double x0, double x1, double y, const std::string& edge_class = "lane_marking") {
   Edge edge;
   edge.edge_class = edge_class;
@@ -64,6 +64,29 @@ TEST(DashesFoundTest, AnOutlineThatAlsoHoldsAnUnseenDashMergesIt) {
   EXPECT_EQ(recall->merged, 1);
 }
 
+TEST(DashesFoundTest, AnOutlineOfItsOwnCountsThoughAFusedOneHoldsItToo) {
+  const std::vector<Edge> truth = DashedLine(2);
+  // Dash 0 has an outline of its own and lies in one fused with dash 1 (overlapping outlines
+  // of two tiles' margins, say); dash 1 has only the fused one.
+  const std::vector<Edge> map = {Rectangle(0.0, 3.0, 0.0), Rectangle(0.0, 12.0, 0.0)};
+  absl::StatusOr<DashRecall> recall = DashesFound(truth, map, Coverage::Everywhere(), {});
+  ASSERT_TRUE(recall.ok()) << recall.status();
+  EXPECT_EQ(recall->separate, 1);
+  EXPECT_EQ(recall->merged, 1);
+}
+
+TEST(DashesFoundTest, ADashPartlyOutsideTheCoverageIsNotSeen) {
+  const std::vector<Edge> truth = DashedLine(1);
+  // Covers the dash's first metre and a half only.
+  absl::StatusOr<Coverage> seen = Coverage::FromDisks({Eigen::Vector2d(0.0, 0.0)}, 1.5);
+  ASSERT_TRUE(seen.ok()) << seen.status();
+  ASSERT_TRUE(seen->Contains({0.0, 0.0}));
+  ASSERT_FALSE(seen->Contains({3.0, 0.06}));
+  absl::StatusOr<DashRecall> recall = DashesFound(truth, {Rectangle(0.0, 3.0, 0.0)}, *seen, {});
+  ASSERT_TRUE(recall.ok()) << recall.status();
+  EXPECT_EQ(recall->seen, 0);
+}
+
 TEST(DashesFoundTest, OnlyClosedOutlinesOfTheMarkingClassHoldDashes) {
   const std::vector<Edge> truth = DashedLine(1);
   Edge open = Rectangle(0.0, 3.0, 0.0);
@@ -91,17 +114,34 @@ TEST(DashesFoundTest, RejectsBadInputNamingTheField) {
   truth = DashedLine(1);
   truth[0].points.resize(2);
   recall = DashesFound(truth, {}, Coverage::Everywhere(), {});
+  EXPECT_EQ(recall.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_EQ(recall.status().message(), "dashes[0].points: 2 points, need 3");
+
+  truth = DashedLine(2);
+  truth[1].points[0].y() = INFINITY;
+  recall = DashesFound(truth, {}, Coverage::Everywhere(), {});
+  EXPECT_EQ(recall.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(recall.status().message(), "dashes[1].points[0]: not finite");
 
   std::vector<Edge> map = {Rectangle(0.0, 3.0, 0.0)};
   map[0].points[2].x() = NAN;
   recall = DashesFound(DashedLine(1), map, Coverage::Everywhere(), {});
+  EXPECT_EQ(recall.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_EQ(recall.status().message(), "reconstructed[0].points[2]: not finite");
 
   DashRecallOptions options;
   options.tolerance_m = -1.0;
   recall = DashesFound(DashedLine(1), {}, Coverage::Everywhere(), options);
-  EXPECT_EQ(recall.status().message(), "tolerance_m: must lie in [0, 10]");
+  EXPECT_EQ(recall.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(recall.status().message(), "tolerance_m: -1, need [0, 10]");
+  options.tolerance_m = NAN;
+  recall = DashesFound(DashedLine(1), {}, Coverage::Everywhere(), options);
+  EXPECT_EQ(recall.status().message(), "tolerance_m: nan, need [0, 10]");
+  options = DashRecallOptions();
+  options.marking_class.clear();
+  recall = DashesFound(DashedLine(1), {}, Coverage::Everywhere(), options);
+  EXPECT_EQ(recall.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(recall.status().message(), "marking_class: empty");
 }
 
 }  // namespace

@@ -301,6 +301,15 @@ absl::Status RelativeEvalOptions::Validate() const {
   return absl::OkStatus();
 }
 
+namespace {
+
+// The tiling of `options`: theirs, or squares of tile_size_m.
+TileOfFn TilingOf(const RelativeEvalOptions& options) {
+  return options.tile_of ? options.tile_of : SquareTiles(options.tile_size_m);
+}
+
+}  // namespace
+
 absl::StatusOr<RelativeAccuracy> EvaluateEdgesRelative(const std::vector<Edge>& ground_truth,
                                                        const std::vector<Edge>& reconstructed,
                                                        const Coverage& coverage,
@@ -313,7 +322,7 @@ absl::StatusOr<RelativeAccuracy> EvaluateEdgesRelative(const std::vector<Edge>& 
   const double cell_m = options.eval.max_match_distance_m;
   const SegmentIndex gt_index(
       SegmentsOfEdges(ground_truth, prepared->gt_class_of_edge, cell_m), num_classes, cell_m);
-  const TileOfFn tile_of = options.tile_of ? options.tile_of : SquareTiles(options.tile_size_m);
+  const TileOfFn tile_of = TilingOf(options);
 
   const std::vector<EdgeSample>& samples = prepared->rec_samples;
   std::vector<TileId> rec_tiles;
@@ -326,7 +335,6 @@ absl::StatusOr<RelativeAccuracy> EvaluateEdgesRelative(const std::vector<Edge>& 
 
   RelativeAccuracy result;
   const TileAligner aligner(&gt_index, options.alignment);
-  const std::map<TileId, Rigid2d>& gt_from_rec = result.gt_from_rec;
   std::vector<Eigen::Vector3d> points_m;
   std::vector<int> class_ids;
   for (const auto& [tile, indices] : samples_of_tile) {
@@ -353,16 +361,16 @@ absl::StatusOr<RelativeAccuracy> EvaluateEdgesRelative(const std::vector<Edge>& 
   std::vector<Eigen::Vector3d> rec_points_m;
   rec_points_m.reserve(samples.size());
   for (size_t i = 0; i < samples.size(); ++i) {
-    const auto it = gt_from_rec.find(rec_tiles[i]);
-    rec_points_m.push_back(it == gt_from_rec.end() ? samples[i].point_m
+    const auto it = result.gt_from_rec.find(rec_tiles[i]);
+    rec_points_m.push_back(it == result.gt_from_rec.end() ? samples[i].point_m
                                                    : it->second * samples[i].point_m);
   }
   std::vector<SegmentIndex::Segment> rec_segments =
       SegmentsOfEdges(reconstructed, prepared->rec_class_of_edge, cell_m);
   for (SegmentIndex::Segment& segment : rec_segments) {
     const Eigen::Vector2d midpoint_m = 0.5 * (segment.a_m.head<2>() + segment.b_m.head<2>());
-    const auto it = gt_from_rec.find(tile_of(midpoint_m));
-    if (it == gt_from_rec.end()) continue;
+    const auto it = result.gt_from_rec.find(tile_of(midpoint_m));
+    if (it == result.gt_from_rec.end()) continue;
     segment.a_m = it->second * segment.a_m;
     segment.b_m = it->second * segment.b_m;
   }
@@ -371,14 +379,17 @@ absl::StatusOr<RelativeAccuracy> EvaluateEdgesRelative(const std::vector<Edge>& 
   return result;
 }
 
-std::vector<Edge> MoveEdgesByTile(const std::vector<Edge>& edges, const RelativeAccuracy& relative,
-                                  const TileOfFn& tile_of) {
+std::vector<Edge> MoveEdgesByTile(const std::vector<Edge>& edges,
+                                  const RelativeAccuracy& relative,
+                                  const RelativeEvalOptions& options) {
+  const TileOfFn tile_of = TilingOf(options);
   std::vector<Edge> moved = edges;
   for (Edge& edge : moved) {
     if (edge.points.empty()) continue;
     Eigen::Vector2d mean = Eigen::Vector2d::Zero();
     for (const Eigen::Vector3d& p : edge.points) mean += p.head<2>();
-    const auto it = relative.gt_from_rec.find(tile_of(mean / static_cast<double>(edge.points.size())));
+    const auto it =
+        relative.gt_from_rec.find(tile_of(mean / static_cast<double>(edge.points.size())));
     if (it == relative.gt_from_rec.end()) continue;
     for (Eigen::Vector3d& p : edge.points) p = it->second * p;
   }

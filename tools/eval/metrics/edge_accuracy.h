@@ -147,8 +147,10 @@ absl::StatusOr<RelativeAccuracy> EvaluateEdgesRelative(const std::vector<Edge>& 
 
 // `edges` moved by the alignments of `relative`, each edge whole by the tile of the mean of its
 // vertices (edges of unaligned tiles stay as they are): for small outlines such as dashes,
-// which should not be torn apart at a tile border. tile_of as RelativeEvalOptions used.
-std::vector<Edge> MoveEdgesByTile(const std::vector<Edge>& edges, const RelativeAccuracy& relative,
-                                  const TileOfFn& tile_of);
+// which should not be torn apart at a tile border. `options` are those `relative` was
+// computed with (their tiling).
+std::vector<Edge> MoveEdgesByTile(const std::vector<Edge>& edges,
+                                  const RelativeAccuracy& relative,
+                                  const RelativeEvalOptions& options);
 
 }  // namespace semedge::eval

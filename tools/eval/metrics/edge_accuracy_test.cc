@@ -298,7 +298,7 @@ TEST(EdgeAccuracyRelative, EachTileGetsItsOwnAlignment) {
   ASSERT_EQ(relative->gt_from_rec.size(), 2u);
 
   // Edges moved by their tile's alignment land on the truth, each whole.
-  const std::vector<Edge> moved = MoveEdgesByTile(rec, *relative, SquareTiles(400.0));
+  const std::vector<Edge> moved = MoveEdgesByTile(rec, *relative, RelativeEvalOptions());
   ASSERT_EQ(moved.size(), gt.size());
   double worst_m = 0.0;
   for (size_t e = 0; e < moved.size(); ++e) {
@@ -308,6 +308,21 @@ TEST(EdgeAccuracyRelative, EachTileGetsItsOwnAlignment) {
     }
   }
   EXPECT_LT(worst_m, 1e-6);
+  // An edge across the border goes with the tile of its vertex mean (the west one here), all
+  // of it; one in a tile without samples stays where it is.
+  Edge across;
+  across.edge_class = rec[0].edge_class;
+  across.points = {{390, 10, 0}, {395, 10, 0}, {398, 10, 0}, {405, 10, 0}};
+  Edge elsewhere = across;
+  for (Eigen::Vector3d& p : elsewhere.points) p.x() += 2000;
+  const std::vector<Edge> extra = MoveEdgesByTile({across, elsewhere}, *relative, RelativeEvalOptions());
+  ASSERT_EQ(extra.size(), 2u);
+  const Rigid2d& west = relative->gt_from_rec.at(SquareTileId(0, 0));
+  for (size_t i = 0; i < across.points.size(); ++i) {
+    EXPECT_LT((extra[0].points[i] - west * across.points[i]).norm(), 1e-12) << i;
+    EXPECT_EQ(extra[1].points[i], elsewhere.points[i]) << i;
+  }
+  EXPECT_GT((extra[0].points[3] - across.points[3]).norm(), 0.1);
 
   // A caller's tiling: everything in one tile cannot fit both offsets.
   RelativeEvalOptions one_tile;

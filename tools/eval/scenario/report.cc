@@ -153,7 +153,7 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
     absl::StatusOr<DashRecall> found = DashesFound(truth_dashes, reconstructed, *seen, dash_options);
     if (!found.ok()) return found.status();
     dashes_absolute = *found;
-    found = DashesFound(truth_dashes, MoveEdgesByTile(reconstructed, *relative, processing_tile_of), *seen,
+    found = DashesFound(truth_dashes, MoveEdgesByTile(reconstructed, *relative, relative_options), *seen,
                         dash_options);
     if (!found.ok()) return found.status();
     dashes_relative = *found;
@@ -449,8 +449,8 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
                           absolute->all().rec_length_m, absolute->all().gt_length_m);
     accuracy_line("map accuracy, absolute", absolute->all(), absolute->thresholds_m);
     accuracy_line("map accuracy, relative", relative->accuracy.all(), relative->accuracy.thresholds_m);
-    for (const auto& [name, dashes] : {std::pair{"dashes apart, relative", &*dashes_relative},
-                                       std::pair{"dashes apart, absolute", &*dashes_absolute}}) {
+    for (const auto& [name, dashes] : {std::pair{"dashes apart, absolute", &*dashes_absolute},
+                                       std::pair{"dashes apart, relative", &*dashes_relative}}) {
       absl::StrAppendFormat(&t, "  %-34s %.3f (%d of %d seen dashes; %d merged with another, %d missed)\n", name,
                             dashes->recall(), dashes->separate, dashes->seen, dashes->merged, dashes->missed);
     }

@@ -8,6 +8,7 @@
 #include <unistd.h>
 
 #include <cerrno>
+#include <cstdlib>
 #include <cstring>
 #include <deque>
 #include <fstream>
@@ -16,12 +17,15 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 
+extern char** environ;
+
 namespace semedge::eval {
 
 absl::StatusOr<std::unique_ptr<ServiceProcess>> ServiceProcess::Start(const std::string& name,
                                                                        const std::string& program,
                                                                        const std::vector<std::string>& args,
-                                                                       const std::string& log_path) {
+                                                                       const std::string& log_path,
+                                                                       std::vector<std::string> defaults) {
   if (access(program.c_str(), X_OK) != 0) {
     return absl::NotFoundError(absl::StrCat(name, ": ", program, " is not an executable (built?)"));
   }
@@ -32,17 +36,14 @@ absl::StatusOr<std::unique_ptr<ServiceProcess>> ServiceProcess::Start(const std:
   std::vector<char*> argv;
   for (std::string& arg : argv_storage) argv.push_back(arg.data());
   argv.push_back(nullptr);
-  // This environment, with one OpenMP thread unless it says otherwise: the workers run one
-  // thread each, and SuiteSparse's OpenMP threads would spin beside them. Built before the
-  // fork, as the child may only exec.
+  // This environment and the defaults it does not set, built before the fork (the child may
+  // only exec).
   std::vector<char*> envp;
-  bool has_omp_threads = false;
-  for (char** variable = environ; *variable != nullptr; ++variable) {
-    envp.push_back(*variable);
-    has_omp_threads = has_omp_threads || std::strncmp(*variable, "OMP_NUM_THREADS=", 16) == 0;
+  for (char** variable = environ; *variable != nullptr; ++variable) envp.push_back(*variable);
+  for (std::string& variable : defaults) {
+    const std::string name = variable.substr(0, variable.find('='));
+    if (std::getenv(name.c_str()) == nullptr) envp.push_back(variable.data());
   }
-  std::string omp_threads = "OMP_NUM_THREADS=1";
-  if (!has_omp_threads) envp.push_back(omp_threads.data());
   envp.push_back(nullptr);
   const pid_t pid = fork();
   if (pid < 0) {

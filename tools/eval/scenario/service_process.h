@@ -23,10 +23,13 @@ namespace semedge::eval {
 
 class ServiceProcess {
  public:
+  // The child has this process's environment plus `defaults` ("NAME=value"), each only where
+  // this environment does not set that name.
   static absl::StatusOr<std::unique_ptr<ServiceProcess>> Start(const std::string& name,
                                                                 const std::string& program,
                                                                 const std::vector<std::string>& args,
-                                                                const std::string& log_path);
+                                                                const std::string& log_path,
+                                                                std::vector<std::string> defaults = {});
   ~ServiceProcess();
   ServiceProcess(const ServiceProcess&) = delete;
   ServiceProcess& operator=(const ServiceProcess&) = delete;
