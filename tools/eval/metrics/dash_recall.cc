@@ -108,14 +108,12 @@ absl::StatusOr<DashRecall> DashesFound(const std::vector<Edge>& dashes,
       return absl::InvalidArgumentError(
           absl::StrCat("dashes[", d, "].points: ", dashes[d].points.size(), " points, need 3"));
     }
-    Eigen::Vector2d centre = Eigen::Vector2d::Zero();
-    for (const Eigen::Vector3d& p : dashes[d].points) centre += p.head<2>();
-    centres.push_back(centre / static_cast<double>(dashes[d].points.size()));
+    centres.push_back(HorizontalVertexMean(dashes[d]));
   }
 
   const OutlineIndex outlines(reconstructed, options);
   // How many dashes each outline holds.
-  std::unordered_map<size_t, int> dashes_held;
+  std::vector<int> dashes_held(reconstructed.size(), 0);
   std::vector<std::vector<size_t>> holders(dashes.size());
   for (size_t d = 0; d < dashes.size(); ++d) {
     holders[d] = outlines.Holding(centres[d]);

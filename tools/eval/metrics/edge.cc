@@ -47,4 +47,10 @@ double PolylineLengthM(const Edge& edge) {
   return length_m;
 }
 
+Eigen::Vector2d HorizontalVertexMean(const Edge& edge) {
+  Eigen::Vector2d sum = Eigen::Vector2d::Zero();
+  for (const Eigen::Vector3d& p : edge.points) sum += p.head<2>();
+  return sum / static_cast<double>(edge.points.size());
+}
+
 }  // namespace semedge::eval

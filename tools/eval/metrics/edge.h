@@ -37,4 +37,7 @@ absl::Status ValidateEdges(const std::vector<Edge>& edges, std::string_view name
 // Arc length of the polyline in 3D, including the closing segment of a closed one.
 double PolylineLengthM(const Edge& edge);
 
+// The mean of the points' horizontal positions (an outline's centre); `edge` must have points.
+Eigen::Vector2d HorizontalVertexMean(const Edge& edge);
+
 }  // namespace semedge::eval

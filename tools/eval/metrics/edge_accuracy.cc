@@ -386,10 +386,7 @@ std::vector<Edge> MoveEdgesByTile(const std::vector<Edge>& edges,
   std::vector<Edge> moved = edges;
   for (Edge& edge : moved) {
     if (edge.points.empty()) continue;
-    Eigen::Vector2d mean = Eigen::Vector2d::Zero();
-    for (const Eigen::Vector3d& p : edge.points) mean += p.head<2>();
-    const auto it =
-        relative.gt_from_rec.find(tile_of(mean / static_cast<double>(edge.points.size())));
+    const auto it = relative.gt_from_rec.find(tile_of(HorizontalVertexMean(edge)));
     if (it == relative.gt_from_rec.end()) continue;
     for (Eigen::Vector3d& p : edge.points) p = it->second * p;
   }
