@@ -363,7 +363,7 @@ absl::StatusOr<RelativeAccuracy> EvaluateEdgesRelative(const std::vector<Edge>& 
   for (size_t i = 0; i < samples.size(); ++i) {
     const auto it = result.gt_from_rec.find(rec_tiles[i]);
     rec_points_m.push_back(it == result.gt_from_rec.end() ? samples[i].point_m
-                                                   : it->second * samples[i].point_m);
+                                                          : it->second * samples[i].point_m);
   }
   std::vector<SegmentIndex::Segment> rec_segments =
       SegmentsOfEdges(reconstructed, prepared->rec_class_of_edge, cell_m);
