@@ -9,6 +9,7 @@
 
 #include <libpq-fe.h>
 
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/strip.h"
 #include "common/util/status_macros.h"
@@ -60,7 +61,31 @@ constexpr std::array<std::pair<const char*, const char*>, 6> kNetworkDefaults = 
     {"tcp_user_timeout", "20000"},
 }};
 
+// The server's counterparts of libpq's settings above, which it applies to its own end of
+// the connection.
+constexpr std::array<std::pair<const char*, const char*>, 4> kServerNetworkSettings = {{
+    {"keepalives_idle", "tcp_keepalives_idle"},
+    {"keepalives_interval", "tcp_keepalives_interval"},
+    {"keepalives_count", "tcp_keepalives_count"},
+    {"tcp_user_timeout", "tcp_user_timeout"},
+}};
+
 }  // namespace
+
+absl::Status Connection::ShareNetworkSettings() {
+  const char* host = PQhost(conn_);
+  if (host == nullptr || host[0] == '/' || host[0] == '@') return absl::OkStatus();  // a Unix socket
+  const bool keepalives = Option("keepalives").value_or("1") != "0";
+  std::string sql;
+  for (const auto& [client, server] : kServerNetworkSettings) {
+    if (!keepalives && std::string_view(server).rfind("tcp_keepalives", 0) == 0) continue;
+    int value = 0;
+    // Unset or 0 leaves the server's default (the kernel's) in place.
+    if (!absl::SimpleAtoi(Option(client).value_or(""), &value) || value <= 0) continue;
+    absl::StrAppend(&sql, "SET ", server, " = ", value, "; ");
+  }
+  return sql.empty() ? absl::OkStatus() : ExecScript(sql);
+}
 
 absl::StatusOr<Connection> Connection::Open(const std::string& conninfo) {
   std::array<const char*, kNetworkDefaults.size() + 2> keywords{};
@@ -80,7 +105,9 @@ absl::StatusOr<Connection> Connection::Open(const std::string& conninfo) {
   }
   // Notices (e.g. "relation already exists, skipping") are not errors; keep stderr clean.
   PQsetNoticeProcessor(conn, [](void*, const char*) {}, nullptr);
-  return Connection(conn);
+  Connection connection(conn);
+  SEMEDGE_RETURN_IF_ERROR(connection.ShareNetworkSettings());
+  return connection;
 }
 
 Connection::~Connection() {

@@ -74,7 +74,10 @@ class Connection {
   // `conninfo`: a libpq connection string or postgresql:// URL. Over TCP a lost peer is
   // noticed within about half a minute, not the kernel's quarter of an hour: the connect
   // timeout, TCP keepalives and the TCP user timeout have defaults (kNetworkDefaults) that
-  // the conninfo's own settings override.
+  // the conninfo's own settings override. The server gets the same keepalives and user
+  // timeout for its end (tcp_keepalives_*, tcp_user_timeout): when a client vanishes inside a
+  // transaction, say a worker cut off while it completes a job, the server ends the session
+  // and its row locks go with it, instead of holding them for the kernel's two hours.
   static absl::StatusOr<Connection> Open(const std::string& conninfo);
 
   ~Connection();
@@ -113,6 +116,8 @@ class Connection {
 
  private:
   explicit Connection(pg_conn* conn) : conn_(conn) {}
+  // Sets the server's TCP keepalives and user timeout to this connection's own (over TCP).
+  absl::Status ShareNetworkSettings();
   absl::Status ErrorStatus(pg_result* result, const std::string& what) const;
   // `result` as a Result, or its error (the result then freed).
   absl::StatusOr<Result> Checked(pg_result* result, const std::string& what);

@@ -3,7 +3,11 @@
 #include <gtest/gtest.h>
 #include <libpq-fe.h>
 
+#include <memory>
+#include <string>
+
 #include "absl/strings/match.h"
+#include "common/db/embedded_postgis.h"
 #include "common/db/test_database.h"
 
 namespace semedge::db {
@@ -111,6 +115,45 @@ TEST(Connection, HasNetworkTimeoutsThatTheConninfoOverrides) {
   ASSERT_TRUE(overridden.ok()) << overridden.status();
   EXPECT_EQ(overridden->Option("keepalives_idle"), "42");
   EXPECT_EQ(overridden->Option("keepalives_count"), "3");
+}
+
+// The server's own settings (pg_settings, in its base units) for this connection.
+std::string ServerSetting(Connection& conn, const std::string& name) {
+  absl::StatusOr<Result> r = conn.Exec("SELECT setting FROM pg_settings WHERE name = $1", {Param::Text(name)});
+  return r.ok() && r->rows() == 1 ? std::string(r->Get(0, 0)) : "?";
+}
+
+TEST(Connection, GivesTheServerItsKeepalivesOverTcp) {
+  EmbeddedPostgis::Options options;
+  options.listen_tcp = true;
+  absl::StatusOr<std::unique_ptr<EmbeddedPostgis>> pg = EmbeddedPostgis::Start(options);
+  ASSERT_TRUE(pg.ok()) << pg.status();
+  ASSERT_FALSE((*pg)->tcp_conninfo().empty());
+
+  absl::StatusOr<Connection> conn = Connection::Open((*pg)->tcp_conninfo());
+  ASSERT_TRUE(conn.ok()) << conn.status();
+  EXPECT_EQ(ServerSetting(*conn, "tcp_keepalives_idle"), "10");
+  EXPECT_EQ(ServerSetting(*conn, "tcp_keepalives_interval"), "5");
+  EXPECT_EQ(ServerSetting(*conn, "tcp_keepalives_count"), "3");
+  EXPECT_EQ(ServerSetting(*conn, "tcp_user_timeout"), "20000");
+
+  // The conninfo's own values reach the server too; without keepalives the kernel's stay.
+  absl::StatusOr<Connection> own = Connection::Open((*pg)->tcp_conninfo() + " keepalives_idle=42 tcp_user_timeout=7000");
+  ASSERT_TRUE(own.ok()) << own.status();
+  EXPECT_EQ(ServerSetting(*own, "tcp_keepalives_idle"), "42");
+  EXPECT_EQ(ServerSetting(*own, "tcp_user_timeout"), "7000");
+  absl::StatusOr<Connection> off = Connection::Open((*pg)->tcp_conninfo() + " keepalives=0");
+  ASSERT_TRUE(off.ok()) << off.status();
+  absl::StatusOr<Result> source =
+      off->Exec("SELECT source FROM pg_settings WHERE name = 'tcp_keepalives_idle'");
+  ASSERT_TRUE(source.ok()) << source.status();
+  EXPECT_EQ(source->Get(0, 0), "default");
+  EXPECT_EQ(ServerSetting(*off, "tcp_user_timeout"), "20000");
+
+  // The Unix socket of the same server has nothing to set.
+  absl::StatusOr<Connection> local = Connection::Open((*pg)->conninfo());
+  ASSERT_TRUE(local.ok()) << local.status();
+  EXPECT_EQ(ServerSetting(*local, "tcp_keepalives_idle"), "0");
 }
 
 TEST(Connection, ReceivesNotifications) {

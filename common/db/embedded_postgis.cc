@@ -1,7 +1,10 @@
 #include "common/db/embedded_postgis.h"
 
+#include <arpa/inet.h>
 #include <fcntl.h>
+#include <netinet/in.h>
 #include <pwd.h>
+#include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -66,6 +69,22 @@ std::string ReadTail(const std::string& path) {
   return content.size() > 2000 ? content.substr(content.size() - 2000) : content;
 }
 
+// A TCP port on 127.0.0.1 that nobody listens on now (the kernel's pick).
+absl::StatusOr<int> FreeLoopbackPort() {
+  const int fd = socket(AF_INET, SOCK_STREAM, 0);
+  if (fd < 0) return absl::InternalError("embedded postgis: cannot open a socket");
+  sockaddr_in address{};
+  address.sin_family = AF_INET;
+  address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  address.sin_port = 0;
+  socklen_t length = sizeof(address);
+  const bool bound = bind(fd, reinterpret_cast<sockaddr*>(&address), sizeof(address)) == 0 &&
+                     getsockname(fd, reinterpret_cast<sockaddr*>(&address), &length) == 0;
+  close(fd);
+  if (!bound) return absl::InternalError("embedded postgis: no free port on 127.0.0.1");
+  return static_cast<int>(ntohs(address.sin_port));
+}
+
 }  // namespace
 
 EmbeddedPostgis::EmbeddedPostgis(Options options, std::string dir)
@@ -108,12 +127,17 @@ absl::StatusOr<std::unique_ptr<EmbeddedPostgis>> EmbeddedPostgis::Start(const Op
       "initdb", {"-D", pg->dir_ + "/data", "-U", "postgres", "-A", "trust", "-E", "UTF8",
                  "--no-locale", "--no-sync"});
   if (!status.ok()) return status;
-  pg->conninfo_ = absl::StrCat("host=", pg->dir_, " port=5432 user=postgres dbname=", options.database);
+  if (options.listen_tcp) {
+    absl::StatusOr<int> port = FreeLoopbackPort();
+    if (!port.ok()) return port.status();
+    pg->port_ = *port;
+  }
+  pg->conninfo_ = absl::StrCat("host=", pg->dir_, " port=", pg->port_, " user=postgres dbname=", options.database);
   status = pg->Launch();
   if (!status.ok()) return status;
 
   absl::StatusOr<Connection> admin =
-      Connection::Open(absl::StrCat("host=", pg->dir_, " port=5432 user=postgres dbname=postgres"));
+      Connection::Open(absl::StrCat("host=", pg->dir_, " port=", pg->port_, " user=postgres dbname=postgres"));
   if (!admin.ok()) return admin.status();
   absl::Status created = admin->ExecScript(absl::StrCat("CREATE DATABASE \"", options.database, "\""));
   if (!created.ok()) return created;
@@ -125,7 +149,8 @@ absl::StatusOr<std::unique_ptr<EmbeddedPostgis>> EmbeddedPostgis::Start(const Op
 }
 
 absl::Status EmbeddedPostgis::Launch() {
-  std::string settings = absl::StrCat("-c listen_addresses='' -k ", dir_,
+  std::string settings = absl::StrCat("-c listen_addresses='", options_.listen_tcp ? "127.0.0.1" : "",
+                                      "' -p ", port_, " -k ", dir_,
                                       " -c max_connections=", options_.max_connections,
                                       " -c shared_buffers=256MB");
   if (!options_.durable) {
@@ -155,7 +180,12 @@ absl::Status EmbeddedPostgis::Restart() {
 
 std::string EmbeddedPostgis::url() const {
   // libpq takes a socket directory as the host query parameter.
-  return absl::StrCat("postgresql:///", options_.database, "?host=", dir_, "&port=5432&user=postgres");
+  return absl::StrCat("postgresql:///", options_.database, "?host=", dir_, "&port=", port_, "&user=postgres");
+}
+
+std::string EmbeddedPostgis::tcp_conninfo() const {
+  if (!options_.listen_tcp) return "";
+  return absl::StrCat("host=127.0.0.1 port=", port_, " user=postgres dbname=", options_.database);
 }
 
 EmbeddedPostgis::~EmbeddedPostgis() {

@@ -8,8 +8,8 @@
 
 namespace semedge::db {
 
-// A throwaway PostgreSQL cluster with PostGIS in a temp dir, reachable only through a unix
-// socket in that dir; deleted when the object goes. For tests, the demo and benchmarks.
+// A throwaway PostgreSQL cluster with PostGIS in a temp dir, reachable through a unix socket
+// in that dir (and on 127.0.0.1 where asked); deleted when the object goes. For tests, the demo and benchmarks.
 // Run as root, the server runs as the `postgres` user (initdb refuses root).
 //
 //   auto pg = EmbeddedPostgis::Start(EmbeddedPostgis::Options());
@@ -24,6 +24,8 @@ class EmbeddedPostgis {
     // Durable commits (fsync); off makes tests fast, on makes benchmarks honest.
     bool durable = false;
     int max_connections = 200;
+    // Also listen on 127.0.0.1, at a port free at the start (tcp_conninfo()).
+    bool listen_tcp = false;
   };
 
   static absl::StatusOr<std::unique_ptr<EmbeddedPostgis>> Start(const Options& options);
@@ -33,6 +35,8 @@ class EmbeddedPostgis {
   const std::string& conninfo() const { return conninfo_; }
   // The same as a postgresql:// URL.
   std::string url() const;
+  // The database over TCP on 127.0.0.1 (Options::listen_tcp), else empty.
+  std::string tcp_conninfo() const;
   const std::string& dir() const { return dir_; }
 
   // Stops the server: `fast` rolls back open transactions and disconnects clients;
@@ -51,6 +55,8 @@ class EmbeddedPostgis {
   const std::string dir_;
   std::string bin_dir_;
   std::string conninfo_;
+  // The server's port, for TCP and the socket's name alike.
+  int port_ = 5432;
   bool running_ = false;
 };
 

@@ -68,6 +68,12 @@ port = 5432
 unix_socket_directories = '/run/postgresql'
 password_encryption = scram-sha-256
 log_line_prefix = '%m [%p] %q%u@%d '
+# A client gone without a word (a partition, a host lost) is noticed within about half a
+# minute, its session ended and its locks released; the kernel alone would wait two hours.
+tcp_keepalives_idle = 10
+tcp_keepalives_interval = 5
+tcp_keepalives_count = 3
+tcp_user_timeout = 20s
 CONF
   cat >>"$PGDATA/pg_hba.conf" <<'HBA'
 
