@@ -37,6 +37,14 @@ foreach(module core imgproc imgcodecs calib3d)
   target_link_libraries(semedge_opencv INTERFACE ${OPENCV_${module}_LIBRARY})
 endforeach()
 add_library(OpenCV::opencv ALIAS semedge_opencv)
+# CHOLMOD, the SuiteSparse Cholesky that Ceres solves large problems with: its nested
+# dissection orders them (common/slam/nested_dissection.h).
+find_path(CHOLMOD_INCLUDE_DIR cholmod.h PATH_SUFFIXES suitesparse REQUIRED)
+find_library(CHOLMOD_LIBRARY cholmod REQUIRED)
+add_library(semedge_cholmod INTERFACE)
+target_include_directories(semedge_cholmod INTERFACE ${CHOLMOD_INCLUDE_DIR})
+target_link_libraries(semedge_cholmod INTERFACE ${CHOLMOD_LIBRARY})
+add_library(SuiteSparse::cholmod ALIAS semedge_cholmod)
 pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)
 pkg_check_modules(GEOGRAPHICLIB REQUIRED IMPORTED_TARGET geographiclib)
 

@@ -1,5 +1,6 @@
 semedge_add_library(NAME slam
   SRCS
+    nested_dissection.cc
     pose_parameters.cc
     triangulation.cc
   PUBLIC_LINK
@@ -8,10 +9,13 @@ semedge_add_library(NAME slam
     Eigen3::Eigen
     absl::status
     absl::strings
+  PRIVATE_LINK
+    SuiteSparse::cholmod
 )
 semedge_add_test(NAME slam_test
   SRCS
     cost_functors_test.cc
+    nested_dissection_test.cc
     pose_parameters_test.cc
     triangulation_test.cc
   LINK

@@ -21,6 +21,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "common/slam/cost_functors.h"
+#include "common/slam/nested_dissection.h"
 #include "common/slam/pinhole_camera.h"
 #include "common/slam/pose_parameters.h"
 #include "common/submap/validate.h"
@@ -862,16 +863,28 @@ int NumFreeKeyframes(const Prepared& prepared, const MergeCore::Options& options
   return count;
 }
 
-// Runs one solve; returns whether its solution is usable and notes its termination.
+// Runs one solve; returns whether its solution is usable and notes its termination. With
+// `nested_dissection`, a solve by SuiteSparse is ordered by it.
 bool Solve(const char* name,
            const ceres::Solver::Options& solver_options,
+           bool nested_dissection,
            ceres::Problem* problem,
            double* initial_cost,
            double* final_cost,
            int* iterations,
            std::string* reason) {
   ceres::Solver::Summary summary;
-  ceres::Solve(solver_options, problem, &summary);
+  ceres::Solver::Options ordered = solver_options;
+  if (nested_dissection && ordered.sparse_linear_algebra_library_type == ceres::SUITE_SPARSE) {
+    absl::StatusOr<std::shared_ptr<ceres::ParameterBlockOrdering>> ordering =
+        slam::NestedDissectionOrdering(*problem);
+    if (!ordering.ok()) {
+      absl::StrAppend(reason, reason->empty() ? "" : " ", name, "=", ordering.status().message());
+      return false;
+    }
+    ordered.linear_solver_ordering = *std::move(ordering);
+  }
+  ceres::Solve(ordered, problem, &summary);
   if (initial_cost != nullptr) *initial_cost = summary.initial_cost;
   *final_cost = summary.final_cost;
   *iterations += static_cast<int>(summary.iterations.size());
@@ -921,6 +934,7 @@ bool RelaxPoseGraph(const Prepared& prepared,
                              options.pose_graph_max_iterations,
                              ceres::SPARSE_NORMAL_CHOLESKY,
                              NumFreeKeyframes(prepared, options)),
+               options.nested_dissection,
                &problem,
                round == 0 ? &summary->pose_graph_initial_cost : nullptr,
                &summary->pose_graph_final_cost,
@@ -1256,6 +1270,7 @@ bool BundleAdjust(const Prepared& prepared,
   for (int round = 0; round < options.bundle_rounds; ++round) {
     if (!Solve(absl::StrCat("bundle_", round).c_str(),
                solver_options,
+               options.nested_dissection,
                &problem,
                round == 0 ? &summary->bundle_initial_cost : nullptr,
                &summary->bundle_final_cost,

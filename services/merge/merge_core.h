@@ -385,6 +385,10 @@ class MergeCore {
     // is faster on large tiles; it may start OpenMP threads: run workers with
     // OMP_NUM_THREADS=1).
     int suite_sparse_min_keyframes = 1500;
+    // SuiteSparse's solves ordered by nested dissection (slam::NestedDissectionOrdering),
+    // not by Ceres's default minimum degree, which fills the factor in more where many
+    // sessions share the roads (scripts/bench.sh merge compares the two).
+    bool nested_dissection = true;
 
     absl::Status Validate() const;
   };

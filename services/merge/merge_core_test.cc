@@ -538,6 +538,43 @@ TEST_F(MergeCoreSimTest, SameInputGivesTheSameOutput) {
   EXPECT_EQ(first->summary.bundle_final_cost, second->summary.bundle_final_cost);
 }
 
+// SuiteSparse's solves, as large tiles get them, ordered by nested dissection: the same
+// solution as with Ceres's default ordering, and the same output for the same input.
+TEST_F(MergeCoreSimTest, NestedDissectionSolvesAsTheDefaultOrdering) {
+  MergeRequest request = SessionsRequest({kSessionA, kSessionB, "s266-0"});
+  MergeCore::Options options;
+  options.suite_sparse_min_keyframes = 1;
+  const MergeCore nested(options);
+  options.nested_dissection = false;
+  const MergeCore minimum_degree(options);
+  absl::StatusOr<MergeResult> first = nested.Merge(request);
+  absl::StatusOr<MergeResult> baseline = minimum_degree.Merge(request);
+  std::reverse(request.submaps.begin(), request.submaps.end());
+  absl::StatusOr<MergeResult> second = nested.Merge(request);
+  ASSERT_TRUE(first.ok()) << first.status();
+  ASSERT_TRUE(baseline.ok()) << baseline.status();
+  ASSERT_TRUE(second.ok()) << second.status();
+  ASSERT_TRUE(first->summary.success) << first->summary.reason;
+  ASSERT_TRUE(baseline->summary.success) << baseline->summary.reason;
+  ASSERT_GT(first->summary.num_closures_accepted, 0);
+  EXPECT_EQ(first->closure_status, baseline->closure_status);
+  ASSERT_EQ(first->keyframes.size(), baseline->keyframes.size());
+  ASSERT_EQ(first->keyframes.size(), second->keyframes.size());
+  double max_difference_m = 0.0;
+  for (size_t k = 0; k < first->keyframes.size(); ++k) {
+    const AlignedKeyframe& a = first->keyframes[k];
+    ASSERT_EQ(a.id, baseline->keyframes[k].id);
+    max_difference_m = std::max(
+        max_difference_m, (a.tile_from_vehicle.translation - baseline->keyframes[k].tile_from_vehicle.translation).norm());
+    EXPECT_EQ(a.tile_from_vehicle.translation, second->keyframes[k].tile_from_vehicle.translation) << a.id.ToString();
+    EXPECT_EQ(a.tile_from_vehicle.rotation.coeffs(), second->keyframes[k].tile_from_vehicle.rotation.coeffs())
+        << a.id.ToString();
+  }
+  EXPECT_LT(max_difference_m, 1e-6);
+  EXPECT_NEAR(first->summary.bundle_final_cost, baseline->summary.bundle_final_cost,
+              1e-3 * baseline->summary.bundle_final_cost);
+}
+
 TEST_F(MergeCoreSimTest, WarmStartsFromThePreviousSolution) {
   const MergeCore core(MergeCore::Options{});
   absl::StatusOr<MergeResult> previous = core.Merge(SessionsRequest({kSessionA, kSessionB}));

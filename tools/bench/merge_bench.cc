@@ -4,7 +4,8 @@
 // cross, and merges it with the first 1, 5, 10, 20 and 50 of its sessions (as many as
 // there are) exactly as semedge-merge does (MergeTileInputs, one thread), then once more
 // incrementally: the previous solution of all but the last session held, the last one
-// added. Prints seconds per tile, keyframes per second, peak memory per merge and the
+// added, and (--compare_ordering) the largest merge again without the nested dissection
+// ordering. Prints seconds per tile, keyframes per second, peak memory per merge and the
 // growth against the one-session merge of the same run: the cost per keyframe relative to it
 // (1.0 is linear growth) and the exponent between neighbouring session counts.
 // Figures also go to --out as JSON.
@@ -40,6 +41,8 @@ ABSL_FLAG(std::string, counts, "1,5,10,20,50", "session counts to merge");
 ABSL_FLAG(uint64_t, seed, 3, "seed of the drives");
 ABSL_FLAG(double, margin_m, 40.0, "tile margin, as semedge-merge --margin_m");
 ABSL_FLAG(std::string, out, "build/bench/merge.json", "JSON figures");
+ABSL_FLAG(bool, compare_ordering, true,
+          "merge the most sessions once more with Ceres's default ordering, as a baseline");
 
 namespace semedge::merge {
 namespace {
@@ -165,6 +168,18 @@ int Main() {
     std::fprintf(stderr, "merging %d sessions ...\n", n);
     runs.push_back(Merge(full, tile, testing::SubmapsOf(*recording, subset), {}, n, nullptr));
   }
+  // The largest merge once more with Ceres's default ordering, as a baseline of the nested
+  // dissection ordering (MergeCore::Options::nested_dissection).
+  Run minimum_degree;
+  if (absl::GetFlag(FLAGS_compare_ordering)) {
+    MergeCore::Options options;
+    options.nested_dissection = false;
+    const MergeCore baseline(options);
+    const int n = counts.back();
+    std::fprintf(stderr, "merging %d sessions with the default ordering ...\n", n);
+    const std::vector<std::string> subset(sessions.begin(), sessions.begin() + n);
+    minimum_degree = Merge(baseline, tile, testing::SubmapsOf(*recording, subset), {}, n, nullptr);
+  }
   // Incremental: the solution of all but the last session, held; the last one added.
   const int all = static_cast<int>(sessions.size());
   Run incremental;
@@ -207,6 +222,17 @@ int Main() {
   std::printf("  growth: seconds ~ sessions^%.2f from %d to %d sessions (target: near 1); "
               "%.0f keyframes/s per core at %d sessions (target >= 500)\n",
               growth, base.sessions, last.sessions, last.keyframes / last.seconds, last.sessions);
+  if (absl::GetFlag(FLAGS_compare_ordering)) {
+    std::printf("  ordering at %d sessions: nested dissection %.3f s (bundle %.3f s, %.0f MiB), Ceres's default "
+                "minimum degree %.3f s (bundle %.3f s, %.0f MiB): %.2fx the time, %.2fx the bundle adjustment\n",
+                last.sessions, last.seconds, last.bundle_s, last.peak_mib, minimum_degree.seconds,
+                minimum_degree.bundle_s, minimum_degree.peak_mib, last.seconds / minimum_degree.seconds,
+                last.bundle_s / minimum_degree.bundle_s);
+    report.Add("default_ordering_seconds", minimum_degree.seconds);
+    report.Add("default_ordering_bundle_s", minimum_degree.bundle_s);
+    report.Add("default_ordering_peak_rss_mib", minimum_degree.peak_mib);
+    report.Add("nested_dissection_vs_default", last.seconds / minimum_degree.seconds);
+  }
   if (all >= 2) {
     std::printf("  incremental: session %d added to the held solution of %d: %.3f s, %.0f keyframes/s "
                 "(%.2fx the full merge's time)\n",
