@@ -63,11 +63,17 @@ constexpr std::array<std::pair<const char*, const char*>, 6> kNetworkDefaults = 
 
 // The server's counterparts of libpq's settings above, which it applies to its own end of
 // the connection.
-constexpr std::array<std::pair<const char*, const char*>, 4> kServerNetworkSettings = {{
-    {"keepalives_idle", "tcp_keepalives_idle"},
-    {"keepalives_interval", "tcp_keepalives_interval"},
-    {"keepalives_count", "tcp_keepalives_count"},
-    {"tcp_user_timeout", "tcp_user_timeout"},
+struct ServerNetworkSetting {
+  const char* client;
+  const char* server;
+  // Off where the client turned keepalives off.
+  bool keepalive;
+};
+constexpr std::array<ServerNetworkSetting, 4> kServerNetworkSettings = {{
+    {"keepalives_idle", "tcp_keepalives_idle", true},
+    {"keepalives_interval", "tcp_keepalives_interval", true},
+    {"keepalives_count", "tcp_keepalives_count", true},
+    {"tcp_user_timeout", "tcp_user_timeout", false},
 }};
 
 }  // namespace
@@ -77,12 +83,12 @@ absl::Status Connection::ShareNetworkSettings() {
   if (host == nullptr || host[0] == '/' || host[0] == '@') return absl::OkStatus();  // a Unix socket
   const bool keepalives = Option("keepalives").value_or("1") != "0";
   std::string sql;
-  for (const auto& [client, server] : kServerNetworkSettings) {
-    if (!keepalives && std::string_view(server).rfind("tcp_keepalives", 0) == 0) continue;
+  for (const ServerNetworkSetting& setting : kServerNetworkSettings) {
+    if (setting.keepalive && !keepalives) continue;
     int value = 0;
     // Unset or 0 leaves the server's default (the kernel's) in place.
-    if (!absl::SimpleAtoi(Option(client).value_or(""), &value) || value <= 0) continue;
-    absl::StrAppend(&sql, "SET ", server, " = ", value, "; ");
+    if (!absl::SimpleAtoi(Option(setting.client).value_or(""), &value) || value <= 0) continue;
+    absl::StrAppend(&sql, "SET ", setting.server, " = ", value, "; ");
   }
   return sql.empty() ? absl::OkStatus() : ExecScript(sql);
 }
@@ -106,7 +112,11 @@ absl::StatusOr<Connection> Connection::Open(const std::string& conninfo) {
   // Notices (e.g. "relation already exists, skipping") are not errors; keep stderr clean.
   PQsetNoticeProcessor(conn, [](void*, const char*) {}, nullptr);
   Connection connection(conn);
-  SEMEDGE_RETURN_IF_ERROR(connection.ShareNetworkSettings());
+  // A server that refuses a setting (PostgreSQL 11 has no tcp_user_timeout, the last one)
+  // keeps those before it; only a connection lost here is an error.
+  if (absl::Status shared = connection.ShareNetworkSettings(); !shared.ok() && !connection.IsHealthy()) {
+    return shared;
+  }
   return connection;
 }
 
