@@ -68,12 +68,14 @@ struct ServerNetworkSetting {
   const char* server;
   // Off where the client turned keepalives off.
   bool keepalive;
+  // The first server version (PQserverVersion) that has it.
+  int min_server_version;
 };
 constexpr std::array<ServerNetworkSetting, 4> kServerNetworkSettings = {{
-    {"keepalives_idle", "tcp_keepalives_idle", true},
-    {"keepalives_interval", "tcp_keepalives_interval", true},
-    {"keepalives_count", "tcp_keepalives_count", true},
-    {"tcp_user_timeout", "tcp_user_timeout", false},
+    {"keepalives_idle", "tcp_keepalives_idle", true, 0},
+    {"keepalives_interval", "tcp_keepalives_interval", true, 0},
+    {"keepalives_count", "tcp_keepalives_count", true, 0},
+    {"tcp_user_timeout", "tcp_user_timeout", false, 120000},
 }};
 
 }  // namespace
@@ -82,15 +84,15 @@ absl::Status Connection::ShareNetworkSettings() {
   const char* host = PQhost(conn_);
   if (host == nullptr || host[0] == '/' || host[0] == '@') return absl::OkStatus();  // a Unix socket
   const bool keepalives = Option("keepalives").value_or("1") != "0";
-  std::string sql;
   for (const ServerNetworkSetting& setting : kServerNetworkSettings) {
     if (setting.keepalive && !keepalives) continue;
+    if (setting.min_server_version > PQserverVersion(conn_)) continue;
     int value = 0;
     // Unset or 0 leaves the server's default (the kernel's) in place.
     if (!absl::SimpleAtoi(Option(setting.client).value_or(""), &value) || value <= 0) continue;
-    absl::StrAppend(&sql, "SET ", setting.server, " = ", value, "; ");
+    SEMEDGE_RETURN_IF_ERROR(ExecScript(absl::StrCat("SET ", setting.server, " = ", value)));
   }
-  return sql.empty() ? absl::OkStatus() : ExecScript(sql);
+  return absl::OkStatus();
 }
 
 absl::StatusOr<Connection> Connection::Open(const std::string& conninfo) {
@@ -112,11 +114,7 @@ absl::StatusOr<Connection> Connection::Open(const std::string& conninfo) {
   // Notices (e.g. "relation already exists, skipping") are not errors; keep stderr clean.
   PQsetNoticeProcessor(conn, [](void*, const char*) {}, nullptr);
   Connection connection(conn);
-  // A server that refuses a setting (PostgreSQL 11 has no tcp_user_timeout, the last one)
-  // keeps those before it; only a connection lost here is an error.
-  if (absl::Status shared = connection.ShareNetworkSettings(); !shared.ok() && !connection.IsHealthy()) {
-    return shared;
-  }
+  SEMEDGE_RETURN_IF_ERROR(connection.ShareNetworkSettings());
   return connection;
 }
 

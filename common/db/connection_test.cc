@@ -7,6 +7,7 @@
 #include <string>
 
 #include "absl/strings/match.h"
+#include "absl/strings/str_cat.h"
 #include "common/db/embedded_postgis.h"
 #include "common/db/test_database.h"
 
@@ -118,10 +119,13 @@ TEST(Connection, HasNetworkTimeoutsThatTheConninfoOverrides) {
 }
 
 // The server's own settings (pg_settings, in its base units) for this connection.
-std::string ServerSetting(Connection& conn, const std::string& name) {
-  absl::StatusOr<Result> r = conn.Exec("SELECT setting FROM pg_settings WHERE name = $1", {Param::Text(name)});
+std::string ServerSetting(Connection& conn, const std::string& name, const std::string& column = "setting") {
+  absl::StatusOr<Result> r =
+      conn.Exec(absl::StrCat("SELECT ", column, " FROM pg_settings WHERE name = $1"), {Param::Text(name)});
   return r.ok() && r->rows() == 1 ? std::string(r->Get(0, 0)) : "?";
 }
+// Where it comes from: "default", or "session" once SET.
+std::string SettingSource(Connection& conn, const std::string& name) { return ServerSetting(conn, name, "source"); }
 
 TEST(Connection, GivesTheServerItsKeepalivesOverTcp) {
   EmbeddedPostgis::Options options;
@@ -136,6 +140,7 @@ TEST(Connection, GivesTheServerItsKeepalivesOverTcp) {
   EXPECT_EQ(ServerSetting(*conn, "tcp_keepalives_interval"), "5");
   EXPECT_EQ(ServerSetting(*conn, "tcp_keepalives_count"), "3");
   EXPECT_EQ(ServerSetting(*conn, "tcp_user_timeout"), "20000");
+  EXPECT_EQ(SettingSource(*conn, "tcp_keepalives_idle"), "session");
 
   // The conninfo's own values reach the server too; without keepalives the kernel's stay.
   absl::StatusOr<Connection> own = Connection::Open((*pg)->tcp_conninfo() + " keepalives_idle=42 tcp_user_timeout=7000");
@@ -144,16 +149,14 @@ TEST(Connection, GivesTheServerItsKeepalivesOverTcp) {
   EXPECT_EQ(ServerSetting(*own, "tcp_user_timeout"), "7000");
   absl::StatusOr<Connection> off = Connection::Open((*pg)->tcp_conninfo() + " keepalives=0");
   ASSERT_TRUE(off.ok()) << off.status();
-  absl::StatusOr<Result> source =
-      off->Exec("SELECT source FROM pg_settings WHERE name = 'tcp_keepalives_idle'");
-  ASSERT_TRUE(source.ok()) << source.status();
-  EXPECT_EQ(source->Get(0, 0), "default");
+  EXPECT_EQ(SettingSource(*off, "tcp_keepalives_idle"), "default");
   EXPECT_EQ(ServerSetting(*off, "tcp_user_timeout"), "20000");
 
   // The Unix socket of the same server has nothing to set.
   absl::StatusOr<Connection> local = Connection::Open((*pg)->conninfo());
   ASSERT_TRUE(local.ok()) << local.status();
-  EXPECT_EQ(ServerSetting(*local, "tcp_keepalives_idle"), "0");
+  EXPECT_EQ(SettingSource(*local, "tcp_keepalives_idle"), "default");
+  EXPECT_EQ(SettingSource(*local, "tcp_user_timeout"), "default");
 }
 
 TEST(Connection, ReceivesNotifications) {

@@ -127,14 +127,18 @@ absl::StatusOr<std::unique_ptr<EmbeddedPostgis>> EmbeddedPostgis::Start(const Op
       "initdb", {"-D", pg->dir_ + "/data", "-U", "postgres", "-A", "trust", "-E", "UTF8",
                  "--no-locale", "--no-sync"});
   if (!status.ok()) return status;
-  if (options.listen_tcp) {
-    absl::StatusOr<int> port = FreeLoopbackPort();
-    if (!port.ok()) return port.status();
-    pg->port_ = *port;
+  // A port free a moment ago can be taken before the server binds it: then another.
+  for (int attempt = 0; attempt < (options.listen_tcp ? 3 : 1); ++attempt) {
+    if (options.listen_tcp) {
+      absl::StatusOr<int> port = FreeLoopbackPort();
+      if (!port.ok()) return port.status();
+      pg->port_ = *port;
+    }
+    status = pg->Launch();
+    if (status.ok()) break;
   }
-  pg->conninfo_ = absl::StrCat("host=", pg->dir_, " port=", pg->port_, " user=postgres dbname=", options.database);
-  status = pg->Launch();
   if (!status.ok()) return status;
+  pg->conninfo_ = absl::StrCat("host=", pg->dir_, " port=", pg->port_, " user=postgres dbname=", options.database);
 
   absl::StatusOr<Connection> admin =
       Connection::Open(absl::StrCat("host=", pg->dir_, " port=", pg->port_, " user=postgres dbname=postgres"));

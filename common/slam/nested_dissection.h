@@ -14,9 +14,10 @@ namespace semedge::slam {
 // (SPARSE_NORMAL_CHOLESKY with SuiteSparse). Each block is a group of its own, so that
 // Ceres eliminates them in exactly this order.
 //
-// Where many drives share a road, the approximate minimum degree ordering that Ceres uses by
-// default fills the factor in far more: recursive bisection of the road network keeps the
-// separators, the keyframes and landmarks at one place, small.
+// Where many drives share a road, the approximate minimum degree ordering that Ceres 2.1 uses
+// fills the factor in more: recursive bisection of the road network keeps the separators,
+// the keyframes and landmarks at one place, small. (Ceres 2.2 can do this by itself:
+// Solver::Options::linear_solver_ordering_type = NESDIS.)
 //
 //   ceres::Solver::Options options;
 //   SEMEDGE_ASSIGN_OR_RETURN(options.linear_solver_ordering, NestedDissectionOrdering(problem));

@@ -864,7 +864,7 @@ int NumFreeKeyframes(const Prepared& prepared, const MergeCore::Options& options
 }
 
 // Runs one solve; returns whether its solution is usable and notes its termination. With
-// `nested_dissection`, a solve by SuiteSparse is ordered by it.
+// `nested_dissection`, a sparse normal Cholesky solve by SuiteSparse is ordered by it.
 bool Solve(const char* name,
            const ceres::Solver::Options& solver_options,
            bool nested_dissection,
@@ -875,14 +875,16 @@ bool Solve(const char* name,
            std::string* reason) {
   ceres::Solver::Summary summary;
   ceres::Solver::Options ordered = solver_options;
-  if (nested_dissection && ordered.sparse_linear_algebra_library_type == ceres::SUITE_SPARSE) {
+  if (nested_dissection && ordered.linear_solver_type == ceres::SPARSE_NORMAL_CHOLESKY &&
+      ordered.sparse_linear_algebra_library_type == ceres::SUITE_SPARSE) {
     absl::StatusOr<std::shared_ptr<ceres::ParameterBlockOrdering>> ordering =
         slam::NestedDissectionOrdering(*problem);
-    if (!ordering.ok()) {
-      absl::StrAppend(reason, reason->empty() ? "" : " ", name, "=", ordering.status().message());
-      return false;
+    if (ordering.ok()) {
+      ordered.linear_solver_ordering = *std::move(ordering);
+    } else {
+      // Slower with Ceres's own ordering, but solved all the same.
+      absl::StrAppend(reason, reason->empty() ? "" : " ", name, "_ordering=default (", ordering.status().message(), ")");
     }
-    ordered.linear_solver_ordering = *std::move(ordering);
   }
   ceres::Solve(ordered, problem, &summary);
   if (initial_cost != nullptr) *initial_cost = summary.initial_cost;

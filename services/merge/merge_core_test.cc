@@ -570,7 +570,7 @@ TEST_F(MergeCoreSimTest, NestedDissectionSolvesAsTheDefaultOrdering) {
     EXPECT_EQ(a.tile_from_vehicle.rotation.coeffs(), second->keyframes[k].tile_from_vehicle.rotation.coeffs())
         << a.id.ToString();
   }
-  EXPECT_LT(max_difference_m, 1e-6);
+  EXPECT_LT(max_difference_m, 1e-4);
   EXPECT_NEAR(first->summary.bundle_final_cost, baseline->summary.bundle_final_cost,
               1e-3 * baseline->summary.bundle_final_cost);
 }

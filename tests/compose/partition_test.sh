@@ -55,12 +55,14 @@ wait_taken_over() {
 # inside a transaction and drops off the network: the server's keepalives have to end its
 # session within about half a minute, or the job stays locked and no worker can claim it.
 LOCK_JOB="$(pg "SELECT min(job_id) FROM jobs WHERE kind = 'merge' AND state = 'pending'")"
+[ -n "$LOCK_JOB" ] || fail "no pending merge job after the replay"
 LOCK_APP=semedge-lock-holder
-compose run -d --rm --no-deps --name "$PROJECT-lock-holder" --entrypoint sh postgis -c \
+if ! compose run -d --rm --no-deps --name "$PROJECT-lock-holder" --entrypoint sh postgis -c \
   "{ echo 'BEGIN; SELECT 1 FROM jobs WHERE job_id = $LOCK_JOB FOR UPDATE;'; sleep 600; } |
    PGPASSWORD=\"\$(cat /run/secrets/db_password)\" PGAPPNAME=$LOCK_APP psql -X -q -h postgis -U semedge -d semedge" \
-  2>&1 | sed "s/^/$TEST_NAME:   /"
-[ "${PIPESTATUS[0]}" -eq 0 ] || fail "could not start the lock holder"
+  2>&1 | sed "s/^/$TEST_NAME:   /"; then
+  fail "could not start the lock holder"
+fi
 LOCK_CID="$(docker inspect -f '{{.Id}}' "$PROJECT-lock-holder")"
 deadline=$((SECONDS + 60))
 until [ "$(pg "SELECT count(*) FROM pg_stat_activity WHERE application_name = '$LOCK_APP' AND state = 'idle in transaction'")" = 1 ]; do
@@ -73,19 +75,19 @@ say "a psql client holding merge job $LOCK_JOB locked is cut off"
 
 FAULT_UNDO=reconnect start_workers_with_fault "cut off" cut_off
 
-for kind in merge reconstruct; do
-  if [ "$kind" = merge ]; then job=$MERGE_JOB worker=$MERGE_WORKER; else job=$REC_JOB worker=$REC_WORKER; fi
-  wait_taken_over "$job" "$worker" 180 || fail "$kind job $job was not taken over within 180 s of the cut"
-  say "$kind job $job finished by $(pg "SELECT lease_owner || ' at attempt ' || attempts FROM jobs WHERE job_id = $job") while $worker was cut off"
-done
 until [ "$(pg "SELECT count(*) FROM pg_stat_activity WHERE application_name = '$LOCK_APP'")" = 0 ]; do
   [ "$SECONDS" -lt $((LOCK_CUT_S + 120)) ] ||
     fail "the server still holds the session (and merge job $LOCK_JOB's lock) of a client cut off $((SECONDS - LOCK_CUT_S)) s ago"
   sleep 1
 done
-say "the server ended the cut-off psql client's session within $((SECONDS - LOCK_CUT_S)) s, releasing merge job $LOCK_JOB"
+say "the server ended the cut-off psql client's session $((SECONDS - LOCK_CUT_S)) s after the cut, releasing merge job $LOCK_JOB"
 docker rm -f "$LOCK_CID" >/dev/null 2>&1 || true
 
+for kind in merge reconstruct; do
+  if [ "$kind" = merge ]; then job=$MERGE_JOB worker=$MERGE_WORKER; else job=$REC_JOB worker=$REC_WORKER; fi
+  wait_taken_over "$job" "$worker" 180 || fail "$kind job $job was not taken over within 180 s of the cut"
+  say "$kind job $job finished by $(pg "SELECT lease_owner || ' at attempt ' || attempts FROM jobs WHERE job_id = $job") while $worker was cut off"
+done
 # Back on the network: whatever the cut-off workers still hold must be refused.
 reconnect "$MERGE_CID" || fail "docker network connect (merge) failed"
 reconnect "$REC_CID" || fail "docker network connect (reconstruct) failed"

@@ -224,10 +224,10 @@ int Main() {
               growth, base.sessions, last.sessions, last.keyframes / last.seconds, last.sessions);
   if (absl::GetFlag(FLAGS_compare_ordering)) {
     std::printf("  ordering at %d sessions: nested dissection %.3f s (bundle %.3f s, %.0f MiB), Ceres's default "
-                "minimum degree %.3f s (bundle %.3f s, %.0f MiB): %.2fx the time, %.2fx the bundle adjustment\n",
+                "minimum degree %.3f s (bundle %.3f s, %.0f MiB): %.2fx the time, %.2fx the bundle adjustment%s\n",
                 last.sessions, last.seconds, last.bundle_s, last.peak_mib, minimum_degree.seconds,
                 minimum_degree.bundle_s, minimum_degree.peak_mib, last.seconds / minimum_degree.seconds,
-                last.bundle_s / minimum_degree.bundle_s);
+                last.bundle_s / minimum_degree.bundle_s, minimum_degree.success ? "" : "  (baseline FAILED)");
     report.Add("default_ordering_seconds", minimum_degree.seconds);
     report.Add("default_ordering_bundle_s", minimum_degree.bundle_s);
     report.Add("default_ordering_peak_rss_mib", minimum_degree.peak_mib);
