@@ -9,7 +9,8 @@
 namespace semedge::db {
 
 // A throwaway PostgreSQL cluster with PostGIS in a temp dir, reachable through a unix socket
-// in that dir (and on 127.0.0.1 where asked); deleted when the object goes. For tests, the demo and benchmarks.
+// in that dir (and on 127.0.0.1 where asked); deleted when the object goes. For tests, the
+// demo and benchmarks.
 // Run as root, the server runs as the `postgres` user (initdb refuses root).
 //
 //   auto pg = EmbeddedPostgis::Start(EmbeddedPostgis::Options());
