@@ -142,6 +142,18 @@ TEST_F(RecorderTest, FrontendIsLocallyAccurate) {
   EXPECT_LT(summary.max_odometry_scale_error, 0.01);
 }
 
+// The odometer's scale from the markings' ground motion between keyframes: on these 1 km
+// drives GPS alone leaves it a few tenths of a percent off (scripts/bench.sh sim compares
+// both on 2 km drives).
+TEST_F(RecorderTest, OdometerScaleComesFromTheGround) {
+  ASSERT_TRUE(summary_->ok()) << summary_->status();
+  const RecordSummary& summary = **summary_;
+  SCOPED_TRACE(summary.BriefReport());
+  EXPECT_EQ(summary.ground_scaled_sessions, summary.sessions);
+  EXPECT_GT(summary.ground_scale_pairs, 50 * summary.sessions);
+  EXPECT_LT(summary.max_odometry_scale_error, 0.004);
+}
+
 TEST_F(RecorderTest, SameSeedGivesTheSameBytes) {
   ASSERT_TRUE(summary_->ok());
   Recorder::Options options = Options();

@@ -104,6 +104,8 @@ std::vector<Knob> Knobs() {
       {"landmarks_10_obs", "min_landmark_observations = 10: under 50 KB/km, but ~5 landmarks a keyframe starve cross-session matching",
        [](Recorder::Options* o) { o->min_landmark_observations = 10; }},
       {"landmarks_30m", "landmarks.max_range_m = 30", [](Recorder::Options* o) { o->landmarks.max_range_m = 30.0; }},
+      {"scale_from_gps", "ground_scale = false: the odometer's scale from GPS alone (no bytes saved; the accuracy it costs)",
+       [](Recorder::Options* o) { o->ground_scale = false; }},
       {"low", "landmarks of 10+ observations within 30 m, segments >= 300 px, 2 px tolerance",
        [](Recorder::Options* o) {
          o->min_landmark_observations = 10;
@@ -203,8 +205,12 @@ int Main() {
               r.max_local_error_m);
   std::printf("  error over 100 m: mean %.3f m, p95 %.3f m (%d pairs)   target <= 0.05 m\n", r.mean_error_100m_m,
               r.p95_error_100m_m, r.num_100m_pairs);
-  std::printf("  drift without GPS: mean %.2f %%, max %.2f %% of the submap length   target < 1 %%\n\n",
+  std::printf("  drift without GPS: mean %.2f %%, max %.2f %% of the submap length   target < 1 %%\n",
               100 * r.mean_drift_without_gps, 100 * r.max_drift_without_gps);
+  std::printf("  odometer scale error per drive: mean %.3f %%, max %.3f %% (from the ground in %d of %d drives, %d keyframe "
+              "pairs; scale_from_gps below: GPS alone)\n\n",
+              100 * r.mean_odometry_scale_error, 100 * r.max_odometry_scale_error, r.ground_scaled_sessions, r.sessions,
+              r.ground_scale_pairs);
 
   bench::JsonReport json;
   json.AddString("world", spec.kind);
@@ -231,6 +237,9 @@ int Main() {
   json.Add("error_100m_p95_m", r.p95_error_100m_m);
   json.Add("drift_without_gps_mean", r.mean_drift_without_gps);
   json.Add("drift_without_gps_max", r.max_drift_without_gps);
+  json.Add("odometry_scale_error_mean", r.mean_odometry_scale_error);
+  json.Add("odometry_scale_error_max", r.max_odometry_scale_error);
+  json.Add("ground_scale_pairs", r.ground_scale_pairs);
 
   std::printf("knobs (one %.1f km drive each)       KB/km   error over 100 m (mean)   contour tolerance\n",
               absl::GetFlag(FLAGS_knob_km));

@@ -33,6 +33,8 @@ ABSL_FLAG(double, keyframe_spacing_m, -1, "record: a keyframe every this many me
 ABSL_FLAG(double, contour_range_m, -1, "record: contours of ground up to this far ahead, m (0: all; default: the recorder's)");
 ABSL_FLAG(double, contour_epsilon_px, -1, "record: Douglas-Peucker tolerance of contours, px (default: the recorder's)");
 ABSL_FLAG(int, min_landmark_observations, -1, "record: landmarks with fewer inlier observations are not uploaded (default: the recorder's)");
+ABSL_FLAG(bool, ground_scale, true,
+          "record: the odometer's scale from the markings' ground motion between keyframes (else from GPS alone)");
 ABSL_FLAG(int, threads, 2, "record: drives recorded in parallel");
 ABSL_FLAG(std::string, out, "", "record: output directory");
 ABSL_FLAG(std::string, target, "127.0.0.1:50051", "replay: ingest service host:port");
@@ -84,6 +86,7 @@ int Record() {
   options.threads = absl::GetFlag(FLAGS_threads);
   if (absl::GetFlag(FLAGS_keyframe_spacing_m) >= 0) options.keyframe_spacing_m = absl::GetFlag(FLAGS_keyframe_spacing_m);
   if (absl::GetFlag(FLAGS_contour_range_m) >= 0) options.contour_range_m = absl::GetFlag(FLAGS_contour_range_m);
+  options.ground_scale = absl::GetFlag(FLAGS_ground_scale);
   if (absl::GetFlag(FLAGS_min_landmark_observations) >= 0) {
     options.min_landmark_observations = absl::GetFlag(FLAGS_min_landmark_observations);
   }

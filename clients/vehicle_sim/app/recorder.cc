@@ -11,6 +11,7 @@
 #include <map>
 #include <mutex>
 #include <numeric>
+#include <optional>
 #include <thread>
 
 #include "absl/strings/str_cat.h"
@@ -54,6 +55,8 @@ struct SessionResult {
   double yaw_rate_bias_radps = 0.0;
   double true_odometry_scale = 1.0;
   double true_yaw_rate_bias_radps = 0.0;
+  // Keyframe pairs whose ground motion set the odometer's scale (0: none did).
+  int ground_scale_pairs = 0;
 };
 
 using Clock = std::chrono::steady_clock;
@@ -287,24 +290,118 @@ class SessionRecorder {
   // odometry and GPS over all keyframes gives the odometer scale and yaw-rate bias (GPS
   // bias wanders too slowly to be told from them within one submap, not over kilometres),
   // and the keyframes' odometry is corrected with them.
+  //
+  // With Options::ground_scale, the odometer's scale comes first from the ground: the
+  // markings of consecutive keyframes registered on the ground plane (GroundMotion) measure
+  // the distance between them in metres, and the GPS pose graph then starts from that scale
+  // with a prior as tight as the ground measured it.
   absl::Status CalibrateOdometry(std::vector<KeyframeRecord>* keyframes, SessionResult* result) const {
     if (keyframes->size() < 3) return absl::OkStatus();
-    const geo::LocalFrame local(ToWgs84(keyframes->front().gps_in_world));
+    double ground_scale = 1.0;
     SubmapEstimator::Options options = options_.estimator;
     options.estimate_odometry_calibration = true;
+    if (options_.ground_scale) {
+      const std::optional<OdometerScale> scale = GroundOdometerScale(*keyframes);
+      if (scale) {
+        ground_scale = scale->scale;
+        options.odometry_scale_prior_sigma = std::max(scale->sigma, options_.min_ground_scale_sigma);
+        result->ground_scale_pairs = scale->pairs;
+        for (size_t i = 1; i < keyframes->size(); ++i) (*keyframes)[i].odometry.distance_m *= ground_scale;
+      }
+    }
+    const geo::LocalFrame local(ToWgs84(keyframes->front().gps_in_world));
     absl::StatusOr<SubmapEstimate> estimate = SubmapEstimator::Estimate(
         options_.calibration, EstimatorInputs(*keyframes, 0, keyframes->size(), local, false), options);
     if (!estimate.ok()) return estimate.status();
-    if (!estimate->summary.success) return absl::OkStatus();  // uncalibrated, as a new car is
-    result->odometry_scale = estimate->summary.odometry_scale;
+    result->odometry_scale = ground_scale;
+    if (!estimate->summary.success) return absl::OkStatus();  // no GPS calibration, as a new car has
+    result->odometry_scale = ground_scale * estimate->summary.odometry_scale;
     result->yaw_rate_bias_radps = estimate->summary.yaw_rate_bias_radps;
     for (size_t i = 1; i < keyframes->size(); ++i) {
       submap::Odometry& odometry = (*keyframes)[i].odometry;
       const double dt_s = ((*keyframes)[i].truth.stamp_ns - (*keyframes)[i - 1].truth.stamp_ns) * 1e-9;
-      odometry.distance_m *= result->odometry_scale;
+      odometry.distance_m *= estimate->summary.odometry_scale;
       odometry.yaw_change_rad -= result->yaw_rate_bias_radps * dt_s;
     }
     return absl::OkStatus();
+  }
+
+  struct OdometerScale {
+    // True distance = scale * measured, and its standard error.
+    double scale = 1.0;
+    double sigma = 0.0;
+    // Keyframe pairs the ground registered (after outliers).
+    int pairs = 0;
+  };
+
+  // The odometer's scale from the ground motion between consecutive uploaded keyframes: per
+  // pair, the registered translation projected onto the odometry's; a median and MAD reject
+  // pairs that locked onto the wrong dash, and the rest are averaged by their information.
+  std::optional<OdometerScale> GroundOdometerScale(const std::vector<KeyframeRecord>& keyframes) const {
+    const GroundMotion ground(options_.calibration, options_.ground_motion);
+    struct Pair {
+      double scale;
+      double sigma;
+    };
+    std::vector<Pair> pairs;
+    std::vector<GroundPolyline> previous;
+    bool have_previous = false;
+    PlanarMotion since;  // dead reckoning since the previous uploaded keyframe, in its frame
+    for (size_t i = 0; i < keyframes.size(); ++i) {
+      if (i > 0) {
+        const submap::Odometry& step = keyframes[i].odometry;
+        const double half_yaw = 0.5 * step.yaw_change_rad;
+        since.translation_m = since * (Eigen::Vector2d(std::cos(half_yaw), std::sin(half_yaw)) * step.distance_m);
+        since.yaw_rad += step.yaw_change_rad;
+      }
+      if (!keyframes[i].uploaded) continue;
+      std::vector<GroundPolyline> current = ground.Project(keyframes[i].contours);
+      const double odometry_m = since.translation_m.norm();
+      if (have_previous && odometry_m > 0.5) {
+        const GroundMotionEstimate motion = ground.Estimate(previous, current, since);
+        if (motion.success) {
+          pairs.push_back({motion.b_in_a.translation_m.dot(since.translation_m) / (odometry_m * odometry_m),
+                           motion.forward_sigma_m / odometry_m});
+        }
+      }
+      previous = std::move(current);
+      have_previous = true;
+      since = PlanarMotion();
+    }
+    if (static_cast<int>(pairs.size()) < options_.min_ground_scale_pairs) return std::nullopt;
+
+    std::vector<double> scales;
+    for (const Pair& pair : pairs) scales.push_back(pair.scale);
+    auto median = [](std::vector<double> values) {
+      std::nth_element(values.begin(), values.begin() + values.size() / 2, values.end());
+      return values[values.size() / 2];
+    };
+    const double median_scale = median(scales);
+    for (double& value : scales) value = std::abs(value - median_scale);
+    const double spread = std::max(1.4826 * median(scales), 1e-6);
+    double weight_sum = 0.0;
+    double weighted_sum = 0.0;
+    int kept = 0;
+    for (const Pair& pair : pairs) {
+      if (std::abs(pair.scale - median_scale) > 4.0 * spread) continue;
+      const double weight = 1.0 / (pair.sigma * pair.sigma);
+      weight_sum += weight;
+      weighted_sum += weight * pair.scale;
+      ++kept;
+    }
+    if (kept < options_.min_ground_scale_pairs) return std::nullopt;
+    OdometerScale scale;
+    scale.scale = weighted_sum / weight_sum;
+    double chi2 = 0.0;
+    for (const Pair& pair : pairs) {
+      if (std::abs(pair.scale - median_scale) > 4.0 * spread) continue;
+      chi2 += std::pow((pair.scale - scale.scale) / pair.sigma, 2);
+    }
+    // The samples of one edge are not independent: the scatter of the pairs, not their
+    // stated sigmas, says how well the mean is known.
+    scale.sigma = std::sqrt(1.0 / weight_sum) * std::max(1.0, std::sqrt(chi2 / std::max(1, kept - 1)));
+    scale.pairs = kept;
+    return scale;
   }
 
   double tracking_spacing_m() const { return std::min(options_.tracking_spacing_m, options_.keyframe_spacing_m); }
@@ -521,8 +618,11 @@ std::string RecordSummary::BriefReport() const {
       num_landmarks / std::max(1.0, 1.0 * submaps), mean_local_error_m, max_local_error_m, mean_error_100m_m, p95_error_100m_m,
       num_100m_pairs);
   if (max_odometry_scale_error > 0) {
-    absl::StrAppendFormat(&report, "\n  odometry calibration error per drive: scale %.3f %%, yaw-rate bias %.5f rad/s",
-                          100 * max_odometry_scale_error, max_yaw_rate_bias_error_radps);
+    absl::StrAppendFormat(&report,
+                          "\n  odometry calibration error per drive: scale %.3f %% (mean %.3f %%), yaw-rate bias %.5f "
+                          "rad/s; scale from the ground in %d of %d drives (%d keyframe pairs)",
+                          100 * max_odometry_scale_error, 100 * mean_odometry_scale_error,
+                          max_yaw_rate_bias_error_radps, ground_scaled_sessions, sessions, ground_scale_pairs);
   }
   if (mean_drift_without_gps > 0) {
     absl::StrAppendFormat(&report, "\n  drift without GPS: mean %.2f %%, max %.2f %% of the submap length",
@@ -566,6 +666,9 @@ absl::Status Recorder::Options::Validate() const {
   if (threads < 1) return absl::InvalidArgumentError("threads: need at least 1");
   if (absl::Status s = drive.Validate(); !s.ok()) return s;
   if (absl::Status s = gps.Validate(); !s.ok()) return s;
+  if (absl::Status s = ground_motion.Validate(); !s.ok()) return s;
+  if (min_ground_scale_pairs < 2) return absl::InvalidArgumentError("min_ground_scale_pairs: need at least 2");
+  if (!(min_ground_scale_sigma > 0.0)) return absl::InvalidArgumentError("min_ground_scale_sigma: need more than 0");
   return odometry.Validate();
 }
 
@@ -643,6 +746,10 @@ absl::StatusOr<RecordSummary> Recorder::Record(const WorldSpec& spec, const Worl
       summary.max_yaw_rate_bias_error_radps =
           std::max(summary.max_yaw_rate_bias_error_radps,
                    std::abs(result->yaw_rate_bias_radps - result->true_yaw_rate_bias_radps));
+      summary.mean_odometry_scale_error +=
+          std::abs(result->odometry_scale - result->true_odometry_scale) / options_.sessions;
+      summary.ground_scale_pairs += result->ground_scale_pairs;
+      summary.ground_scaled_sessions += result->ground_scale_pairs > 0 ? 1 : 0;
     }
     errors_100m.insert(errors_100m.end(), result->errors_100m_m.begin(), result->errors_100m_m.end());
     drifts.insert(drifts.end(), result->drifts.begin(), result->drifts.end());

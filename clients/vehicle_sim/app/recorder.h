@@ -9,6 +9,7 @@
 #include "clients/vehicle_sim/contours/contour_extractor.h"
 #include "clients/vehicle_sim/drive/drive_simulator.h"
 #include "clients/vehicle_sim/drive/sensor_models.h"
+#include "clients/vehicle_sim/frontend/ground_motion.h"
 #include "clients/vehicle_sim/frontend/submap_estimator.h"
 #include "clients/vehicle_sim/sensors/label_renderer.h"
 #include "clients/vehicle_sim/sensors/landmark_observer.h"
@@ -74,6 +75,11 @@ struct RecordSummary {
   // Largest error of the per-drive odometry calibration: scale (unitless), yaw-rate bias.
   double max_odometry_scale_error = 0.0;
   double max_yaw_rate_bias_error_radps = 0.0;
+  double mean_odometry_scale_error = 0.0;
+  // Drives whose odometer scale came from the ground (Options::ground_scale), and the
+  // keyframe pairs that measured it.
+  int ground_scaled_sessions = 0;
+  int ground_scale_pairs = 0;
 
   // CPU-seconds of the stages per keyframe, inverted: keyframes per second per core.
   double keyframes_per_core_second() const;
@@ -124,6 +130,15 @@ class Recorder {
     bool progress = true;
     // Calibrate the wheel odometry over each whole drive before the per-submap frontend.
     bool calibrate_odometry = true;
+    // ... its scale first from the ground motion between keyframes (the markings on the
+    // ground plane at the camera's calibrated height), then with GPS; without, from GPS alone
+    // (a few tenths of a percent off after 2 km).
+    bool ground_scale = true;
+    GroundMotion::Options ground_motion;
+    // Fewer registered keyframe pairs leave the scale to GPS.
+    int min_ground_scale_pairs = 20;
+    // Floor of the ground scale's standard error, the GPS calibration's prior on it.
+    double min_ground_scale_sigma = 2e-4;
     // Also run the frontend without GPS to measure its drift (for benchmarks).
     bool measure_drift = false;
 

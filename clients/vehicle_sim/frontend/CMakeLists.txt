@@ -1,5 +1,6 @@
 semedge_add_library(NAME sim_frontend
   SRCS
+    ground_motion.cc
     submap_estimator.cc
   PUBLIC_LINK
     semedge::slam
@@ -15,6 +16,7 @@ semedge_add_library(NAME sim_frontend
 )
 semedge_add_test(NAME sim_frontend_test
   SRCS
+    ground_motion_test.cc
     submap_estimator_test.cc
   LINK
     semedge::sim_frontend
