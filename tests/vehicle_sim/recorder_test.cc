@@ -142,9 +142,10 @@ TEST_F(RecorderTest, FrontendIsLocallyAccurate) {
   EXPECT_LT(summary.max_odometry_scale_error, 0.01);
 }
 
-// The odometer's scale from the markings' ground motion between keyframes: on these 1 km
-// drives GPS alone leaves it a few tenths of a percent off (scripts/bench.sh sim compares
-// both on 2 km drives).
+// The odometer's scale from the markings' ground motion between keyframes, on every drive.
+// The built-in town's hills (8 m over 150 m) bend the ground the registration takes as flat,
+// so here it is no closer than GPS alone (about 0.15 %); on the Vaduz drives it is
+// (scripts/bench.sh sim compares both).
 TEST_F(RecorderTest, OdometerScaleComesFromTheGround) {
   ASSERT_TRUE(summary_->ok()) << summary_->status();
   const RecordSummary& summary = **summary_;
