@@ -4,8 +4,9 @@
 // the built-in town) on one thread, and prints
 //   - bytes per km by part against the 50 KB/km target, and for each documented knob
 //     the bytes it saves and what it costs in local accuracy,
-//   - submap-local accuracy (after aligning the anchor; over 100 m) and the frontend's
-//     drift without GPS,
+//   - submap-local accuracy (after aligning the anchor; over 100 m), the frontend's drift
+//     without GPS, and the odometer's scale error per drive, beside the same drives with the
+//     scale from GPS alone,
 //   - keyframes per second per core by stage, beside a baseline measured in the same run:
 //     OpenCV's findContours alone over the same kind of label images (one pass per
 //     transmitted class), the least that contour extraction costs.
@@ -104,8 +105,6 @@ std::vector<Knob> Knobs() {
       {"landmarks_10_obs", "min_landmark_observations = 10: under 50 KB/km, but ~5 landmarks a keyframe starve cross-session matching",
        [](Recorder::Options* o) { o->min_landmark_observations = 10; }},
       {"landmarks_30m", "landmarks.max_range_m = 30", [](Recorder::Options* o) { o->landmarks.max_range_m = 30.0; }},
-      {"scale_from_gps", "ground_scale = false: the odometer's scale from GPS alone (no bytes saved; the accuracy it costs)",
-       [](Recorder::Options* o) { o->ground_scale = false; }},
       {"low", "landmarks of 10+ observations within 30 m, segments >= 300 px, 2 px tolerance",
        [](Recorder::Options* o) {
          o->min_landmark_observations = 10;
@@ -208,9 +207,23 @@ int Main() {
   std::printf("  drift without GPS: mean %.2f %%, max %.2f %% of the submap length   target < 1 %%\n",
               100 * r.mean_drift_without_gps, 100 * r.max_drift_without_gps);
   std::printf("  odometer scale error per drive: mean %.3f %%, max %.3f %% (from the ground in %d of %d drives, %d keyframe "
-              "pairs; scale_from_gps below: GPS alone)\n\n",
+              "pairs)\n",
               100 * r.mean_odometry_scale_error, 100 * r.max_odometry_scale_error, r.ground_scaled_sessions, r.sessions,
               r.ground_scale_pairs);
+  // The same drives with the odometer's scale from GPS alone: what the ground's scale gains.
+  Recorder::Options gps_only = options;
+  gps_only.ground_scale = false;
+  gps_only.measure_drift = false;
+  gps_only.progress = false;
+  absl::StatusOr<RecordSummary> gps_run = Recorder(gps_only).Record(spec, *world, (scratch / "gps_scale").string());
+  if (!gps_run.ok()) {
+    std::fprintf(stderr, "bench-sim: %s\n", std::string(gps_run.status().message()).c_str());
+    return 1;
+  }
+  std::printf("  baseline, scale from GPS alone: scale error mean %.3f %%, max %.3f %%; error over 100 m mean %.3f m "
+              "(%.2fx of it with the ground's)\n\n",
+              100 * gps_run->mean_odometry_scale_error, 100 * gps_run->max_odometry_scale_error,
+              gps_run->mean_error_100m_m, r.mean_error_100m_m / std::max(gps_run->mean_error_100m_m, 1e-9));
 
   bench::JsonReport json;
   json.AddString("world", spec.kind);
@@ -240,6 +253,9 @@ int Main() {
   json.Add("odometry_scale_error_mean", r.mean_odometry_scale_error);
   json.Add("odometry_scale_error_max", r.max_odometry_scale_error);
   json.Add("ground_scale_pairs", r.ground_scale_pairs);
+  json.Add("gps_scale_odometry_scale_error_mean", gps_run->mean_odometry_scale_error);
+  json.Add("gps_scale_odometry_scale_error_max", gps_run->max_odometry_scale_error);
+  json.Add("gps_scale_error_100m_mean_m", gps_run->mean_error_100m_m);
 
   std::printf("knobs (one %.1f km drive each)       KB/km   error over 100 m (mean)   contour tolerance\n",
               absl::GetFlag(FLAGS_knob_km));

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -401,6 +402,7 @@ class SessionRecorder {
     // stated sigmas, says how well the mean is known.
     scale.sigma = std::sqrt(1.0 / weight_sum) * std::max(1.0, std::sqrt(chi2 / std::max(1, kept - 1)));
     scale.pairs = kept;
+    if (!std::isfinite(scale.scale) || !std::isfinite(scale.sigma) || scale.scale <= 0.0) return std::nullopt;
     return scale;
   }
 

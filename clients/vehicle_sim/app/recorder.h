@@ -75,6 +75,7 @@ struct RecordSummary {
   // Largest error of the per-drive odometry calibration: scale (unitless), yaw-rate bias.
   double max_odometry_scale_error = 0.0;
   double max_yaw_rate_bias_error_radps = 0.0;
+  // ... and the mean over the drives of the scale's error (unitless).
   double mean_odometry_scale_error = 0.0;
   // Drives whose odometer scale came from the ground (Options::ground_scale), and the
   // keyframe pairs that measured it.
@@ -134,11 +135,14 @@ class Recorder {
     // ground plane at the camera's calibrated height), then with GPS; without, from GPS alone
     // (a few tenths of a percent off after 2 km).
     bool ground_scale = true;
+    // How consecutive keyframes' markings are registered on the ground.
     GroundMotion::Options ground_motion;
     // Fewer registered keyframe pairs leave the scale to GPS.
     int min_ground_scale_pairs = 20;
-    // Floor of the ground scale's standard error, the GPS calibration's prior on it.
-    double min_ground_scale_sigma = 2e-4;
+    // Floor of the ground scale's standard error, the GPS calibration's prior on it
+    // (unitless): the scatter of the pairs does not show the bias of vertical curvature, so
+    // GPS keeps a say.
+    double min_ground_scale_sigma = 1e-3;
     // Also run the frontend without GPS to measure its drift (for benchmarks).
     bool measure_drift = false;
 

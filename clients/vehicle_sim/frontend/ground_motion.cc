@@ -84,7 +84,9 @@ class SegmentGrid {
   }
 
   int64_t Cell(double coordinate_m) const { return static_cast<int64_t>(std::floor(coordinate_m / cell_m_)); }
-  static int64_t Key(int64_t x, int64_t y) { return (x << 32) ^ (y & 0xffffffff); }
+  static uint64_t Key(int64_t x, int64_t y) {
+    return (static_cast<uint64_t>(x) << 32) ^ (static_cast<uint64_t>(y) & 0xffffffffu);
+  }
 
   void Add(const Segment& segment) {
     const int index = static_cast<int>(segments_.size());
@@ -102,11 +104,11 @@ class SegmentGrid {
 
   double cell_m_;
   std::vector<Segment> segments_;
-  std::unordered_map<int64_t, std::vector<int>> cells_;
+  std::unordered_map<uint64_t, std::vector<int>> cells_;
 };
 
 // Clips the segment to begin.x, end.x in [min_x, max_x] (Liang-Barsky along x); false where
-// nothing is left.
+// nothing is left. An end inside the range is left exactly as it was.
 bool ClipX(Eigen::Vector2d* begin, Eigen::Vector2d* end, double min_x, double max_x) {
   const double dx = end->x() - begin->x();
   double t0 = 0.0;
@@ -122,8 +124,8 @@ bool ClipX(Eigen::Vector2d* begin, Eigen::Vector2d* end, double min_x, double ma
   if (t0 >= t1) return false;
   const Eigen::Vector2d b = *begin + t0 * (*end - *begin);
   const Eigen::Vector2d e = *begin + t1 * (*end - *begin);
-  *begin = b;
-  *end = e;
+  if (t0 > 0.0) *begin = b;
+  if (t1 < 1.0) *end = e;
   return true;
 }
 
@@ -279,7 +281,7 @@ GroundMotionEstimate GroundMotion::Estimate(const std::vector<GroundPolyline>& a
 
   const SegmentGrid grid(a, options_.initial_match_distance_m);
   // Residuals are weighted by how far a pixel moves the point on the ground along them (four
-  // times as far at twice the distance), taken twice for the noise of both keyframes. A weak
+  // times as far at twice the distance). A weak
   // prior on the odometry's guess (1 m, 0.1 rad, against samples of 1 px) keeps the steps
   // defined along directions the markings leave open (a solid line says nothing about
   // motion along it).
@@ -315,6 +317,10 @@ GroundMotionEstimate GroundMotion::Estimate(const std::vector<GroundPolyline>& a
       const Eigen::Vector2d normal = Eigen::Vector2d(-direction.y(), direction.x()).normalized();
       const double residual = normal.dot(q - nearest->first);
       const Eigen::Vector2d normal_in_b(c * normal.x() + s * normal.y(), -s * normal.x() + c * normal.y());
+      // By b's footprint alone, taken twice. Pixel noise would have a's footprint where the
+      // sample matched added instead (farther from a, so larger): measured, that does worse
+      // (mean scale error 0.17 % against 0.09 % on 12 Vaduz drives), as the outlines' errors
+      // (simplification, jitter) grow more slowly with distance than pixel noise would.
       const double weight = 1.0 / (2.0 * normal_in_b.dot(sample.covariance_in_b * normal_in_b));
       const Eigen::Vector2d dq_dyaw(-s * p.x() - c * p.y(), c * p.x() - s * p.y());
       const Eigen::Vector3d jacobian(normal.x(), normal.y(), normal.dot(dq_dyaw));
@@ -358,6 +364,10 @@ GroundMotionEstimate GroundMotion::Estimate(const std::vector<GroundPolyline>& a
                                         ? initial_b_in_a.translation_m.normalized()
                                         : Eigen::Vector2d::UnitX();
     estimate.forward_sigma_m = std::sqrt(std::max(0.0, forward.dot(covariance * forward)));
+  }
+  if (!std::isfinite(estimate.forward_sigma_m) || estimate.forward_sigma_m <= 0.0) {
+    estimate.reason = "motion along the road unobserved: no finite, positive sigma";
+    return estimate;
   }
   if (!(estimate.forward_sigma_m <= options_.max_forward_sigma_m)) {
     estimate.reason = absl::StrFormat("motion along the road unobserved: sigma %.3f m (at most %.3f)",

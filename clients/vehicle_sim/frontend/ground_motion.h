@@ -1,22 +1,28 @@
 // Metric motion of the vehicle between two keyframes from the road markings both saw: the
 // contours of each keyframe are projected onto the ground plane under the vehicle (the
 // camera's calibrated height fixes the scale) and registered onto each other, point to
-// segment, starting from the wheel odometry. Wheel odometry is a few tenths of a percent off
-// in scale even after calibration against GPS over a drive (the GPS bias wanders too slowly to
-// average out over a few kilometres); the ground's metric scale, over hundreds of keyframe
-// pairs, pins the odometer down to a few hundredths of a percent (Recorder's per-drive
-// odometry calibration).
+// segment, starting from the wheel odometry. Wheel odometry calibrated against GPS over a
+// drive is still about 0.15 % off in scale on 2 km drives (the GPS bias wanders too slowly to
+// average out); the ground's metric scale over a few hundred keyframe pairs (one pair is
+// 1-2 % off) brings that to about 0.1 % on the Vaduz drives (Recorder's per-drive odometry
+// calibration; scripts/bench.sh sim compares the two).
 //
-// The ground is taken as the plane z = 0 of the vehicle frame: crossfall and grade move points
-// of both keyframes alike and mostly cancel in the motion; vertical curvature biases far points,
-// which Options::max_range_m leaves out. Lines along the road say nothing about the motion
-// along it; the ends of dashes, stop lines and crosswalk bars do, and the estimate's
-// forward_sigma_m says how well they did.
+// The ground is taken as the plane z = 0 of the vehicle frame: crossfall and a constant grade
+// move points of both keyframes alike and mostly cancel in the motion. Vertical curvature does
+// not: a sag or crest of radius R moves the motion between keyframes by about 3 d^2 / (2 h R)
+// of it at distance d (2 % at 12 m for the built-in town's hills, 8 m over 150 m), which
+// Options::max_range_m only limits; over hilly drives the ground scale is no closer than GPS
+// alone. Lines along the road say nothing about the motion along it; the ends of dashes, stop
+// lines and crosswalk bars do, and the estimate's forward_sigma_m says how well they did.
 //
 // Example:
 //   const GroundMotion ground(calibration, GroundMotion::Options());
-//   GroundMotionEstimate motion = ground.Estimate(contours_a, contours_b, odometry_b_in_a);
-//   if (motion.success) scale = motion.b_in_a.dot(odometry) / odometry.squaredNorm();
+//   GroundMotionEstimate motion =
+//       ground.Estimate(ground.Project(contours_a), ground.Project(contours_b), odometry_b_in_a);
+//   if (motion.success) {
+//     scale = motion.b_in_a.translation_m.dot(odometry_b_in_a.translation_m) /
+//             odometry_b_in_a.translation_m.squaredNorm();
+//   }
 
 #pragma once
 
@@ -83,8 +89,9 @@ class GroundMotion {
     double final_match_distance_m = 0.12;
     // Gauss-Newton iterations on (x, y, yaw); stops early once the update is below 0.1 mm.
     int max_iterations = 12;
-    // Fewer matched samples, or a forward sigma above this, fail the estimate.
+    // Fewer matched samples fail the estimate ...
     int min_inliers = 12;
+    // ... as does a forward sigma above this, m.
     double max_forward_sigma_m = 0.05;
     // Floor of the pixel noise that forward_sigma_m assumes (it takes the residuals'), px.
     double min_pixel_sigma_px = 0.1;
@@ -98,7 +105,8 @@ class GroundMotion {
   // a point is out of range or above the horizon.
   std::vector<GroundPolyline> Project(const std::vector<submap::Contour>& contours) const;
 
-  // Covariance of a ground point's position per px^2 of isotropic image noise, m^2: about
+  // Covariance of a ground point's position per px^2 of isotropic image noise, in m^2 per
+  // px^2: about
   // (d / f)^2 across the line of sight and (d^2 / (f h))^2 along it at distance d.
   Eigen::Matrix2d GroundCovariance(const Eigen::Vector2d& point_in_vehicle) const;
 

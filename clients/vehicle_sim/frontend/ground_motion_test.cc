@@ -144,7 +144,7 @@ TEST(GroundMotion, RecoversTheMotionFromAnOdometryGuessOffByTwoPercent) {
   for (int trial = 0; trial < 40; ++trial) {
     const std::vector<GroundPolyline> a = ground.Project(Observe(calibration, PlanarMotion(), Markings(), 0.3, &rng));
     const std::vector<GroundPolyline> b = ground.Project(Observe(calibration, truth, Markings(), 0.3, &rng));
-    const PlanarMotion guess{truth.translation_m * 1.02, truth.yaw_rad + 0.005};
+    const PlanarMotion guess{truth.translation_m * 1.02, truth.yaw_rad + 0.01};
     const GroundMotionEstimate estimate = ground.Estimate(a, b, guess);
     ASSERT_TRUE(estimate.success) << trial << ": " << estimate.reason;
     // One pair with 0.3 px of noise gives the forward motion within about 1.5 cm; the guess
@@ -153,7 +153,7 @@ TEST(GroundMotion, RecoversTheMotionFromAnOdometryGuessOffByTwoPercent) {
     EXPECT_NEAR(estimate.b_in_a.translation_m.x(), truth.translation_m.x(), 0.03) << trial;
     const Eigen::Vector2d ahead(7.0, 0.0);  // 13 m ahead of a
     EXPECT_NEAR((estimate.b_in_a * ahead - truth * ahead).y(), 0.0, 0.03) << trial;
-    EXPECT_NEAR(estimate.b_in_a.yaw_rad, truth.yaw_rad, 5e-3) << trial;
+    EXPECT_NEAR(estimate.b_in_a.yaw_rad, truth.yaw_rad, 4e-3) << trial;  // the guess: 1e-2 off
     EXPECT_GT(estimate.forward_sigma_m, 0.0);
     EXPECT_LT(estimate.forward_sigma_m, 0.02);
   }
@@ -166,6 +166,7 @@ TEST(GroundMotion, MeanOfManyPairsGivesTheScaleToAFewHundredthsOfAPercent) {
   const PlanarMotion truth{{6.0, 0.0}, 0.0};
   double weighted = 0.0;
   double weights = 0.0;
+  int registered = 0;
   for (int pair = 0; pair < 200; ++pair) {
     // The markings move under the vehicle from pair to pair.
     std::vector<Rectangle> markings = Markings();
@@ -176,12 +177,15 @@ TEST(GroundMotion, MeanOfManyPairsGivesTheScaleToAFewHundredthsOfAPercent) {
     const PlanarMotion odometry{truth.translation_m * 1.004, 0.0};  // 0.4 % long
     const GroundMotionEstimate estimate = ground.Estimate(a, b, odometry);
     if (!estimate.success) continue;
+    ++registered;
     const double scale = estimate.b_in_a.translation_m.dot(odometry.translation_m) /
                          odometry.translation_m.squaredNorm();
     const double sigma = estimate.forward_sigma_m / odometry.translation_m.norm();
     weighted += scale / (sigma * sigma);
     weights += 1.0 / (sigma * sigma);
   }
+  // Many scenes have no dash end nor stop line in both views; about 40 % do.
+  EXPECT_GT(registered, 60);
   ASSERT_GT(weights, 0.0);
   EXPECT_NEAR(weighted / weights, 1.0 / 1.004, 3e-4);
 }
