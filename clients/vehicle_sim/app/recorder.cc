@@ -295,7 +295,7 @@ class SessionRecorder {
   // With Options::ground_scale, the odometer's scale comes first from the ground: the
   // markings of consecutive keyframes registered on the ground plane (GroundMotion) measure
   // the distance between them in metres, and the GPS pose graph then starts from that scale
-  // with a prior as tight as the ground measured it.
+  // with a prior of its standard error (at least Options::min_ground_scale_sigma).
   absl::Status CalibrateOdometry(std::vector<KeyframeRecord>* keyframes, SessionResult* result) const {
     if (keyframes->size() < 3) return absl::OkStatus();
     double ground_scale = 1.0;
