@@ -380,24 +380,23 @@ class SessionRecorder {
     const double median_scale = median(scales);
     for (double& value : scales) value = std::abs(value - median_scale);
     const double spread = std::max(1.4826 * median(scales), 1e-6);
+    std::vector<Pair> inliers;
+    for (const Pair& pair : pairs) {
+      if (std::abs(pair.scale - median_scale) <= 4.0 * spread) inliers.push_back(pair);
+    }
+    const int kept = static_cast<int>(inliers.size());
+    if (kept < options_.min_ground_scale_pairs) return std::nullopt;
     double weight_sum = 0.0;
     double weighted_sum = 0.0;
-    int kept = 0;
-    for (const Pair& pair : pairs) {
-      if (std::abs(pair.scale - median_scale) > 4.0 * spread) continue;
+    for (const Pair& pair : inliers) {
       const double weight = 1.0 / (pair.sigma * pair.sigma);
       weight_sum += weight;
       weighted_sum += weight * pair.scale;
-      ++kept;
     }
-    if (kept < options_.min_ground_scale_pairs) return std::nullopt;
     OdometerScale scale;
     scale.scale = weighted_sum / weight_sum;
     double chi2 = 0.0;
-    for (const Pair& pair : pairs) {
-      if (std::abs(pair.scale - median_scale) > 4.0 * spread) continue;
-      chi2 += std::pow((pair.scale - scale.scale) / pair.sigma, 2);
-    }
+    for (const Pair& pair : inliers) chi2 += std::pow((pair.scale - scale.scale) / pair.sigma, 2);
     // The samples of one edge are not independent: the scatter of the pairs, not their
     // stated sigmas, says how well the mean is known.
     scale.sigma = std::sqrt(1.0 / weight_sum) * std::max(1.0, std::sqrt(chi2 / std::max(1, kept - 1)));
