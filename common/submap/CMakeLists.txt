@@ -1,7 +1,9 @@
 semedge_add_library(NAME submap
   SRCS
     codec.cc
+    streams.cc
     random_submap.cc
+    range_coder.cc
     semantic_class.cc
     submap_geometry.cc
     validate.cc
@@ -17,6 +19,8 @@ semedge_add_library(NAME submap
 semedge_add_test(NAME submap_test
   SRCS
     codec_test.cc
+    streams_test.cc
+    range_coder_test.cc
     semantic_class_test.cc
     submap_geometry_test.cc
     validate_test.cc

@@ -15,6 +15,7 @@
 #include "absl/strings/str_cat.h"
 #include "common/geo/rigid3.h"
 #include "common/submap/field_path.h"
+#include "common/submap/streams.h"
 #include "common/submap/validate.h"
 #include "common/util/status_macros.h"
 
@@ -165,6 +166,8 @@ CameraCalibration DecodeCalibration(const v1::CameraCalibration& in) {
 
 // From format version 2 on, keypoints are sent as residuals against their landmark's projection.
 constexpr int kFirstResidualKeypointVersion = 2;
+// From format version 3 on, version 2's keyframes and landmarks are range-coded (streams.h).
+constexpr int kFirstStreamVersion = 3;
 
 // The keypoint that the landmark's position predicts in the keyframe, in 1/8 px
 // (proto/semedge/v1/submap.proto, Observations). From decoded values only, so that the encoder
@@ -494,12 +497,33 @@ absl::StatusOr<v1::Submap> ToProto(const Submap& submap) {
     lm_out->set_orb_descriptor(lm.descriptor.data(), lm.descriptor.size());
   }
   SEMEDGE_RETURN_IF_ERROR(EncodeKeyframes(submap, landmarks, &out));
+  if (submap.format_version >= kFirstStreamVersion) SEMEDGE_RETURN_IF_ERROR(PackStreams(&out));
   return out;
 }
 
-absl::StatusOr<Submap> FromProto(const v1::Submap& in) {
+absl::StatusOr<Submap> FromProto(const v1::Submap& message, const CodecOptions& options) {
   // The version says how to read the rest.
-  SEMEDGE_RETURN_IF_ERROR(CheckFormatVersion(in.format_version()));
+  SEMEDGE_RETURN_IF_ERROR(CheckFormatVersion(message.format_version()));
+  // Format version 3 is version 2 with the keyframes and landmarks in streams: unpacked, it
+  // reads as version 2 does.
+  v1::Submap unpacked;
+  const bool streams = message.format_version() >= kFirstStreamVersion;
+  if (streams) {
+    unpacked.CopyFrom(message);
+    SEMEDGE_RETURN_IF_ERROR(UnpackStreams(options, &unpacked));
+  } else {
+    const std::pair<const char*, size_t> stream_fields[] = {
+        {"keyframe_stream", message.keyframe_stream().size()},
+        {"contour_stream", message.contour_stream().size()},
+        {"landmark_stream", message.landmark_stream().size()},
+        {"landmark_descriptors", message.landmark_descriptors().size()}};
+    for (const auto& [field, bytes] : stream_fields) {
+      if (bytes == 0) continue;
+      return absl::InvalidArgumentError(absl::StrCat(field, ": ", bytes, " bytes, but format version ",
+                                                     message.format_version(), " sends keyframes and landmarks as messages"));
+    }
+  }
+  const v1::Submap& in = streams ? unpacked : message;
   Submap out;
   out.format_version = in.format_version();
   out.submap_id = in.submap_id();
@@ -664,7 +688,7 @@ absl::StatusOr<Submap> DecodeCompressed(std::string_view compressed, const Codec
   if (!message->ParseFromString(raw)) {
     return absl::InvalidArgumentError("blob: not a serialized semedge.v1.Submap");
   }
-  return FromProto(*message);
+  return FromProto(*message, options);
 }
 
 }  // namespace semedge::submap

@@ -14,8 +14,9 @@ namespace semedge::submap {
 // Quantization steps are those of proto/semedge/v1/submap.proto: mm for positions,
 // microradians for rotations, microseconds for time, 1/8 px for keypoints, 1/4 px for
 // contour points, 1e-7 deg for GPS. Consecutive contour points that quantize to the same
-// value are sent once. Submap::format_version picks the encoding (2, the default: keypoints
-// as residuals against their landmark's projection; 1: as they are); decoding reads both.
+// value are sent once. Submap::format_version picks the encoding (3, the default: version 2's
+// keyframes, contours and landmarks range-coded, streams.h; 2: keypoints as residuals against
+// their landmark's projection; 1: as they are); decoding reads all three.
 //
 //   absl::StatusOr<std::string> blob = EncodeCompressed(submap);
 //   absl::StatusOr<Submap> back = DecodeCompressed(*blob, CodecOptions());
@@ -32,6 +33,13 @@ struct CodecOptions {
   size_t max_keyframes = 5000;
   size_t max_landmarks = 200000;
   size_t max_contours = 200000;
+  // Format version 3's streams can say "a million points" in a few bytes, where a message
+  // would take megabytes on the wire; these bound what their decode admits. All contours
+  // together: 2^22 points are 32 MiB as repeated fields; all observations, 2^22 of them, 48 MiB.
+  size_t max_points_per_contour = 20000;
+  size_t max_contour_points = size_t{1} << 22;
+  size_t max_observations_per_keyframe = 5000;
+  size_t max_observations = size_t{1} << 22;
 };
 
 // Quantizes a submap into its wire message. Fails with INVALID_ARGUMENT (naming the field)
@@ -42,7 +50,7 @@ absl::StatusOr<v1::Submap> ToProto(const Submap& submap);
 // (a format version it does not read, wrong descriptor length, odd coordinate counts,
 // mismatched lists, overflowing sums). Does not check semantic rules: call Validate() on the
 // result.
-absl::StatusOr<Submap> FromProto(const v1::Submap& message);
+absl::StatusOr<Submap> FromProto(const v1::Submap& message, const CodecOptions& options = CodecOptions());
 
 absl::StatusOr<std::string> EncodeCompressed(const Submap& submap,
                                              const CodecOptions& options = CodecOptions());

@@ -1,6 +1,7 @@
 #include "common/submap/codec.h"
 
 #include <random>
+#include <tuple>
 
 #include <gtest/gtest.h>
 
@@ -76,18 +77,22 @@ void ExpectNear(const Submap& a, const Submap& b) {
   }
 }
 
-class CodecRoundTrip : public ::testing::TestWithParam<uint64_t> {};
+// (format version, seed)
+class CodecRoundTrip : public ::testing::TestWithParam<std::tuple<int, uint64_t>> {};
 
 TEST_P(CodecRoundTrip, RandomSubmapSurvivesWithinQuantization) {
+  const auto [version, seed] = GetParam();
   RandomSubmapOptions options;
-  options.seed = GetParam();
-  options.length_m = 50.0 + 50.0 * static_cast<double>(GetParam() % 5);
-  const Submap original = RandomSubmap(options);
+  options.seed = seed;
+  options.length_m = 50.0 + 50.0 * static_cast<double>(seed % 5);
+  Submap original = RandomSubmap(options);
+  original.format_version = version;
   ASSERT_TRUE(Validate(original).ok()) << Validate(original);
   const absl::StatusOr<std::string> blob = EncodeCompressed(original);
   ASSERT_TRUE(blob.ok()) << blob.status();
   const absl::StatusOr<Submap> decoded = DecodeCompressed(*blob);
   ASSERT_TRUE(decoded.ok()) << decoded.status();
+  EXPECT_EQ(decoded->format_version, version);
   EXPECT_TRUE(Validate(*decoded).ok()) << Validate(*decoded);
   ExpectNear(original, *decoded);
 
@@ -97,14 +102,19 @@ TEST_P(CodecRoundTrip, RandomSubmapSurvivesWithinQuantization) {
   EXPECT_EQ(*again, *blob);
 }
 
-INSTANTIATE_TEST_SUITE_P(Seeds, CodecRoundTrip, ::testing::Range<uint64_t>(1, 21));
+INSTANTIATE_TEST_SUITE_P(VersionsAndSeeds, CodecRoundTrip,
+                         ::testing::Combine(::testing::Range(kOldestFormatVersion, kFormatVersion + 1),
+                                            ::testing::Range<uint64_t>(1, 21)));
 
 TEST(Codec, CompressesRealisticSubmapsToTensOfKilobytes) {
   const Submap submap = RandomSubmap(RandomSubmapOptions());
   const absl::StatusOr<std::string> blob = EncodeCompressed(submap);
   ASSERT_TRUE(blob.ok());
-  const v1::Submap message = *ToProto(submap);
-  EXPECT_LT(blob->size(), message.ByteSizeLong());
+  // Against version 2's message as it is on the wire before zstd.
+  Submap v2 = submap;
+  v2.format_version = 2;
+  const v1::Submap message = *ToProto(v2);
+  EXPECT_LT(blob->size(), 0.8 * message.ByteSizeLong());
   EXPECT_GT(blob->size(), 10'000u);
   EXPECT_LT(blob->size(), 400'000u);
 }
@@ -173,10 +183,33 @@ TEST(Codec, Version2CodesKeypointsAgainstTheirProjection) {
       EXPECT_EQ(decoded_v2->keyframes[i].observations[j].keypoint_px, decoded_v1->keyframes[i].observations[j].keypoint_px);
     }
   }
+
+  // Format version 3 range-codes the same residuals and the contours: smaller again, and the
+  // same submap decoded.
+  Submap v3 = submap;
+  v3.format_version = 3;
+  const absl::StatusOr<std::string> blob_v3 = EncodeCompressed(v3);
+  ASSERT_TRUE(blob_v3.ok()) << blob_v3.status();
+  EXPECT_LT(blob_v3->size(), 0.9 * blob_v2->size());
+  const absl::StatusOr<Submap> decoded_v3 = DecodeCompressed(*blob_v3);
+  ASSERT_TRUE(decoded_v3.ok()) << decoded_v3.status();
+  EXPECT_EQ(decoded_v3->format_version, 3);
+  for (size_t i = 0; i < submap.keyframes.size(); ++i) {
+    const Keyframe& a = decoded_v2->keyframes[i];
+    const Keyframe& b = decoded_v3->keyframes[i];
+    ASSERT_EQ(a.observations.size(), b.observations.size());
+    for (size_t j = 0; j < a.observations.size(); ++j) {
+      EXPECT_EQ(a.observations[j].landmark_index, b.observations[j].landmark_index);
+      EXPECT_EQ(a.observations[j].keypoint_px, b.observations[j].keypoint_px);
+    }
+    ASSERT_EQ(a.contours.size(), b.contours.size());
+    for (size_t j = 0; j < a.contours.size(); ++j) EXPECT_EQ(a.contours[j].points_px, b.contours[j].points_px);
+  }
 }
 
 TEST(Codec, RejectsKeypointsOfTheOtherVersion) {
-  const Submap submap = RandomSubmap(RandomSubmapOptions());
+  Submap submap = RandomSubmap(RandomSubmapOptions());
+  submap.format_version = 2;
   v1::Submap message = *ToProto(submap);
   message.mutable_keyframes(3)->mutable_observations()->add_u_eighth_px(1);
   message.mutable_keyframes(3)->mutable_observations()->add_v_eighth_px(1);
@@ -192,11 +225,11 @@ TEST(Codec, RejectsKeypointsOfTheOtherVersion) {
 
   // Neither encodes nor decodes a version it does not know.
   Submap future = submap;
-  future.format_version = 3;
-  EXPECT_EQ(ToProto(future).status().message(), "format_version: 3 is not supported (supported: 1 to 2)");
+  future.format_version = 4;
+  EXPECT_EQ(ToProto(future).status().message(), "format_version: 4 is not supported (supported: 1 to 3)");
   message = *ToProto(submap);
-  message.set_format_version(static_cast<v1::FormatVersion>(3));
-  EXPECT_EQ(FromProto(message).status().message(), "format_version: 3 is not supported (supported: 1 to 2)");
+  message.set_format_version(static_cast<v1::FormatVersion>(4));
+  EXPECT_EQ(FromProto(message).status().message(), "format_version: 4 is not supported (supported: 1 to 3)");
 }
 
 TEST(Codec, RejectsGarbageAndTruncation) {
@@ -233,11 +266,14 @@ TEST(Codec, CountsRepeatedMessagesOnTheWireBeforeParsing) {
   EXPECT_EQ(decoded.status().message(), "keyframes: 4000000 keyframes, at most 5000");
   EXPECT_EQ(DecompressToProto(*bomb).status().message(), "keyframes: 4000000 keyframes, at most 5000");
 
-  // Landmarks (field 9) and contours inside keyframes (field 11 of a keyframe) alike.
+  // Landmarks (field 9) and contours inside keyframes (field 11 of a keyframe, format versions
+  // 1 and 2) alike.
   CodecOptions options;
   options.max_landmarks = 2;
   options.max_contours = 3;
-  v1::Submap message = *ToProto(RandomSubmap(RandomSubmapOptions()));
+  Submap v2 = RandomSubmap(RandomSubmapOptions());
+  v2.format_version = 2;
+  v1::Submap message = *ToProto(v2);
   std::string wire;
   message.SerializeToString(&wire);
   EXPECT_TRUE(absl::StartsWith(DecodeCompressed(*Compress(wire, 3), options).status().message(), "landmarks: "));
@@ -250,16 +286,22 @@ TEST(Codec, CountsRepeatedMessagesOnTheWireBeforeParsing) {
 }
 
 TEST(Codec, NamesStructuralErrorsByPath) {
-  v1::Submap message = *ToProto(RandomSubmap(RandomSubmapOptions()));
+  // Format version 2, which sends contours and observations as messages.
+  const auto random_v2 = [] {
+    Submap submap = RandomSubmap(RandomSubmapOptions());
+    submap.format_version = 2;
+    return submap;
+  };
+  v1::Submap message = *ToProto(random_v2());
   message.mutable_landmarks(4)->set_orb_descriptor("short");
   EXPECT_EQ(FromProto(message).status().message(), "landmarks[4].orb_descriptor: 5 bytes, need 32");
 
-  message = *ToProto(RandomSubmap(RandomSubmapOptions()));
+  message = *ToProto(random_v2());
   message.mutable_keyframes(2)->mutable_contours(1)->add_uv_delta_quarter_px(3);
   EXPECT_EQ(FromProto(message).status().message(),
             "keyframes[2].contours[1].points: 49 coordinates, need an even count (u, v pairs)");
 
-  message = *ToProto(RandomSubmap(RandomSubmapOptions()));
+  message = *ToProto(random_v2());
   const int num_observations = message.keyframes(3).observations().landmark_delta_size();
   message.mutable_keyframes(3)->mutable_observations()->add_u_residual_eighth_px(1);
   EXPECT_EQ(FromProto(message).status().message(),
@@ -273,7 +315,7 @@ TEST(Codec, NamesStructuralErrorsByPath) {
             absl::StrCat("keyframes[3].observations: ", num_observations, " landmarks but ", num_observations, " u and ",
                          num_observations + 1, " v coordinates"));
 
-  message = *ToProto(RandomSubmap(RandomSubmapOptions()));
+  message = *ToProto(random_v2());
   message.mutable_keyframes(1)->set_position_delta_x_mm(2'000'000'000);
   message.mutable_keyframes(2)->set_position_delta_x_mm(2'000'000'000);
   const absl::StatusOr<Submap> far = FromProto(message);

@@ -17,7 +17,7 @@ namespace semedge::submap {
 // the frames). Codec: EncodeCompressed / DecodeCompressed in common/submap/codec.h.
 
 // The format version encoders write, and the oldest one decoders still read.
-inline constexpr int kFormatVersion = 2;
+inline constexpr int kFormatVersion = 3;
 inline constexpr int kOldestFormatVersion = 1;
 inline constexpr int kDescriptorBytes = 32;
 

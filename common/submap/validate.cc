@@ -192,6 +192,8 @@ CodecOptions WithCountLimits(CodecOptions codec, const ValidationLimits& limits)
   codec.max_keyframes = limits.max_keyframes;
   codec.max_landmarks = limits.max_landmarks;
   codec.max_contours = limits.max_contours_per_submap;
+  codec.max_points_per_contour = limits.max_points_per_contour;
+  codec.max_observations_per_keyframe = limits.max_observations_per_keyframe;
   return codec;
 }
 

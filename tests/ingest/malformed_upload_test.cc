@@ -54,7 +54,9 @@ struct Case {
   std::string expected_prefix;
 };
 
-v1::Submap ValidMessage() {
+// Format version 2 unless asked otherwise: most cases edit contours and observations on the
+// wire, which version 2 sends per keyframe; version 3's streams have cases of their own.
+v1::Submap ValidMessage(int format_version = 2) {
   submap::RandomSubmapOptions options;
   options.seed = 11;
   options.vehicle_id = kVehicle;
@@ -63,6 +65,7 @@ v1::Submap ValidMessage() {
   options.length_m = 120.0;
   submap::Submap submap = submap::RandomSubmap(options);
   submap.submap_id = kSubmapId;
+  submap.format_version = format_version;
   return *submap::ToProto(submap);
 }
 
@@ -266,6 +269,43 @@ std::vector<Case> Corpus() {
     v1::Contour& contour = FirstContour(m, 0);
     for (int i = 0; i < contour.uv_delta_quarter_px_size(); ++i) contour.set_uv_delta_quarter_px(i, 2147483647);
   }, "keyframes[0].contours[0].points");
+
+  // Format version 3's streams (each case replaces the whole message).
+  auto v3 = [&c](std::string name, std::function<void(v1::Submap&)> f, std::string prefix) {
+    c.push_back({std::move(name), [f](v1::Submap& m) {
+                   m = ValidMessage(3);
+                   f(m);
+                 }, nullptr, std::move(prefix)});
+  };
+  v3("stream_keyframes_truncated", [](v1::Submap& m) {
+    m.mutable_keyframe_stream()->resize(m.keyframe_stream().size() / 2);
+  }, "keyframe_stream (keyframes[");
+  v3("stream_keyframes_overlong", [](v1::Submap& m) { m.mutable_keyframe_stream()->append("\x01\x02"); },
+     "keyframe_stream: ");
+  v3("stream_contours_missing", [](v1::Submap& m) { m.clear_contour_stream(); }, "contour_stream (keyframes[0]");
+  v3("stream_contours_truncated", [](v1::Submap& m) {
+    m.mutable_contour_stream()->resize(m.contour_stream().size() - 8);
+  }, "contour_stream");
+  v3("stream_contours_overlong", [](v1::Submap& m) { m.mutable_contour_stream()->append("\xff"); }, "contour_stream: ");
+  v3("stream_landmarks_truncated", [](v1::Submap& m) {
+    m.mutable_landmark_stream()->resize(m.landmark_stream().size() - 8);
+  }, "landmark_stream");
+  v3("stream_descriptors_cut", [](v1::Submap& m) { m.mutable_landmark_descriptors()->pop_back(); },
+     "landmark_descriptors");
+  v3("stream_beside_keyframes", [](v1::Submap& m) { m.add_keyframes(); }, "keyframes");
+  v3("stream_beside_landmarks", [](v1::Submap& m) { m.add_landmarks(); }, "landmarks");
+  message("stream_in_version_2", [](v1::Submap& m) { m.set_contour_stream(ValidMessage(3).contour_stream()); },
+          "contour_stream");
+  v3("stream_contour_class_unspecified", [](v1::Submap& m) {
+    submap::Submap decoded = *submap::FromProto(m);
+    decoded.keyframes[0].contours[0].semantic_class = v1::SEMANTIC_CLASS_UNSPECIFIED;
+    m = *submap::ToProto(decoded);
+  }, "keyframes[0].contours[0].semantic_class");
+  v3("stream_keypoint_outside_image", [](v1::Submap& m) {
+    submap::Submap decoded = *submap::FromProto(m);
+    decoded.keyframes[0].observations[0].keypoint_px.x() = 1e6;
+    m = *submap::ToProto(decoded);
+  }, "keyframes[0].observations[0].keypoint_px");
 
   // Landmarks.
   message("descriptor_short", [](v1::Submap& m) { m.mutable_landmarks(0)->mutable_orb_descriptor()->resize(31); },

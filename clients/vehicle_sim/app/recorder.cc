@@ -20,7 +20,9 @@
 #include "clients/vehicle_sim/world/geojson.h"
 #include "common/geo/local_frame.h"
 #include "common/submap/codec.h"
+#include "common/submap/streams.h"
 #include "common/submap/validate.h"
+#include "common/util/status_macros.h"
 
 namespace semedge::vehicle_sim {
 namespace {
@@ -87,27 +89,44 @@ submap::Descriptor MajorityDescriptor(const std::vector<const submap::Descriptor
   return result;
 }
 
-void AddPartSizes(const v1::Submap& message, uint64_t compressed_bytes, RecordSummary* parts) {
-  parts->num_landmarks += message.landmarks_size();
-  for (const v1::Keyframe& kf : message.keyframes()) {
-    parts->num_observations += kf.observations().landmark_delta_size();
-    parts->num_contours += kf.contours_size();
-    for (const v1::Contour& c : kf.contours()) parts->num_contour_points += c.uv_delta_quarter_px_size() / 2;
+// The bytes of a submap by part, as format version 3 sends it. The range-coded streams are
+// what zstd cannot shrink, and the cost of each value in them does not depend on the others:
+// the keyframe stream is split by packing it again without the observations, then also
+// without GPS and odometry. What is left (ids, calibration, anchor, framing) counts as poses.
+absl::Status AddPartSizes(const submap::Submap& submap, uint64_t compressed_bytes, RecordSummary* parts) {
+  parts->num_landmarks += submap.landmarks.size();
+  for (const submap::Keyframe& kf : submap.keyframes) {
+    parts->num_observations += kf.observations.size();
+    parts->num_contours += kf.contours.size();
+    for (const submap::Contour& c : kf.contours) parts->num_contour_points += c.points_px.size();
   }
-  double contours = 0, observations = 0, gps_odometry = 0, landmarks = 0;
-  for (const v1::Keyframe& kf : message.keyframes()) {
-    for (const v1::Contour& c : kf.contours()) contours += c.ByteSizeLong() + 2;
-    observations += kf.observations().ByteSizeLong() + 2;
-    gps_odometry += kf.gps().ByteSizeLong() + kf.odometry().ByteSizeLong() + 4;
+  submap::Submap unpacked = submap;
+  unpacked.format_version = 2;
+  SEMEDGE_ASSIGN_OR_RETURN(v1::Submap message, submap::ToProto(unpacked));
+  message.set_format_version(v1::FORMAT_VERSION_3);
+  const auto keyframe_stream_bytes = [](v1::Submap m, uint64_t* contours, uint64_t* landmarks) -> absl::StatusOr<uint64_t> {
+    SEMEDGE_RETURN_IF_ERROR(submap::PackStreams(&m));
+    if (contours != nullptr) *contours = m.contour_stream().size();
+    if (landmarks != nullptr) *landmarks = m.landmark_stream().size() + m.landmark_descriptors().size();
+    return m.keyframe_stream().size();
+  };
+  uint64_t contours = 0, landmarks = 0;
+  SEMEDGE_ASSIGN_OR_RETURN(const uint64_t all, keyframe_stream_bytes(message, &contours, &landmarks));
+  for (v1::Keyframe& kf : *message.mutable_keyframes()) kf.clear_observations();
+  SEMEDGE_ASSIGN_OR_RETURN(const uint64_t without_observations, keyframe_stream_bytes(message, nullptr, nullptr));
+  for (v1::Keyframe& kf : *message.mutable_keyframes()) {
+    kf.clear_gps();
+    kf.clear_odometry();
   }
-  for (const v1::Landmark& lm : message.landmarks()) landmarks += lm.ByteSizeLong() + 2;
-  const double total = static_cast<double>(message.ByteSizeLong());
-  const double scale = compressed_bytes / std::max(total, 1.0);
-  parts->bytes_contours += static_cast<uint64_t>(contours * scale);
-  parts->bytes_observations += static_cast<uint64_t>(observations * scale);
-  parts->bytes_gps_odometry += static_cast<uint64_t>(gps_odometry * scale);
-  parts->bytes_landmarks += static_cast<uint64_t>(landmarks * scale);
-  parts->bytes_poses += static_cast<uint64_t>(std::max(0.0, total - contours - observations - gps_odometry - landmarks) * scale);
+  SEMEDGE_ASSIGN_OR_RETURN(const uint64_t poses, keyframe_stream_bytes(message, nullptr, nullptr));
+  const uint64_t observations = all - std::min(all, without_observations);
+  const uint64_t gps_odometry = without_observations - std::min(without_observations, poses);
+  parts->bytes_contours += contours;
+  parts->bytes_landmarks += landmarks;
+  parts->bytes_observations += observations;
+  parts->bytes_gps_odometry += gps_odometry;
+  parts->bytes_poses += compressed_bytes - std::min(compressed_bytes, contours + landmarks + observations + gps_odometry);
+  return absl::OkStatus();
 }
 
 class SessionRecorder {
@@ -570,12 +589,10 @@ class SessionRecorder {
     if (absl::Status valid = submap::Validate(submap); !valid.ok()) {
       return absl::InternalError(absl::StrCat("recorded submap ", submap.submap_id, " is invalid: ", valid.message()));
     }
-    absl::StatusOr<v1::Submap> message = submap::ToProto(submap);
-    if (!message.ok()) return message.status();
     absl::StatusOr<std::string> blob = submap::EncodeCompressed(submap);
     if (!blob.ok()) return blob.status();
     result->parts.encode_seconds += SecondsSince(stage_start);
-    AddPartSizes(*message, blob->size(), &result->parts);
+    SEMEDGE_RETURN_IF_ERROR(AddPartSizes(submap, blob->size(), &result->parts));
     result->parts.bytes += blob->size();
     const fs::path path = vehicle_dir / absl::StrFormat("%s-%04d.submap", result->session_id, sequence);
     std::ofstream file(path, std::ios::binary);

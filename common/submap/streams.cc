@@ -1,0 +1,397 @@
+#include "common/submap/streams.h"
+
+#include <algorithm>
+#include <array>
+#include <cstdint>
+#include <limits>
+#include <string>
+
+#include "absl/strings/str_cat.h"
+#include "common/submap/range_coder.h"
+#include "common/util/status_macros.h"
+
+namespace semedge::submap {
+namespace {
+
+constexpr int64_t kInt32Min = std::numeric_limits<int32_t>::min();
+constexpr int64_t kInt32Max = std::numeric_limits<int32_t>::max();
+constexpr int64_t kUint32Max = std::numeric_limits<uint32_t>::max();
+
+// A field of the wire message as the streams see it: its name (for errors) and the range of
+// its type.
+struct Field {
+  const char* name;
+  int64_t lo;
+  int64_t hi;
+};
+
+// The values of a keyframe that are sent as their change from the previous keyframe, in the
+// order of the grammar. The stamp step is a uint64 on the wire; the streams take up to 2^32 - 1
+// microseconds (71 minutes).
+constexpr std::array<Field, 9> kKeyframeFields = {{
+    {"stamp_delta_us", 0, kUint32Max},
+    {"position_delta_x_mm", kInt32Min, kInt32Max},
+    {"position_delta_y_mm", kInt32Min, kInt32Max},
+    {"position_delta_z_mm", kInt32Min, kInt32Max},
+    {"rotation_delta_rx_urad", kInt32Min, kInt32Max},
+    {"rotation_delta_ry_urad", kInt32Min, kInt32Max},
+    {"rotation_delta_rz_urad", kInt32Min, kInt32Max},
+    {"odometry.distance_mm", 0, kUint32Max},
+    {"odometry.yaw_change_urad", kInt32Min, kInt32Max},
+}};
+using KeyframeValues = std::array<int64_t, kKeyframeFields.size()>;
+
+// Those of a GPS fix, sent as their change from the previous fix.
+constexpr std::array<Field, 6> kGpsFields = {{
+    {"gps.latitude_offset_e7deg", kInt32Min, kInt32Max},
+    {"gps.longitude_offset_e7deg", kInt32Min, kInt32Max},
+    {"gps.altitude_offset_mm", kInt32Min, kInt32Max},
+    {"gps.sigma_east_mm", 0, kUint32Max},
+    {"gps.sigma_north_mm", 0, kUint32Max},
+    {"gps.sigma_up_mm", 0, kUint32Max},
+}};
+using GpsValues = std::array<int64_t, kGpsFields.size()>;
+
+KeyframeValues ValuesOf(const v1::Keyframe& kf) {
+  return {static_cast<int64_t>(kf.stamp_delta_us()),
+          kf.position_delta_x_mm(),
+          kf.position_delta_y_mm(),
+          kf.position_delta_z_mm(),
+          kf.rotation_delta_rx_urad(),
+          kf.rotation_delta_ry_urad(),
+          kf.rotation_delta_rz_urad(),
+          kf.odometry().distance_mm(),
+          kf.odometry().yaw_change_urad()};
+}
+
+void SetValues(const KeyframeValues& values, v1::Keyframe* kf) {
+  kf->set_stamp_delta_us(static_cast<uint64_t>(values[0]));
+  kf->set_position_delta_x_mm(static_cast<int32_t>(values[1]));
+  kf->set_position_delta_y_mm(static_cast<int32_t>(values[2]));
+  kf->set_position_delta_z_mm(static_cast<int32_t>(values[3]));
+  kf->set_rotation_delta_rx_urad(static_cast<int32_t>(values[4]));
+  kf->set_rotation_delta_ry_urad(static_cast<int32_t>(values[5]));
+  kf->set_rotation_delta_rz_urad(static_cast<int32_t>(values[6]));
+  kf->mutable_odometry()->set_distance_mm(static_cast<uint32_t>(values[7]));
+  kf->mutable_odometry()->set_yaw_change_urad(static_cast<int32_t>(values[8]));
+}
+
+GpsValues ValuesOf(const v1::GpsFix& gps) {
+  return {gps.latitude_offset_e7deg(), gps.longitude_offset_e7deg(), gps.altitude_offset_mm(),
+          gps.sigma_east_mm(),         gps.sigma_north_mm(),         gps.sigma_up_mm()};
+}
+
+void SetValues(const GpsValues& values, v1::GpsFix* gps) {
+  gps->set_latitude_offset_e7deg(static_cast<int32_t>(values[0]));
+  gps->set_longitude_offset_e7deg(static_cast<int32_t>(values[1]));
+  gps->set_altitude_offset_mm(static_cast<int32_t>(values[2]));
+  gps->set_sigma_east_mm(static_cast<uint32_t>(values[3]));
+  gps->set_sigma_north_mm(static_cast<uint32_t>(values[4]));
+  gps->set_sigma_up_mm(static_cast<uint32_t>(values[5]));
+}
+
+// One model per kind of value, as the grammar names them.
+struct KeyframeModels {
+  IntegerModel keyframes;
+  std::array<IntegerModel, kKeyframeFields.size()> values;
+  BitModel has_gps;
+  std::array<IntegerModel, kGpsFields.size()> gps;
+  IntegerModel observations;
+  IntegerModel landmark_delta;
+  IntegerModel u_residual;
+  IntegerModel v_residual;
+};
+
+struct ContourModels {
+  IntegerModel contours;
+  IntegerModel semantic_class;
+  BitModel closed;
+  BitModel start_cut;
+  BitModel end_cut;
+  IntegerModel points;
+  IntegerModel first_u;
+  IntegerModel first_v;
+  IntegerModel delta_u;
+  IntegerModel delta_v;
+};
+
+struct LandmarkModels {
+  std::array<IntegerModel, 3> position_delta;
+};
+
+// Reads one stream and words its errors: "<stream> (<where>): <what>".
+class StreamReader {
+ public:
+  StreamReader(const char* name, std::string_view bytes) : name_(name), bytes_(bytes.size()), decoder_(bytes) {}
+
+  RangeDecoder* decoder() { return &decoder_; }
+
+  // The next integer, which must lie in [lo, hi].
+  absl::StatusOr<int64_t> Read(IntegerModel* model, int64_t lo, int64_t hi, const std::string& where) {
+    const int64_t value = model->Decode(&decoder_);
+    if (decoder_.truncated()) return Error(where, "truncated");
+    if (value < lo || value > hi) return Error(where, absl::StrCat(value, " is outside [", lo, ", ", hi, "]"));
+    return value;
+  }
+
+  absl::Status Error(const std::string& where, const std::string& what) const {
+    return absl::InvalidArgumentError(absl::StrCat(name_, " (", where, "): ", what));
+  }
+
+  // At the end: every byte read, none missing.
+  absl::Status Finish(const std::string& what_it_held) const {
+    if (decoder_.truncated()) return absl::InvalidArgumentError(absl::StrCat(name_, ": truncated"));
+    if (!decoder_.Done()) {
+      return absl::InvalidArgumentError(absl::StrCat(name_, ": ", bytes_, " bytes, more than ", what_it_held, " take"));
+    }
+    return absl::OkStatus();
+  }
+
+ private:
+  const char* name_;
+  size_t bytes_;
+  RangeDecoder decoder_;
+};
+
+std::string KeyframePath(int i) { return absl::StrCat("keyframes[", i, "]"); }
+
+absl::Status PackKeyframes(const v1::Submap& message, std::string* keyframe_stream, std::string* contour_stream) {
+  RangeEncoder keyframe_encoder;
+  RangeEncoder contour_encoder;
+  KeyframeModels km;
+  ContourModels cm;
+  km.keyframes.Encode(message.keyframes_size(), &keyframe_encoder);
+  KeyframeValues previous{};
+  GpsValues previous_gps{};
+  for (int i = 0; i < message.keyframes_size(); ++i) {
+    const v1::Keyframe& kf = message.keyframes(i);
+    if (kf.stamp_delta_us() > static_cast<uint64_t>(kUint32Max)) {
+      return absl::InvalidArgumentError(absl::StrCat(KeyframePath(i), ".stamp_ns: ", kf.stamp_delta_us(),
+                                                     " us after the previous keyframe, format version 3 takes at most ",
+                                                     kUint32Max));
+    }
+    const KeyframeValues values = ValuesOf(kf);
+    for (size_t v = 0; v < values.size(); ++v) km.values[v].Encode(values[v] - previous[v], &keyframe_encoder);
+    previous = values;
+    keyframe_encoder.EncodeBit(kf.has_gps() ? 1 : 0, &km.has_gps);
+    if (kf.has_gps()) {
+      const GpsValues gps = ValuesOf(kf.gps());
+      for (size_t v = 0; v < gps.size(); ++v) km.gps[v].Encode(gps[v] - previous_gps[v], &keyframe_encoder);
+      previous_gps = gps;
+    }
+    const v1::Observations& obs = kf.observations();
+    if (obs.u_eighth_px_size() > 0 || obs.v_eighth_px_size() > 0 ||
+        obs.u_residual_eighth_px_size() != obs.landmark_delta_size() ||
+        obs.v_residual_eighth_px_size() != obs.landmark_delta_size()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(KeyframePath(i), ".observations: format version 3 packs one residual pair per landmark"));
+    }
+    km.observations.Encode(obs.landmark_delta_size(), &keyframe_encoder);
+    for (int j = 0; j < obs.landmark_delta_size(); ++j) {
+      km.landmark_delta.Encode(obs.landmark_delta(j), &keyframe_encoder);
+      km.u_residual.Encode(obs.u_residual_eighth_px(j), &keyframe_encoder);
+      km.v_residual.Encode(obs.v_residual_eighth_px(j), &keyframe_encoder);
+    }
+
+    cm.contours.Encode(kf.contours_size(), &contour_encoder);
+    for (int j = 0; j < kf.contours_size(); ++j) {
+      const v1::Contour& c = kf.contours(j);
+      if (c.uv_delta_quarter_px_size() % 2 != 0) {
+        return absl::InvalidArgumentError(
+            absl::StrCat(KeyframePath(i), ".contours[", j, "].points: an odd number of coordinates"));
+      }
+      cm.semantic_class.Encode(c.semantic_class(), &contour_encoder);
+      contour_encoder.EncodeBit(c.closed() ? 1 : 0, &cm.closed);
+      contour_encoder.EncodeBit(c.start_cut() ? 1 : 0, &cm.start_cut);
+      contour_encoder.EncodeBit(c.end_cut() ? 1 : 0, &cm.end_cut);
+      cm.points.Encode(c.uv_delta_quarter_px_size() / 2, &contour_encoder);
+      for (int k = 0; k < c.uv_delta_quarter_px_size(); k += 2) {
+        (k == 0 ? cm.first_u : cm.delta_u).Encode(c.uv_delta_quarter_px(k), &contour_encoder);
+        (k == 0 ? cm.first_v : cm.delta_v).Encode(c.uv_delta_quarter_px(k + 1), &contour_encoder);
+      }
+    }
+  }
+  *keyframe_stream = keyframe_encoder.Finish();
+  *contour_stream = contour_encoder.Finish();
+  return absl::OkStatus();
+}
+
+absl::Status UnpackKeyframes(const CodecOptions& options, v1::Submap* message) {
+  StreamReader keyframes_in("keyframe_stream", message->keyframe_stream());
+  KeyframeModels km;
+  SEMEDGE_ASSIGN_OR_RETURN(const int64_t num_keyframes,
+                           keyframes_in.Read(&km.keyframes, 0, kUint32Max, "number of keyframes"));
+  if (static_cast<uint64_t>(num_keyframes) > options.max_keyframes) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("keyframes: ", num_keyframes, " keyframes, at most ", options.max_keyframes));
+  }
+  KeyframeValues previous{};
+  GpsValues previous_gps{};
+  size_t total_observations = 0;
+  for (int i = 0; i < num_keyframes; ++i) {
+    v1::Keyframe* kf = message->add_keyframes();
+    const std::string where = KeyframePath(i);
+    KeyframeValues values;
+    for (size_t v = 0; v < values.size(); ++v) {
+      const Field& field = kKeyframeFields[v];
+      // A change is at most 2^32 - 1 in magnitude: no sum overflows.
+      values[v] = previous[v] + km.values[v].Decode(keyframes_in.decoder());
+      if (values[v] < field.lo || values[v] > field.hi) {
+        return keyframes_in.Error(absl::StrCat(where, ".", field.name),
+                                  absl::StrCat(values[v], " is outside [", field.lo, ", ", field.hi, "]"));
+      }
+    }
+    SetValues(values, kf);
+    previous = values;
+    if (keyframes_in.decoder()->DecodeBit(&km.has_gps) == 1) {
+      GpsValues gps;
+      for (size_t v = 0; v < gps.size(); ++v) {
+        const Field& field = kGpsFields[v];
+        gps[v] = previous_gps[v] + km.gps[v].Decode(keyframes_in.decoder());
+        if (gps[v] < field.lo || gps[v] > field.hi) {
+          return keyframes_in.Error(absl::StrCat(where, ".", field.name),
+                                    absl::StrCat(gps[v], " is outside [", field.lo, ", ", field.hi, "]"));
+        }
+      }
+      SetValues(gps, kf->mutable_gps());
+      previous_gps = gps;
+    }
+    const std::string observations = where + ".observations";
+    const int64_t room = static_cast<int64_t>(
+        std::min(options.max_observations_per_keyframe, options.max_observations - total_observations));
+    SEMEDGE_ASSIGN_OR_RETURN(const int64_t num_observations,
+                             keyframes_in.Read(&km.observations, 0, room, observations + " (count)"));
+    total_observations += static_cast<size_t>(num_observations);
+    if (num_observations == 0) continue;
+    v1::Observations* obs = kf->mutable_observations();
+    obs->mutable_landmark_delta()->Reserve(static_cast<int>(num_observations));
+    obs->mutable_u_residual_eighth_px()->Reserve(static_cast<int>(num_observations));
+    obs->mutable_v_residual_eighth_px()->Reserve(static_cast<int>(num_observations));
+    for (int j = 0; j < num_observations; ++j) {
+      const std::string o = absl::StrCat(observations, "[", j, "]");
+      SEMEDGE_ASSIGN_OR_RETURN(const int64_t delta, keyframes_in.Read(&km.landmark_delta, kInt32Min, kInt32Max, o));
+      SEMEDGE_ASSIGN_OR_RETURN(const int64_t u, keyframes_in.Read(&km.u_residual, kInt32Min, kInt32Max, o));
+      SEMEDGE_ASSIGN_OR_RETURN(const int64_t v, keyframes_in.Read(&km.v_residual, kInt32Min, kInt32Max, o));
+      obs->add_landmark_delta(static_cast<int32_t>(delta));
+      obs->add_u_residual_eighth_px(static_cast<int32_t>(u));
+      obs->add_v_residual_eighth_px(static_cast<int32_t>(v));
+    }
+  }
+  SEMEDGE_RETURN_IF_ERROR(keyframes_in.Finish(absl::StrCat(num_keyframes, " keyframes")));
+
+  StreamReader contours_in("contour_stream", message->contour_stream());
+  ContourModels cm;
+  size_t total_contours = 0;
+  size_t total_points = 0;
+  for (int i = 0; i < message->keyframes_size(); ++i) {
+    const std::string where = KeyframePath(i);
+    SEMEDGE_ASSIGN_OR_RETURN(
+        const int64_t num_contours,
+        contours_in.Read(&cm.contours, 0, static_cast<int64_t>(options.max_contours - total_contours),
+                         where + ".contours (count)"));
+    total_contours += static_cast<size_t>(num_contours);
+    v1::Keyframe* kf = message->mutable_keyframes(i);
+    for (int j = 0; j < num_contours; ++j) {
+      v1::Contour* c = kf->add_contours();
+      const std::string contour = absl::StrCat(where, ".contours[", j, "]");
+      SEMEDGE_ASSIGN_OR_RETURN(const int64_t semantic_class,
+                               contours_in.Read(&cm.semantic_class, kInt32Min, kInt32Max, contour + ".semantic_class"));
+      // Unknown classes are Validate()'s to report.
+      c->set_semantic_class(static_cast<v1::SemanticClass>(semantic_class));
+      c->set_closed(contours_in.decoder()->DecodeBit(&cm.closed) == 1);
+      c->set_start_cut(contours_in.decoder()->DecodeBit(&cm.start_cut) == 1);
+      c->set_end_cut(contours_in.decoder()->DecodeBit(&cm.end_cut) == 1);
+      const int64_t room =
+          static_cast<int64_t>(std::min(options.max_points_per_contour, options.max_contour_points - total_points));
+      SEMEDGE_ASSIGN_OR_RETURN(const int64_t num_points, contours_in.Read(&cm.points, 0, room, contour + ".points (count)"));
+      total_points += static_cast<size_t>(num_points);
+      c->mutable_uv_delta_quarter_px()->Reserve(static_cast<int>(2 * num_points));
+      for (int k = 0; k < num_points; ++k) {
+        const int64_t u = (k == 0 ? cm.first_u : cm.delta_u).Decode(contours_in.decoder());
+        const int64_t v = (k == 0 ? cm.first_v : cm.delta_v).Decode(contours_in.decoder());
+        if (u < kInt32Min || u > kInt32Max || v < kInt32Min || v > kInt32Max) {
+          return contours_in.Error(absl::StrCat(contour, ".points[", k, "]"), "a step beyond 32 bits");
+        }
+        c->add_uv_delta_quarter_px(static_cast<int32_t>(u));
+        c->add_uv_delta_quarter_px(static_cast<int32_t>(v));
+      }
+      if (contours_in.decoder()->truncated()) return contours_in.Error(contour, "truncated");
+    }
+  }
+  return contours_in.Finish(absl::StrCat("the contours of ", message->keyframes_size(), " keyframes"));
+}
+
+}  // namespace
+
+absl::Status PackStreams(v1::Submap* message) {
+  std::string keyframe_stream;
+  std::string contour_stream;
+  SEMEDGE_RETURN_IF_ERROR(PackKeyframes(*message, &keyframe_stream, &contour_stream));
+
+  RangeEncoder landmark_encoder;
+  LandmarkModels lm;
+  std::string descriptors;
+  descriptors.reserve(static_cast<size_t>(message->landmarks_size()) * kDescriptorBytes);
+  for (int i = 0; i < message->landmarks_size(); ++i) {
+    const v1::Landmark& landmark = message->landmarks(i);
+    if (landmark.orb_descriptor().size() != kDescriptorBytes) {
+      return absl::InvalidArgumentError(absl::StrCat("landmarks[", i, "].orb_descriptor: ",
+                                                     landmark.orb_descriptor().size(), " bytes, need ",
+                                                     kDescriptorBytes));
+    }
+    lm.position_delta[0].Encode(landmark.position_delta_x_mm(), &landmark_encoder);
+    lm.position_delta[1].Encode(landmark.position_delta_y_mm(), &landmark_encoder);
+    lm.position_delta[2].Encode(landmark.position_delta_z_mm(), &landmark_encoder);
+    descriptors += landmark.orb_descriptor();
+  }
+  message->clear_keyframes();
+  message->clear_landmarks();
+  message->set_keyframe_stream(std::move(keyframe_stream));
+  message->set_contour_stream(std::move(contour_stream));
+  message->set_landmark_stream(landmark_encoder.Finish());
+  message->set_landmark_descriptors(std::move(descriptors));
+  return absl::OkStatus();
+}
+
+absl::Status UnpackStreams(const CodecOptions& options, v1::Submap* message) {
+  if (message->keyframes_size() > 0 || message->landmarks_size() > 0) {
+    const bool keyframes = message->keyframes_size() > 0;
+    return absl::InvalidArgumentError(absl::StrCat(keyframes ? "keyframes" : "landmarks", ": format version ",
+                                                   message->format_version(), " sends them in ",
+                                                   keyframes ? "keyframe_stream" : "landmark_stream"));
+  }
+  const std::string& descriptors = message->landmark_descriptors();
+  if (descriptors.size() % kDescriptorBytes != 0) {
+    return absl::InvalidArgumentError(absl::StrCat("landmark_descriptors: ", descriptors.size(),
+                                                   " bytes, not a multiple of ", kDescriptorBytes));
+  }
+  const size_t num_landmarks = descriptors.size() / kDescriptorBytes;
+  if (num_landmarks > options.max_landmarks) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("landmarks: ", num_landmarks, " landmarks, at most ", options.max_landmarks));
+  }
+  StreamReader landmarks_in("landmark_stream", message->landmark_stream());
+  LandmarkModels lm;
+  message->mutable_landmarks()->Reserve(static_cast<int>(num_landmarks));
+  for (size_t i = 0; i < num_landmarks; ++i) {
+    const std::string where = absl::StrCat("landmarks[", i, "].position_delta_mm");
+    int64_t delta[3];
+    for (int axis = 0; axis < 3; ++axis) {
+      SEMEDGE_ASSIGN_OR_RETURN(delta[axis], landmarks_in.Read(&lm.position_delta[axis], kInt32Min, kInt32Max, where));
+    }
+    v1::Landmark* landmark = message->add_landmarks();
+    landmark->set_position_delta_x_mm(static_cast<int32_t>(delta[0]));
+    landmark->set_position_delta_y_mm(static_cast<int32_t>(delta[1]));
+    landmark->set_position_delta_z_mm(static_cast<int32_t>(delta[2]));
+    landmark->set_orb_descriptor(descriptors.substr(i * kDescriptorBytes, kDescriptorBytes));
+  }
+  SEMEDGE_RETURN_IF_ERROR(landmarks_in.Finish(absl::StrCat("the positions of ", num_landmarks, " landmarks")));
+  SEMEDGE_RETURN_IF_ERROR(UnpackKeyframes(options, message));
+  message->clear_keyframe_stream();
+  message->clear_contour_stream();
+  message->clear_landmark_stream();
+  message->clear_landmark_descriptors();
+  return absl::OkStatus();
+}
+
+}  // namespace semedge::submap

@@ -1,0 +1,36 @@
+#pragma once
+
+#include "absl/status/status.h"
+#include "common/submap/codec.h"
+#include "semedge/v1/submap.pb.h"
+
+namespace semedge::submap {
+
+// Format version 3 sends what version 2 sends, entropy-coded: the keyframes (with their
+// observations), their contours and the landmarks' positions each become one range-coded
+// stream for the whole submap, and the descriptors one string of bytes
+// (proto/semedge/v1/submap.proto gives the grammar; range_coder.h the coder). The models adapt
+// over the submap, so that what a keyframe step, a keypoint residual or a dash usually looks
+// like is paid for once; zstd, which sees bytes, gets about 25 % off the same values.
+//
+// The codec builds a version-2 message and packs it; on decode it unpacks the streams into
+// the version-2 fields and reads those as it reads version 2, so that both versions share one
+// decoder, its checks and its error messages.
+//
+//   v1::Submap message = ...;           // version 2's fields, format_version 3
+//   PackStreams(&message);              // keyframes and landmarks now in the streams
+//   UnpackStreams(CodecOptions(), &message);  // and back, exactly
+
+// Moves keyframes[] and landmarks[] of `message` into keyframe_stream, contour_stream,
+// landmark_stream and landmark_descriptors. INVALID_ARGUMENT, naming the field, where a value's
+// change from one keyframe to the next is beyond what the integer code takes (2^32 - 1: only a
+// stamp step of over an hour can be).
+absl::Status PackStreams(v1::Submap* message);
+
+// The inverse: fills keyframes[] and landmarks[] from the streams and clears these. Fails
+// with INVALID_ARGUMENT starting with the stream's name (and the keyframe, contour or landmark
+// it had reached) on a truncated or overlong stream, on counts above `options`' limits, on
+// values that do not fit their field, or where keyframes[] or landmarks[] are not empty.
+absl::Status UnpackStreams(const CodecOptions& options, v1::Submap* message);
+
+}  // namespace semedge::submap
