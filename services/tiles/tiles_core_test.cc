@@ -332,6 +332,10 @@ TEST_F(TilesCoreTest, ReadersDuringPublicationsNeverSeeAMix) {
   std::thread publisher([&] {
     auto conn = db::testing::TestDatabase::Get().Connect();
     for (int64_t v = 2; v <= 60; ++v) {
+      // Each version is read at least once before the next (however busy the machine), while
+      // the readers keep racing the publications.
+      const int reads_before = reads.load();
+      for (int i = 0; i < 500 && reads.load() == reads_before; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(1));
       if (!PublishTile(*conn, tile, v, edges_of(v)).ok()) ++mixes;
       published = v;
     }
