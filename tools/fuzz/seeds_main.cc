@@ -60,8 +60,9 @@ submap::Submap SeedSubmap(int i, int count) {
   options.contours_per_keyframe = i % 4;
   options.points_per_contour = 3 + 5 * (i % 3);
   submap::Submap submap = submap::RandomSubmap(options);
-  // Every third in the oldest format version the decoder reads, so that both are covered.
-  if (i % 3 == 2) submap.format_version = submap::kOldestFormatVersion;
+  // The format versions the decoder reads, in turn, so that all are covered.
+  submap.format_version =
+      submap::kOldestFormatVersion + i % (submap::kFormatVersion - submap::kOldestFormatVersion + 1);
   return submap;
 }
 
