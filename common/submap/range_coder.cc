@@ -60,7 +60,8 @@ std::string RangeEncoder::Finish() {
 
 RangeDecoder::RangeDecoder(std::string_view bytes) : bytes_(bytes) {
   // The first byte is the encoder's initial cache (always 0), then four of the code.
-  for (int i = 0; i < 5; ++i) code_ = (code_ << 8) | NextByte();
+  if (NextByte() != 0) corrupt_ = true;
+  for (int i = 0; i < 4; ++i) code_ = (code_ << 8) | NextByte();
 }
 
 uint8_t RangeDecoder::NextByte() {
@@ -77,6 +78,8 @@ void RangeDecoder::Normalize() {
 }
 
 int RangeDecoder::DecodeBit(BitModel* model) {
+  // An encoder keeps the code below the range.
+  if (code_ >= range_) corrupt_ = true;
   const uint32_t bound = (range_ >> BitModel::kBits) * model->probability_of_zero();
   int bit;
   if (code_ < bound) {
@@ -93,6 +96,7 @@ int RangeDecoder::DecodeBit(BitModel* model) {
 }
 
 uint32_t RangeDecoder::DecodeDirect(int count) {
+  if (code_ >= range_) corrupt_ = true;
   uint32_t value = 0;
   for (int i = 0; i < count; ++i) {
     range_ >>= 1;
@@ -108,7 +112,9 @@ uint32_t RangeDecoder::DecodeDirect(int count) {
 }
 
 void IntegerModel::Encode(int64_t value, RangeEncoder* encoder) {
-  const uint64_t magnitude = static_cast<uint64_t>(std::llabs(value));
+  // Unsigned negation: no overflow for any value; out-of-range magnitudes are cut to 32 bits.
+  const uint64_t magnitude =
+      (value < 0 ? 0 - static_cast<uint64_t>(value) : static_cast<uint64_t>(value)) & uint64_t{kMaxMagnitude};
   const int bit_length = magnitude == 0 ? 0 : 64 - __builtin_clzll(magnitude);
   for (int i = 0; i < bit_length; ++i) encoder->EncodeBit(1, &length_[i]);
   if (bit_length < kMaxBitLength) encoder->EncodeBit(0, &length_[bit_length]);

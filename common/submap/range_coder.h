@@ -62,8 +62,9 @@ class RangeEncoder {
 };
 
 // Decodes what a RangeEncoder wrote. Reading past the end yields zero bits and counts as a
-// truncated stream (Done() is false), so that no input can make the decoder fail other than by
-// that flag.
+// truncated stream; a first byte other than 0, or a code outside the range, as a corrupt one
+// (no encoder writes either). Done() is false after both, so that no input can make the
+// decoder fail other than by these flags.
 class RangeDecoder {
  public:
   explicit RangeDecoder(std::string_view bytes);
@@ -72,9 +73,11 @@ class RangeDecoder {
   uint32_t DecodeDirect(int count);
 
   // True when the stream was read exactly to its end: nothing missing, nothing left over.
-  bool Done() const { return position_ == bytes_.size() && missing_ == 0; }
+  bool Done() const { return position_ == bytes_.size() && missing_ == 0 && !corrupt_; }
   // True when the decoder has had to read past the end (the stream is truncated or corrupt).
   bool truncated() const { return missing_ > 0; }
+  // True when the bytes are no encoder's.
+  bool corrupt() const { return corrupt_; }
 
  private:
   uint8_t NextByte();
@@ -83,6 +86,7 @@ class RangeDecoder {
   std::string_view bytes_;
   size_t position_ = 0;
   size_t missing_ = 0;
+  bool corrupt_ = false;
   uint32_t range_ = 0xFFFFFFFFu;
   uint32_t code_ = 0;
 };
@@ -91,11 +95,13 @@ class RangeDecoder {
 // magnitude (0 for zero) in unary, each position with its own probability; the sign; then the
 // bits below the leading one, the first kModelledBits of them adaptive (in the context of the
 // bit length and the bits before), the rest at 1/2. Small values that recur cost a bit or two;
-// no value costs more than about 70 bits. Keep one model per kind of value, so that each learns
-// its own distribution.
+// none costs more than about 250 bits (an adaptive bit at most 6). Keep one model per kind of
+// value, so that each learns its own distribution. Encode() takes values in the range only
+// (kMaxMagnitude): beyond it, it codes the value's bits modulo 2^32, never out of bounds.
 class IntegerModel {
  public:
   static constexpr int kMaxBitLength = 32;
+  static constexpr int64_t kMaxMagnitude = (int64_t{1} << kMaxBitLength) - 1;
   static constexpr int kModelledBits = 2;
 
   void Encode(int64_t value, RangeEncoder* encoder);

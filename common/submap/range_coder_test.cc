@@ -12,7 +12,8 @@ namespace {
 
 TEST(RangeCoder, BitsAndDirectBitsComeBack) {
   std::mt19937 rng(7);
-  // Bits of very different probabilities, so that the range hits carries and long 0xFF runs.
+  // Bits of very different probabilities, so that carries and runs of 0xFF bytes (which wait
+  // for a carry) come up.
   std::vector<int> bits;
   std::vector<int> kinds;
   std::vector<uint32_t> direct;
@@ -30,6 +31,7 @@ TEST(RangeCoder, BitsAndDirectBitsComeBack) {
     if (i % 97 == 0) encoder.EncodeDirect(direct[i], static_cast<int>(i % 33));
   }
   const std::string bytes = encoder.Finish();
+  EXPECT_NE(bytes.find('\xff'), std::string::npos);
 
   RangeDecoder decoder(bytes);
   std::vector<BitModel> decoder_models(4);
@@ -85,6 +87,16 @@ TEST(RangeCoder, TruncatedAndOverlongStreamsAreNotDone) {
     BitModel m;
     decoder.DecodeBit(&m);
     EXPECT_TRUE(decoder.truncated());
+  }
+  {
+    // No encoder starts with anything but its zero cache byte.
+    std::string other = bytes;
+    other[0] = '\x01';
+    RangeDecoder decoder(other);
+    BitModel m;
+    for (int i = 0; i < 1000; ++i) decoder.DecodeBit(&m);
+    EXPECT_TRUE(decoder.corrupt());
+    EXPECT_FALSE(decoder.Done());
   }
 }
 

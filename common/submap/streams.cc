@@ -126,12 +126,26 @@ class StreamReader {
 
   RangeDecoder* decoder() { return &decoder_; }
 
-  // The next integer, which must lie in [lo, hi].
-  absl::StatusOr<int64_t> Read(IntegerModel* model, int64_t lo, int64_t hi, const std::string& where) {
-    const int64_t value = model->Decode(&decoder_);
+  // The next integer plus `base`, which must lie in [lo, hi] (a change from `base`, or with
+  // base 0 a value as it is).
+  absl::StatusOr<int64_t> Read(IntegerModel* model, int64_t lo, int64_t hi, const std::string& where,
+                               int64_t base = 0) {
+    // A change is at most 2^32 - 1 in magnitude and `base` is a field's value: no overflow.
+    const int64_t value = base + model->Decode(&decoder_);
     if (decoder_.truncated()) return Error(where, "truncated");
     if (value < lo || value > hi) return Error(where, absl::StrCat(value, " is outside [", lo, ", ", hi, "]"));
     return value;
+  }
+
+  // A count, at most `limit` (named by `limit_name` in the error).
+  absl::StatusOr<int64_t> ReadCount(IntegerModel* model, size_t limit, const char* limit_name,
+                                    const std::string& where) {
+    const int64_t count = model->Decode(&decoder_);
+    if (decoder_.truncated()) return Error(where, "truncated");
+    if (static_cast<uint64_t>(count) > std::min<uint64_t>(limit, kUint32Max)) {
+      return Error(where, absl::StrCat(count, ", more than ", limit_name, " (", limit, ")"));
+    }
+    return count;
   }
 
   absl::Status Error(const std::string& where, const std::string& what) const {
@@ -141,6 +155,7 @@ class StreamReader {
   // At the end: every byte read, none missing.
   absl::Status Finish(const std::string& what_it_held) const {
     if (decoder_.truncated()) return absl::InvalidArgumentError(absl::StrCat(name_, ": truncated"));
+    if (decoder_.corrupt()) return absl::InvalidArgumentError(absl::StrCat(name_, ": not a range-coded stream"));
     if (!decoder_.Done()) {
       return absl::InvalidArgumentError(absl::StrCat(name_, ": ", bytes_, " bytes, more than ", what_it_held, " take"));
     }
@@ -220,11 +235,7 @@ absl::Status UnpackKeyframes(const CodecOptions& options, v1::Submap* message) {
   StreamReader keyframes_in("keyframe_stream", message->keyframe_stream());
   KeyframeModels km;
   SEMEDGE_ASSIGN_OR_RETURN(const int64_t num_keyframes,
-                           keyframes_in.Read(&km.keyframes, 0, kUint32Max, "number of keyframes"));
-  if (static_cast<uint64_t>(num_keyframes) > options.max_keyframes) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("keyframes: ", num_keyframes, " keyframes, at most ", options.max_keyframes));
-  }
+                           keyframes_in.ReadCount(&km.keyframes, options.max_keyframes, "max_keyframes", "keyframes"));
   KeyframeValues previous{};
   GpsValues previous_gps{};
   size_t total_observations = 0;
@@ -234,12 +245,8 @@ absl::Status UnpackKeyframes(const CodecOptions& options, v1::Submap* message) {
     KeyframeValues values;
     for (size_t v = 0; v < values.size(); ++v) {
       const Field& field = kKeyframeFields[v];
-      // A change is at most 2^32 - 1 in magnitude: no sum overflows.
-      values[v] = previous[v] + km.values[v].Decode(keyframes_in.decoder());
-      if (values[v] < field.lo || values[v] > field.hi) {
-        return keyframes_in.Error(absl::StrCat(where, ".", field.name),
-                                  absl::StrCat(values[v], " is outside [", field.lo, ", ", field.hi, "]"));
-      }
+      SEMEDGE_ASSIGN_OR_RETURN(values[v], keyframes_in.Read(&km.values[v], field.lo, field.hi,
+                                                            absl::StrCat(where, ".", field.name), previous[v]));
     }
     SetValues(values, kf);
     previous = values;
@@ -247,20 +254,21 @@ absl::Status UnpackKeyframes(const CodecOptions& options, v1::Submap* message) {
       GpsValues gps;
       for (size_t v = 0; v < gps.size(); ++v) {
         const Field& field = kGpsFields[v];
-        gps[v] = previous_gps[v] + km.gps[v].Decode(keyframes_in.decoder());
-        if (gps[v] < field.lo || gps[v] > field.hi) {
-          return keyframes_in.Error(absl::StrCat(where, ".", field.name),
-                                    absl::StrCat(gps[v], " is outside [", field.lo, ", ", field.hi, "]"));
-        }
+        SEMEDGE_ASSIGN_OR_RETURN(gps[v], keyframes_in.Read(&km.gps[v], field.lo, field.hi,
+                                                           absl::StrCat(where, ".", field.name), previous_gps[v]));
       }
       SetValues(gps, kf->mutable_gps());
       previous_gps = gps;
     }
     const std::string observations = where + ".observations";
-    const int64_t room = static_cast<int64_t>(
-        std::min(options.max_observations_per_keyframe, options.max_observations - total_observations));
-    SEMEDGE_ASSIGN_OR_RETURN(const int64_t num_observations,
-                             keyframes_in.Read(&km.observations, 0, room, observations + " (count)"));
+    const bool per_keyframe = options.max_observations_per_keyframe <= options.max_observations - total_observations;
+    SEMEDGE_ASSIGN_OR_RETURN(
+        const int64_t num_observations,
+        keyframes_in.ReadCount(&km.observations,
+                               per_keyframe ? options.max_observations_per_keyframe
+                                            : options.max_observations - total_observations,
+                               per_keyframe ? "max_observations_per_keyframe" : "what max_observations leaves",
+                               observations));
     total_observations += static_cast<size_t>(num_observations);
     if (num_observations == 0) continue;
     v1::Observations* obs = kf->mutable_observations();
@@ -268,10 +276,13 @@ absl::Status UnpackKeyframes(const CodecOptions& options, v1::Submap* message) {
     obs->mutable_u_residual_eighth_px()->Reserve(static_cast<int>(num_observations));
     obs->mutable_v_residual_eighth_px()->Reserve(static_cast<int>(num_observations));
     for (int j = 0; j < num_observations; ++j) {
-      const std::string o = absl::StrCat(observations, "[", j, "]");
-      SEMEDGE_ASSIGN_OR_RETURN(const int64_t delta, keyframes_in.Read(&km.landmark_delta, kInt32Min, kInt32Max, o));
-      SEMEDGE_ASSIGN_OR_RETURN(const int64_t u, keyframes_in.Read(&km.u_residual, kInt32Min, kInt32Max, o));
-      SEMEDGE_ASSIGN_OR_RETURN(const int64_t v, keyframes_in.Read(&km.v_residual, kInt32Min, kInt32Max, o));
+      const std::string o = absl::StrCat(observations, "[", j, "].");
+      SEMEDGE_ASSIGN_OR_RETURN(const int64_t delta,
+                               keyframes_in.Read(&km.landmark_delta, kInt32Min, kInt32Max, o + "landmark_delta"));
+      SEMEDGE_ASSIGN_OR_RETURN(const int64_t u,
+                               keyframes_in.Read(&km.u_residual, kInt32Min, kInt32Max, o + "u_residual_eighth_px"));
+      SEMEDGE_ASSIGN_OR_RETURN(const int64_t v,
+                               keyframes_in.Read(&km.v_residual, kInt32Min, kInt32Max, o + "v_residual_eighth_px"));
       obs->add_landmark_delta(static_cast<int32_t>(delta));
       obs->add_u_residual_eighth_px(static_cast<int32_t>(u));
       obs->add_v_residual_eighth_px(static_cast<int32_t>(v));
@@ -285,10 +296,9 @@ absl::Status UnpackKeyframes(const CodecOptions& options, v1::Submap* message) {
   size_t total_points = 0;
   for (int i = 0; i < message->keyframes_size(); ++i) {
     const std::string where = KeyframePath(i);
-    SEMEDGE_ASSIGN_OR_RETURN(
-        const int64_t num_contours,
-        contours_in.Read(&cm.contours, 0, static_cast<int64_t>(options.max_contours - total_contours),
-                         where + ".contours (count)"));
+    SEMEDGE_ASSIGN_OR_RETURN(const int64_t num_contours,
+                             contours_in.ReadCount(&cm.contours, options.max_contours - total_contours,
+                                                   "what max_contours leaves", where + ".contours"));
     total_contours += static_cast<size_t>(num_contours);
     v1::Keyframe* kf = message->mutable_keyframes(i);
     for (int j = 0; j < num_contours; ++j) {
@@ -301,21 +311,24 @@ absl::Status UnpackKeyframes(const CodecOptions& options, v1::Submap* message) {
       c->set_closed(contours_in.decoder()->DecodeBit(&cm.closed) == 1);
       c->set_start_cut(contours_in.decoder()->DecodeBit(&cm.start_cut) == 1);
       c->set_end_cut(contours_in.decoder()->DecodeBit(&cm.end_cut) == 1);
-      const int64_t room =
-          static_cast<int64_t>(std::min(options.max_points_per_contour, options.max_contour_points - total_points));
-      SEMEDGE_ASSIGN_OR_RETURN(const int64_t num_points, contours_in.Read(&cm.points, 0, room, contour + ".points (count)"));
+      const bool per_contour = options.max_points_per_contour <= options.max_contour_points - total_points;
+      SEMEDGE_ASSIGN_OR_RETURN(
+          const int64_t num_points,
+          contours_in.ReadCount(&cm.points,
+                                per_contour ? options.max_points_per_contour : options.max_contour_points - total_points,
+                                per_contour ? "max_points_per_contour" : "what max_contour_points leaves",
+                                contour + ".points"));
       total_points += static_cast<size_t>(num_points);
       c->mutable_uv_delta_quarter_px()->Reserve(static_cast<int>(2 * num_points));
       for (int k = 0; k < num_points; ++k) {
-        const int64_t u = (k == 0 ? cm.first_u : cm.delta_u).Decode(contours_in.decoder());
-        const int64_t v = (k == 0 ? cm.first_v : cm.delta_v).Decode(contours_in.decoder());
-        if (u < kInt32Min || u > kInt32Max || v < kInt32Min || v > kInt32Max) {
-          return contours_in.Error(absl::StrCat(contour, ".points[", k, "]"), "a step beyond 32 bits");
-        }
+        const std::string point = absl::StrCat(contour, ".uv_delta_quarter_px[", 2 * k, "]");
+        SEMEDGE_ASSIGN_OR_RETURN(const int64_t u,
+                                 contours_in.Read(k == 0 ? &cm.first_u : &cm.delta_u, kInt32Min, kInt32Max, point));
+        SEMEDGE_ASSIGN_OR_RETURN(const int64_t v,
+                                 contours_in.Read(k == 0 ? &cm.first_v : &cm.delta_v, kInt32Min, kInt32Max, point));
         c->add_uv_delta_quarter_px(static_cast<int32_t>(u));
         c->add_uv_delta_quarter_px(static_cast<int32_t>(v));
       }
-      if (contours_in.decoder()->truncated()) return contours_in.Error(contour, "truncated");
     }
   }
   return contours_in.Finish(absl::StrCat("the contours of ", message->keyframes_size(), " keyframes"));
@@ -367,17 +380,19 @@ absl::Status UnpackStreams(const CodecOptions& options, v1::Submap* message) {
   }
   const size_t num_landmarks = descriptors.size() / kDescriptorBytes;
   if (num_landmarks > options.max_landmarks) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("landmarks: ", num_landmarks, " landmarks, at most ", options.max_landmarks));
+    return absl::InvalidArgumentError(absl::StrCat("landmark_descriptors: ", num_landmarks,
+                                                   " landmarks, more than max_landmarks (", options.max_landmarks, ")"));
   }
   StreamReader landmarks_in("landmark_stream", message->landmark_stream());
   LandmarkModels lm;
   message->mutable_landmarks()->Reserve(static_cast<int>(num_landmarks));
   for (size_t i = 0; i < num_landmarks; ++i) {
-    const std::string where = absl::StrCat("landmarks[", i, "].position_delta_mm");
     int64_t delta[3];
     for (int axis = 0; axis < 3; ++axis) {
-      SEMEDGE_ASSIGN_OR_RETURN(delta[axis], landmarks_in.Read(&lm.position_delta[axis], kInt32Min, kInt32Max, where));
+      static constexpr const char* kAxes[] = {"x", "y", "z"};
+      SEMEDGE_ASSIGN_OR_RETURN(
+          delta[axis], landmarks_in.Read(&lm.position_delta[axis], kInt32Min, kInt32Max,
+                                         absl::StrCat("landmarks[", i, "].position_delta_", kAxes[axis], "_mm")));
     }
     v1::Landmark* landmark = message->add_landmarks();
     landmark->set_position_delta_x_mm(static_cast<int32_t>(delta[0]));

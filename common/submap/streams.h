@@ -27,10 +27,12 @@ namespace semedge::submap {
 // stamp step of over an hour can be).
 absl::Status PackStreams(v1::Submap* message);
 
-// The inverse: fills keyframes[] and landmarks[] from the streams and clears these. Fails
-// with INVALID_ARGUMENT starting with the stream's name (and the keyframe, contour or landmark
-// it had reached) on a truncated or overlong stream, on counts above `options`' limits, on
-// values that do not fit their field, or where keyframes[] or landmarks[] are not empty.
+// The inverse: fills keyframes[] and landmarks[] from the streams and clears these. Exact for
+// what ToProto writes; of the messages inside a keyframe, odometry is always present after it
+// and observations only where there are some. Fails with INVALID_ARGUMENT starting with the
+// field's name (for a stream, then the keyframe, contour or landmark it had reached) on a
+// truncated, corrupt or overlong stream, on counts above `options`' limits, on values that do
+// not fit their field, or where keyframes[] or landmarks[] are not empty.
 absl::Status UnpackStreams(const CodecOptions& options, v1::Submap* message);
 
 }  // namespace semedge::submap

@@ -60,6 +60,8 @@ TEST(Streams, ExtremeValuesComeBack) {
   v1::Keyframe* kf = unpacked.mutable_keyframes(1);
   kf->set_stamp_delta_us(4294967295u);
   kf->set_position_delta_x_mm(-2147483647 - 1);
+  // A change of 2^32 - 1, the largest.
+  unpacked.mutable_keyframes(2)->set_position_delta_x_mm(2147483647);
   kf->set_rotation_delta_rz_urad(2147483647);
   kf->mutable_odometry()->set_distance_mm(4294967295u);
   kf->mutable_gps()->set_sigma_up_mm(4294967295u);
@@ -126,21 +128,36 @@ TEST(Streams, CountsAboveTheLimitsAreRefused) {
   const v1::Submap unpacked = Unpacked();
   CodecOptions options;
   options.max_keyframes = 3;
-  EXPECT_EQ(Message(packed, options), absl::StrCat("keyframes: ", unpacked.keyframes_size(), " keyframes, at most 3"));
+  EXPECT_EQ(Message(packed, options),
+            absl::StrCat("keyframe_stream (keyframes): ", unpacked.keyframes_size(), ", more than max_keyframes (3)"));
   options = CodecOptions();
   options.max_landmarks = 2;
-  EXPECT_EQ(Message(packed, options),
-            absl::StrCat("landmarks: ", unpacked.landmarks_size(), " landmarks, at most 2"));
+  EXPECT_EQ(Message(packed, options), absl::StrCat("landmark_descriptors: ", unpacked.landmarks_size(),
+                                                   " landmarks, more than max_landmarks (2)"));
   options = CodecOptions();
   options.max_contours = 1;
-  EXPECT_TRUE(absl::StartsWith(Message(packed, options), "contour_stream (keyframes[0].contours (count)): "))
-      << Message(packed, options);
+  EXPECT_EQ(Message(packed, options),
+            absl::StrCat("contour_stream (keyframes[0].contours): ", unpacked.keyframes(0).contours_size(),
+                         ", more than what max_contours leaves (1)"));
   options = CodecOptions();
   options.max_points_per_contour = 2;
-  EXPECT_TRUE(absl::StrContains(Message(packed, options), ".points (count)): ")) << Message(packed, options);
+  EXPECT_TRUE(absl::StartsWith(Message(packed, options), "contour_stream (keyframes[0].contours[0].points): "))
+      << Message(packed, options);
+  EXPECT_TRUE(absl::EndsWith(Message(packed, options), ", more than max_points_per_contour (2)"));
+  options = CodecOptions();
+  options.max_contour_points = 5;
+  EXPECT_TRUE(absl::EndsWith(Message(packed, options), ", more than what max_contour_points leaves (5)"))
+      << Message(packed, options);
+  options = CodecOptions();
+  options.max_observations_per_keyframe = 3;
+  EXPECT_EQ(Message(packed, options),
+            absl::StrCat("keyframe_stream (keyframes[0].observations): ",
+                         unpacked.keyframes(0).observations().landmark_delta_size(),
+                         ", more than max_observations_per_keyframe (3)"));
   options = CodecOptions();
   options.max_observations = 10;
-  EXPECT_TRUE(absl::StrContains(Message(packed, options), ".observations (count)): ")) << Message(packed, options);
+  EXPECT_TRUE(absl::EndsWith(Message(packed, options), ", more than what max_observations leaves (10)"))
+      << Message(packed, options);
 }
 
 // Random bytes in every stream are refused or unpack to something within the limits (the
@@ -177,6 +194,20 @@ TEST(Streams, GarbageStaysWithinTheLimits) {
     EXPECT_LE(points, options.max_contour_points);
   }
   EXPECT_GT(refused, 250);
+
+  // One bit flipped in a valid stream: refused, naming the stream, or unpacked within the limits.
+  for (int trial = 0; trial < 300; ++trial) {
+    v1::Submap message = packed;
+    std::string* stream = trial % 2 ? message.mutable_keyframe_stream() : message.mutable_contour_stream();
+    const size_t bit = rng() % (8 * stream->size());
+    (*stream)[bit / 8] = static_cast<char>((*stream)[bit / 8] ^ (1 << (bit % 8)));
+    const absl::Status status = UnpackStreams(CodecOptions(), &message);
+    if (status.ok()) {
+      EXPECT_LE(message.keyframes_size(), 5000);
+      continue;
+    }
+    EXPECT_TRUE(absl::StartsWith(status.message(), trial % 2 ? "keyframe_stream" : "contour_stream")) << status.message();
+  }
 }
 
 }  // namespace

@@ -160,8 +160,8 @@ TEST(ValidationLimits, SetTheCountsADecodeAdmits) {
   const absl::StatusOr<Submap> decoded = DecodeCompressed(*blob, WithCountLimits(CodecOptions(), tight));
   EXPECT_EQ(decoded.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_TRUE(absl::StartsWith(decoded.status().message(),
-                               absl::StrCat("keyframes: ", submap.keyframes.size(), " keyframes, at most ",
-                                            submap.keyframes.size() - 1)))
+                               absl::StrCat("keyframe_stream (keyframes): ", submap.keyframes.size(),
+                                            ", more than max_keyframes (", submap.keyframes.size() - 1, ")")))
       << decoded.status();
   EXPECT_TRUE(DecodeCompressed(*blob, WithCountLimits(CodecOptions(), ValidationLimits())).ok());
 }

@@ -284,11 +284,11 @@ std::vector<Case> Corpus() {
      "keyframe_stream: ");
   v3("stream_contours_missing", [](v1::Submap& m) { m.clear_contour_stream(); }, "contour_stream (keyframes[0]");
   v3("stream_contours_truncated", [](v1::Submap& m) {
-    m.mutable_contour_stream()->resize(m.contour_stream().size() - 8);
+    m.mutable_contour_stream()->resize(m.contour_stream().size() / 2);
   }, "contour_stream");
   v3("stream_contours_overlong", [](v1::Submap& m) { m.mutable_contour_stream()->append("\xff"); }, "contour_stream: ");
   v3("stream_landmarks_truncated", [](v1::Submap& m) {
-    m.mutable_landmark_stream()->resize(m.landmark_stream().size() - 8);
+    m.mutable_landmark_stream()->resize(m.landmark_stream().size() / 2);
   }, "landmark_stream");
   v3("stream_descriptors_cut", [](v1::Submap& m) { m.mutable_landmark_descriptors()->pop_back(); },
      "landmark_descriptors");

@@ -94,15 +94,16 @@ submap::Descriptor MajorityDescriptor(const std::vector<const submap::Descriptor
 // the keyframe stream is split by packing it again without the observations, then also
 // without GPS and odometry. What is left (ids, calibration, anchor, framing) counts as poses.
 absl::Status AddPartSizes(const submap::Submap& submap, uint64_t compressed_bytes, RecordSummary* parts) {
-  parts->num_landmarks += submap.landmarks.size();
-  for (const submap::Keyframe& kf : submap.keyframes) {
-    parts->num_observations += kf.observations.size();
-    parts->num_contours += kf.contours.size();
-    for (const submap::Contour& c : kf.contours) parts->num_contour_points += c.points_px.size();
-  }
   submap::Submap unpacked = submap;
   unpacked.format_version = 2;
   SEMEDGE_ASSIGN_OR_RETURN(v1::Submap message, submap::ToProto(unpacked));
+  parts->num_landmarks += message.landmarks_size();
+  for (const v1::Keyframe& kf : message.keyframes()) {
+    parts->num_observations += kf.observations().landmark_delta_size();
+    parts->num_contours += kf.contours_size();
+    // The points sent (those that quantize alike once).
+    for (const v1::Contour& c : kf.contours()) parts->num_contour_points += c.uv_delta_quarter_px_size() / 2;
+  }
   message.set_format_version(v1::FORMAT_VERSION_3);
   const auto keyframe_stream_bytes = [](v1::Submap m, uint64_t* contours, uint64_t* landmarks) -> absl::StatusOr<uint64_t> {
     SEMEDGE_RETURN_IF_ERROR(submap::PackStreams(&m));
