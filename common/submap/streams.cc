@@ -7,6 +7,7 @@
 #include <string>
 
 #include "absl/strings/str_cat.h"
+#include "common/submap/field_path.h"
 #include "common/submap/range_coder.h"
 #include "common/util/status_macros.h"
 
@@ -128,7 +129,7 @@ class StreamReader {
 
   // The next integer plus `base`, which must lie in [lo, hi] (a change from `base`, or with
   // base 0 a value as it is).
-  absl::StatusOr<int64_t> Read(IntegerModel* model, int64_t lo, int64_t hi, const std::string& where,
+  absl::StatusOr<int64_t> Read(IntegerModel* model, int64_t lo, int64_t hi, const FieldPath& where,
                                int64_t base = 0) {
     // A change is at most 2^32 - 1 in magnitude and `base` is a field's value: no overflow.
     const int64_t value = base + model->Decode(&decoder_);
@@ -139,7 +140,7 @@ class StreamReader {
 
   // A count, at most `limit` (named by `limit_name` in the error).
   absl::StatusOr<int64_t> ReadCount(IntegerModel* model, size_t limit, const char* limit_name,
-                                    const std::string& where) {
+                                    const FieldPath& where) {
     const int64_t count = model->Decode(&decoder_);
     if (decoder_.truncated()) return Error(where, "truncated");
     if (static_cast<uint64_t>(count) > std::min<uint64_t>(limit, kUint32Max)) {
@@ -148,8 +149,8 @@ class StreamReader {
     return count;
   }
 
-  absl::Status Error(const std::string& where, const std::string& what) const {
-    return absl::InvalidArgumentError(absl::StrCat(name_, " (", where, "): ", what));
+  absl::Status Error(const FieldPath& where, const std::string& what) const {
+    return absl::InvalidArgumentError(absl::StrCat(name_, " (", where.ToString(), "): ", what));
   }
 
   // At the end: every byte read, none missing.
@@ -169,6 +170,8 @@ class StreamReader {
 };
 
 std::string KeyframePath(int i) { return absl::StrCat("keyframes[", i, "]"); }
+
+const FieldPath kKeyframes("keyframes");
 
 absl::Status PackKeyframes(const v1::Submap& message, std::string* keyframe_stream, std::string* contour_stream) {
   RangeEncoder keyframe_encoder;
@@ -235,18 +238,18 @@ absl::Status UnpackKeyframes(const CodecOptions& options, v1::Submap* message) {
   StreamReader keyframes_in("keyframe_stream", message->keyframe_stream());
   KeyframeModels km;
   SEMEDGE_ASSIGN_OR_RETURN(const int64_t num_keyframes,
-                           keyframes_in.ReadCount(&km.keyframes, options.max_keyframes, "max_keyframes", "keyframes"));
+                           keyframes_in.ReadCount(&km.keyframes, options.max_keyframes, "max_keyframes", kKeyframes));
   KeyframeValues previous{};
   GpsValues previous_gps{};
   size_t total_observations = 0;
   for (int i = 0; i < num_keyframes; ++i) {
     v1::Keyframe* kf = message->add_keyframes();
-    const std::string where = KeyframePath(i);
+    const FieldPath where = kKeyframes.Index(static_cast<size_t>(i));
     KeyframeValues values;
     for (size_t v = 0; v < values.size(); ++v) {
       const Field& field = kKeyframeFields[v];
       SEMEDGE_ASSIGN_OR_RETURN(values[v], keyframes_in.Read(&km.values[v], field.lo, field.hi,
-                                                            absl::StrCat(where, ".", field.name), previous[v]));
+                                                            where.Field(field.name), previous[v]));
     }
     SetValues(values, kf);
     previous = values;
@@ -255,12 +258,12 @@ absl::Status UnpackKeyframes(const CodecOptions& options, v1::Submap* message) {
       for (size_t v = 0; v < gps.size(); ++v) {
         const Field& field = kGpsFields[v];
         SEMEDGE_ASSIGN_OR_RETURN(gps[v], keyframes_in.Read(&km.gps[v], field.lo, field.hi,
-                                                           absl::StrCat(where, ".", field.name), previous_gps[v]));
+                                                           where.Field(field.name), previous_gps[v]));
       }
       SetValues(gps, kf->mutable_gps());
       previous_gps = gps;
     }
-    const std::string observations = where + ".observations";
+    const FieldPath observations = where.Field("observations");
     const bool per_keyframe = options.max_observations_per_keyframe <= options.max_observations - total_observations;
     SEMEDGE_ASSIGN_OR_RETURN(
         const int64_t num_observations,
@@ -276,13 +279,13 @@ absl::Status UnpackKeyframes(const CodecOptions& options, v1::Submap* message) {
     obs->mutable_u_residual_eighth_px()->Reserve(static_cast<int>(num_observations));
     obs->mutable_v_residual_eighth_px()->Reserve(static_cast<int>(num_observations));
     for (int j = 0; j < num_observations; ++j) {
-      const std::string o = absl::StrCat(observations, "[", j, "].");
+      const FieldPath o = observations.Index(static_cast<size_t>(j));
       SEMEDGE_ASSIGN_OR_RETURN(const int64_t delta,
-                               keyframes_in.Read(&km.landmark_delta, kInt32Min, kInt32Max, o + "landmark_delta"));
-      SEMEDGE_ASSIGN_OR_RETURN(const int64_t u,
-                               keyframes_in.Read(&km.u_residual, kInt32Min, kInt32Max, o + "u_residual_eighth_px"));
-      SEMEDGE_ASSIGN_OR_RETURN(const int64_t v,
-                               keyframes_in.Read(&km.v_residual, kInt32Min, kInt32Max, o + "v_residual_eighth_px"));
+                               keyframes_in.Read(&km.landmark_delta, kInt32Min, kInt32Max, o.Field("landmark_delta")));
+      SEMEDGE_ASSIGN_OR_RETURN(const int64_t u, keyframes_in.Read(&km.u_residual, kInt32Min, kInt32Max,
+                                                                  o.Field("u_residual_eighth_px")));
+      SEMEDGE_ASSIGN_OR_RETURN(const int64_t v, keyframes_in.Read(&km.v_residual, kInt32Min, kInt32Max,
+                                                                  o.Field("v_residual_eighth_px")));
       obs->add_landmark_delta(static_cast<int32_t>(delta));
       obs->add_u_residual_eighth_px(static_cast<int32_t>(u));
       obs->add_v_residual_eighth_px(static_cast<int32_t>(v));
@@ -295,17 +298,18 @@ absl::Status UnpackKeyframes(const CodecOptions& options, v1::Submap* message) {
   size_t total_contours = 0;
   size_t total_points = 0;
   for (int i = 0; i < message->keyframes_size(); ++i) {
-    const std::string where = KeyframePath(i);
+    const FieldPath where = kKeyframes.Index(static_cast<size_t>(i));
+    const FieldPath contours = where.Field("contours");
     SEMEDGE_ASSIGN_OR_RETURN(const int64_t num_contours,
                              contours_in.ReadCount(&cm.contours, options.max_contours - total_contours,
-                                                   "what max_contours leaves", where + ".contours"));
+                                                   "what max_contours leaves", contours));
     total_contours += static_cast<size_t>(num_contours);
     v1::Keyframe* kf = message->mutable_keyframes(i);
     for (int j = 0; j < num_contours; ++j) {
       v1::Contour* c = kf->add_contours();
-      const std::string contour = absl::StrCat(where, ".contours[", j, "]");
+      const FieldPath contour = contours.Index(static_cast<size_t>(j));
       SEMEDGE_ASSIGN_OR_RETURN(const int64_t semantic_class,
-                               contours_in.Read(&cm.semantic_class, kInt32Min, kInt32Max, contour + ".semantic_class"));
+                               contours_in.Read(&cm.semantic_class, kInt32Min, kInt32Max, contour.Field("semantic_class")));
       // Unknown classes are Validate()'s to report.
       c->set_semantic_class(static_cast<v1::SemanticClass>(semantic_class));
       c->set_closed(contours_in.decoder()->DecodeBit(&cm.closed) == 1);
@@ -317,11 +321,12 @@ absl::Status UnpackKeyframes(const CodecOptions& options, v1::Submap* message) {
           contours_in.ReadCount(&cm.points,
                                 per_contour ? options.max_points_per_contour : options.max_contour_points - total_points,
                                 per_contour ? "max_points_per_contour" : "what max_contour_points leaves",
-                                contour + ".points"));
+                                contour.Field("points")));
       total_points += static_cast<size_t>(num_points);
       c->mutable_uv_delta_quarter_px()->Reserve(static_cast<int>(2 * num_points));
+      const FieldPath coordinates = contour.Field("uv_delta_quarter_px");
       for (int k = 0; k < num_points; ++k) {
-        const std::string point = absl::StrCat(contour, ".uv_delta_quarter_px[", 2 * k, "]");
+        const FieldPath point = coordinates.Index(static_cast<size_t>(2 * k));
         SEMEDGE_ASSIGN_OR_RETURN(const int64_t u,
                                  contours_in.Read(k == 0 ? &cm.first_u : &cm.delta_u, kInt32Min, kInt32Max, point));
         SEMEDGE_ASSIGN_OR_RETURN(const int64_t v,
@@ -384,15 +389,15 @@ absl::Status UnpackStreams(const CodecOptions& options, v1::Submap* message) {
                                                    " landmarks, more than max_landmarks (", options.max_landmarks, ")"));
   }
   StreamReader landmarks_in("landmark_stream", message->landmark_stream());
+  const FieldPath landmarks("landmarks");
   LandmarkModels lm;
   message->mutable_landmarks()->Reserve(static_cast<int>(num_landmarks));
   for (size_t i = 0; i < num_landmarks; ++i) {
     int64_t delta[3];
     for (int axis = 0; axis < 3; ++axis) {
-      static constexpr const char* kAxes[] = {"x", "y", "z"};
-      SEMEDGE_ASSIGN_OR_RETURN(
-          delta[axis], landmarks_in.Read(&lm.position_delta[axis], kInt32Min, kInt32Max,
-                                         absl::StrCat("landmarks[", i, "].position_delta_", kAxes[axis], "_mm")));
+      static constexpr const char* kAxes[] = {"position_delta_x_mm", "position_delta_y_mm", "position_delta_z_mm"};
+      SEMEDGE_ASSIGN_OR_RETURN(delta[axis], landmarks_in.Read(&lm.position_delta[axis], kInt32Min, kInt32Max,
+                                                              landmarks.Index(i).Field(kAxes[axis])));
     }
     v1::Landmark* landmark = message->add_landmarks();
     landmark->set_position_delta_x_mm(static_cast<int32_t>(delta[0]));
