@@ -120,6 +120,15 @@ std::vector<Knob> Knobs() {
          o->contours.simplify_epsilon_px = 2.0;
          o->keyframe_spacing_m = 12.0;
        }},
+      {"minimal", "landmarks of 12+ observations within 30 m, segments >= 300 px, 3 px tolerance, contours to 12 m, keyframes every 20 m",
+       [](Recorder::Options* o) {
+         o->min_landmark_observations = 12;
+         o->landmarks.max_range_m = 30.0;
+         o->contours.min_area_px = 300;
+         o->contours.simplify_epsilon_px = 3.0;
+         o->contour_range_m = 12.0;
+         o->keyframe_spacing_m = 20.0;
+       }},
       {"rich", "keyframes every 3 m, 1.0 px, segments >= 30 px, landmarks of 6+ observations (no range limit change)",
        [](Recorder::Options* o) {
          o->keyframe_spacing_m = 3.0;
