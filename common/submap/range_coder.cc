@@ -1,7 +1,5 @@
 #include "common/submap/range_coder.h"
 
-#include <cstdlib>
-
 namespace semedge::submap {
 namespace {
 

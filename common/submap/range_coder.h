@@ -10,8 +10,8 @@ namespace semedge::submap {
 
 // An adaptive binary range coder (the kind LZMA uses: a 32-bit range, 11-bit probabilities that
 // move 1/32 of the way towards each coded bit) and, on top of it, an adaptive code for integers.
-// Format version 3 of the submap codes its contours with it (proto/semedge/v1/submap.proto
-// gives the bit stream).
+// Format version 3 of the submap codes its keyframes, contours and landmark positions with it
+// (streams.h; proto/semedge/v1/submap.proto gives the bit stream).
 //
 //   RangeEncoder encoder;
 //   IntegerModel model;
@@ -74,7 +74,7 @@ class RangeDecoder {
 
   // True when the stream was read exactly to its end: nothing missing, nothing left over.
   bool Done() const { return position_ == bytes_.size() && missing_ == 0 && !corrupt_; }
-  // True when the decoder has had to read past the end (the stream is truncated or corrupt).
+  // True when the decoder has had to read past the end (the stream is cut short).
   bool truncated() const { return missing_ > 0; }
   // True when the bytes are no encoder's.
   bool corrupt() const { return corrupt_; }
@@ -97,7 +97,7 @@ class RangeDecoder {
 // bit length and the bits before), the rest at 1/2. Small values that recur cost a bit or two;
 // none costs more than about 250 bits (an adaptive bit at most 6). Keep one model per kind of
 // value, so that each learns its own distribution. Encode() takes values in the range only
-// (kMaxMagnitude): beyond it, it codes the value's bits modulo 2^32, never out of bounds.
+// (kMaxMagnitude): beyond it, it codes the low 32 bits of the magnitude, never out of bounds.
 class IntegerModel {
  public:
   static constexpr int kMaxBitLength = 32;
