@@ -68,7 +68,10 @@ say "every acknowledged submap stored once ($stored)"
 
 # --- 2. workers killed in the middle of jobs --------------------------------------------------
 
-start_workers_with_fault killed docker kill
+# A kill that lands after the job finished is undone by starting the container again (it
+# rejoins as a new worker), and the next running job is tried.
+start_container() { docker start "$1"; }
+FAULT_UNDO=start_container start_workers_with_fault killed docker kill
 
 wait_jobs_idle 600
 say "workers done in $((SECONDS - WORKERS_T0)) s"

@@ -290,15 +290,24 @@ container_of() {
 # FAULT_UNDO set (a command taking CONTAINER_ID that reverses COMMAND), the act is undone and
 # tried again on the next running job, up to 5 times.
 during_job() {
-  local kind="$1" verb="$2" found job worker cid try
+  local kind="$1" verb="$2" found job worker host cid try
   shift 2
   for try in 1 2 3 4 5; do
     found="$(running_job "$kind" 300)"
     [ -n "$found" ] || { say "no $kind job ran within 300 s" >&2; return 1; }
     job="${found%% *}"
     worker="${found#* }"
-    cid="$(container_of "$kind" "$worker")" || { say "no $kind container is worker $worker" >&2; return 1; }
-    "$@" "$cid" >/dev/null || { say "$* ${cid:0:12} failed" >&2; return 1; }
+    # At once: a job takes a second or two. A container's hostname is the start of its id, so
+    # the act goes to it straight away where it is one of the project's; the full id after.
+    host="${worker#"$kind"-}"
+    host="${host%-*}"
+    if docker ps -q --no-trunc --filter "label=com.docker.compose.project=$PROJECT" | grep -q "^$host"; then
+      "$@" "$host" >/dev/null || { say "$* $host failed" >&2; return 1; }
+      cid="$(docker inspect -f '{{.Id}}' "$host")" || { say "no container $host" >&2; return 1; }
+    else
+      cid="$(container_of "$kind" "$worker")" || { say "no $kind container is worker $worker" >&2; return 1; }
+      "$@" "$cid" >/dev/null || { say "$* ${cid:0:12} failed" >&2; return 1; }
+    fi
     # The job it holds now: the one found may have finished between the query and the act.
     job="$(pg "SELECT job_id FROM jobs WHERE lease_owner = '$worker' AND state = 'running' ORDER BY job_id LIMIT 1")"
     if [ -n "$job" ]; then
