@@ -90,6 +90,14 @@ struct Knob {
   std::function<void(Recorder::Options*)> apply;
 };
 
+// The low settings, on which the lower knob sets build.
+void Low(Recorder::Options* o) {
+  o->min_landmark_observations = 10;
+  o->landmarks.max_range_m = 30.0;
+  o->contours.min_area_px = 300;
+  o->contours.simplify_epsilon_px = 2.0;
+}
+
 std::vector<Knob> Knobs() {
   return {
       {"defaults", "keyframes every 6 m, contours to 20 m at 1.5 px of segments >= 200 px, landmarks of 5+ observations",
@@ -105,26 +113,16 @@ std::vector<Knob> Knobs() {
       {"landmarks_10_obs", "min_landmark_observations = 10: under 50 KB/km, but ~5 landmarks a keyframe starve cross-session matching",
        [](Recorder::Options* o) { o->min_landmark_observations = 10; }},
       {"landmarks_30m", "landmarks.max_range_m = 30", [](Recorder::Options* o) { o->landmarks.max_range_m = 30.0; }},
-      {"low", "landmarks of 10+ observations within 30 m, segments >= 300 px, 2 px tolerance",
-       [](Recorder::Options* o) {
-         o->min_landmark_observations = 10;
-         o->landmarks.max_range_m = 30.0;
-         o->contours.min_area_px = 300;
-         o->contours.simplify_epsilon_px = 2.0;
-       }},
+      {"low", "landmarks of 10+ observations within 30 m, segments >= 300 px, 2 px tolerance", Low},
       {"lowest", "as low, keyframes every 12 m",
        [](Recorder::Options* o) {
-         o->min_landmark_observations = 10;
-         o->landmarks.max_range_m = 30.0;
-         o->contours.min_area_px = 300;
-         o->contours.simplify_epsilon_px = 2.0;
+         Low(o);
          o->keyframe_spacing_m = 12.0;
        }},
-      {"minimal", "landmarks of 12+ observations within 30 m, segments >= 300 px, 3 px tolerance, contours to 12 m, keyframes every 20 m",
+      {"minimal", "as low, landmarks of 12+ observations, 3 px tolerance, contours to 12 m, keyframes every 20 m",
        [](Recorder::Options* o) {
+         Low(o);
          o->min_landmark_observations = 12;
-         o->landmarks.max_range_m = 30.0;
-         o->contours.min_area_px = 300;
          o->contours.simplify_epsilon_px = 3.0;
          o->contour_range_m = 12.0;
          o->keyframe_spacing_m = 20.0;
