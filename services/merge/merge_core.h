@@ -311,12 +311,15 @@ class MergeCore {
     // The submaps' own relative poses between consecutive keyframes: standard deviations
     // per axis of the earlier keyframe's vehicle frame (x forward, y left, z up), fixed plus
     // per metre between the keyframes. The defaults are about the errors of the simulated
-    // frontend (clients/vehicle_sim/frontend), whose lateral error per step is several cm.
-    Eigen::Vector3d submap_translation_sigma_m = Eigen::Vector3d(0.005, 0.02, 0.004);
-    Eigen::Vector3d submap_translation_sigma_per_m = Eigen::Vector3d(0.003, 0.008, 0.0005);
+    // frontend (clients/vehicle_sim/frontend) from one keyframe to the next (about 5 m on the
+    // Vaduz drives: 0.6 cm along, 2.1 cm sideways, 0.7 cm up, 1.3 mrad of roll and pitch and
+    // 0.5 mrad of yaw), with a small part per metre for the errors that build up over
+    // longer steps.
+    Eigen::Vector3d submap_translation_sigma_m = Eigen::Vector3d(0.006, 0.02, 0.006);
+    Eigen::Vector3d submap_translation_sigma_per_m = Eigen::Vector3d(0.001, 0.001, 0.0005);
     // Of the relative rotation, rad, fixed plus per metre.
-    double submap_rotation_sigma_rad = 0.001;
-    double submap_rotation_sigma_per_m_rad = 0.0002;
+    double submap_rotation_sigma_rad = 0.0008;
+    double submap_rotation_sigma_per_m_rad = 0.0001;
     // Also the wheel odometry between consecutive keyframes (slam::WheelOdometryCostFunctor):
     // its heading change is better than the submap's relative rotation.
     bool wheel_odometry = true;
