@@ -103,9 +103,16 @@ absl::StatusOr<TileAlignedErrors> TileAlignedPointErrors(const std::vector<Eigen
       to.push_back(reference[i]);
     }
     const Rigid2d reference_from_estimate = *Procrustes2d(from, to);
+    TileAlignedErrors::Tile summary;
+    summary.tile = tile;
+    summary.num_points = static_cast<int64_t>(members.size());
     for (size_t k = 0; k < members.size(); ++k) {
-      error_of_point[members[k]] = (reference_from_estimate * from[k] - to[k]).norm();
+      const double error_m = (reference_from_estimate * from[k] - to[k]).norm();
+      error_of_point[members[k]] = error_m;
+      summary.mean_m += error_m / static_cast<double>(members.size());
+      summary.max_m = std::max(summary.max_m, error_m);
     }
+    result.tiles.push_back(summary);
     ++result.num_tiles;
   }
   for (const double error_m : error_of_point) {

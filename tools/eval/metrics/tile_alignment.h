@@ -58,6 +58,14 @@ struct TileAlignedErrors {
   std::vector<double> errors_m;
   int num_tiles = 0;
   int64_t num_points_left_out = 0;
+  // Per kept tile, sorted by tile id: its points and their mean and largest error.
+  struct Tile {
+    TileId tile;
+    int64_t num_points = 0;
+    double mean_m = 0.0;
+    double max_m = 0.0;
+  };
+  std::vector<Tile> tiles;
 };
 absl::StatusOr<TileAlignedErrors> TileAlignedPointErrors(const std::vector<Eigen::Vector2d>& reference,
                                                          const std::vector<Eigen::Vector2d>& estimate,

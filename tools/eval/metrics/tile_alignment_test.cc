@@ -153,6 +153,16 @@ TEST(TileAlignedPointErrors, RemovesEachTilesOwnMotionAndKeepsTheShape) {
   EXPECT_GT(errors->errors_m[14], 0.2);
   EXPECT_LT(errors->errors_m[14], 0.3);
   EXPECT_LT(errors->errors_m[10], 0.05);
+  // Per tile: the first is exact, the second holds the bent point.
+  ASSERT_EQ(errors->tiles.size(), 2u);
+  EXPECT_EQ(errors->tiles[0].tile, SquareTileId(0, 0));
+  EXPECT_EQ(errors->tiles[0].num_points, 10);
+  EXPECT_LT(errors->tiles[0].max_m, 1e-9);
+  EXPECT_EQ(errors->tiles[1].tile, SquareTileId(1, 0));
+  EXPECT_DOUBLE_EQ(errors->tiles[1].max_m, errors->errors_m[14]);
+  double mean_m = 0.0;
+  for (int i = 10; i < 20; ++i) mean_m += errors->errors_m[i] / 10.0;
+  EXPECT_NEAR(errors->tiles[1].mean_m, mean_m, 1e-12);
   EXPECT_FALSE(TileAlignedPointErrors(reference, {}, SquareTiles(100.0), 3).ok());
   EXPECT_FALSE(TileAlignedPointErrors(reference, estimate, SquareTiles(100.0), 1).ok());
 }

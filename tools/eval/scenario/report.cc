@@ -195,8 +195,19 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
         TileAlignedPointErrors(reference, estimate, processing_tile_of, kMinKeyframesPerAlignedTile);
     if (!errors.ok()) return errors.status();
     const ErrorStats stats = ComputeErrorStats(errors->errors_m);
+    // Every tile, the worst first: where the poses bend the map.
+    std::vector<TileAlignedErrors::Tile> tiles = errors->tiles;
+    std::stable_sort(tiles.begin(), tiles.end(),
+                     [](const TileAlignedErrors::Tile& a, const TileAlignedErrors::Tile& b) { return a.mean_m > b.mean_m; });
+    nlohmann::json per_tile = nlohmann::json::array();
+    for (const TileAlignedErrors::Tile& tile : tiles) {
+      const geo::TileKey key{geo::kProcessingZoom, tile.tile.value >> 32, tile.tile.value & 0xffffffff};
+      per_tile.push_back(
+          {{"tile", key.ToString()}, {"keyframes", tile.num_points}, {"mean_m", tile.mean_m}, {"max_m", tile.max_m}});
+    }
     return nlohmann::json{{"mean_m", stats.mean_m}, {"median_m", stats.median_m}, {"rmse_m", stats.rmse_m},
-                          {"max_m", stats.max_m}, {"keyframes", stats.count}, {"tiles", errors->num_tiles}};
+                          {"max_m", stats.max_m}, {"keyframes", stats.count}, {"tiles", errors->num_tiles},
+                          {"per_tile", per_tile}};
   };
   absl::StatusOr<nlohmann::json> frontend_relative = tile_relative(result.frontend);
   if (!frontend_relative.ok()) return frontend_relative.status();
@@ -409,6 +420,15 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
     absl::StrAppendFormat(&t, "  %-34s mean %.3f m, median %.3f m, max %.3f m (%d tiles)\n", name,
                           (*stats)["mean_m"].get<double>(), (*stats)["median_m"].get<double>(),
                           (*stats)["max_m"].get<double>(), (*stats)["tiles"].get<int>());
+  }
+  if (merged_relative->is_object()) {
+    std::vector<std::string> worst;
+    for (const nlohmann::json& tile : (*merged_relative)["per_tile"]) {
+      if (worst.size() == 3) break;
+      worst.push_back(absl::StrFormat("%s %.3f m (%d keyframes)", tile["tile"].get<std::string>(),
+                                      tile["mean_m"].get<double>(), tile["keyframes"].get<int64_t>()));
+    }
+    absl::StrAppendFormat(&t, "  %-34s %s\n", "  worst tiles, merged", absl::StrJoin(worst, ", "));
   }
   for (const auto& [name, stats] : {std::pair{"between sessions, frontend", &*frontend_agreement},
                                      std::pair{"between sessions, merged", &*merged_agreement}}) {
