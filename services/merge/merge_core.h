@@ -310,11 +310,14 @@ class MergeCore {
     int max_pose_graph_rounds = 4;
     // The submaps' own relative poses between consecutive keyframes: standard deviations
     // per axis of the earlier keyframe's vehicle frame (x forward, y left, z up), fixed plus
-    // per metre between the keyframes. The defaults are about the errors of the simulated
-    // frontend (clients/vehicle_sim/frontend) from one keyframe to the next (about 5 m on the
-    // Vaduz drives: 0.6 cm along, 2.1 cm sideways, 0.7 cm up, 1.3 mrad of roll and pitch and
-    // 0.5 mrad of yaw), with a small part per metre for the errors that build up over
-    // longer steps.
+    // per metre between the keyframes. The simulated frontend (clients/vehicle_sim/frontend)
+    // errs from one keyframe to the next (4.7 m on the Vaduz drives) by 0.6 cm along, 2.1 cm
+    // sideways, 0.7 cm up, 1.3 mrad in roll and pitch and 0.5 mrad in yaw, and over 16 steps
+    // (72 m) by 7, 6 and 9 cm and 4, 4 and 1.7 mrad; the defaults give 1.1, 2.5 and 0.8 cm and
+    // 1.3 mrad (one figure for all axes) at a 5 m step, a little above the one-step errors,
+    // so that the chain of steps holds the submap's shape about as well as the frontend
+    // knows it. Looser sigmas (formerly 3-10 times these sideways and in rotation) let each
+    // session's GPS bias bend it.
     Eigen::Vector3d submap_translation_sigma_m = Eigen::Vector3d(0.006, 0.02, 0.006);
     Eigen::Vector3d submap_translation_sigma_per_m = Eigen::Vector3d(0.001, 0.001, 0.0005);
     // Of the relative rotation, rad, fixed plus per metre.

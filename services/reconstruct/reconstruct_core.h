@@ -74,12 +74,13 @@ class ReconstructCore {
     // Contour points whose ground point lies farther than this from the camera (horizontally)
     // are dropped, and the view footprint ends there, m. The recorder extracts contours only
     // below the image row of flat ground 20 m ahead of the vehicle (18.5 m ahead of its
-    // camera); beyond it a view has seen nothing and must not vote (keep this below 18.5).
-    // Where a point lands grows with its range times the pose's pitch and roll errors, so the
-    // far part of each view is left to the nearer views of the next keyframes: on the
-    // standard scenario 12 m against 18 m gives relative F1@0.1 0.750 against 0.743 and a
-    // mean error of 7.7 against 8.3 cm (9 m loses recall: F1 0.736; 14 m: 0.746), and with
-    // true poses (scripts/bench.sh reconstruct) 2.9 against 3.7 cm.
+    // camera); beyond it a view has seen nothing and must not vote (keep this at most the
+    // recorder's contour_range_m less 1.5 m). Where a point lands errs by its range times the
+    // pose's pitch and roll errors, so the far part of each view is left to the nearer views
+    // of the next keyframes: on the standard scenario 12 m against 18 m gives relative
+    // F1@0.1 0.750 against 0.743 and a mean error of 7.7 against 8.3 cm (9 m loses recall:
+    // F1 0.736; 14 m: 0.746); with true poses (scripts/bench.sh reconstruct) the mean error
+    // falls from 3.7 to 2.9 cm and F1@0.1 from 0.889 to 0.880 (less recall).
     double max_range_m = 12.0;
     // Rays meeting the ground at a smaller angle than this are dropped, degrees.
     double min_grazing_deg = 2.0;

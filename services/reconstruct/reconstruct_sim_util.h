@@ -31,7 +31,9 @@ struct GroundTruthInTile {
 GroundTruthInTile GroundTruth(const vehicle_sim::World& world, const merge::TileFrame& frame);
 
 // The ground each keyframe's camera sees well: a trapezoid 4-18 m ahead of the camera,
-// widening to 8 m on either side.
+// widening to 8 m on either side. It is what the recorder's contours cover, not what the
+// reconstruction lifts (ReconstructCore::Options::max_range_m, 12 m): the ground beyond that
+// range ahead of a drive's last keyframes counts as seen, and missed.
 absl::StatusOr<eval::Coverage> SeenCoverage(const std::map<merge::KeyframeId, geo::Rigid3d>& tile_from_vehicle);
 
 std::vector<eval::Edge> ToEval(const std::vector<ReconstructedEdge>& edges);

@@ -421,7 +421,7 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
                           (*stats)["mean_m"].get<double>(), (*stats)["median_m"].get<double>(),
                           (*stats)["max_m"].get<double>(), (*stats)["tiles"].get<int>());
   }
-  if (merged_relative->is_object()) {
+  if (merged_relative->is_object() && !(*merged_relative)["per_tile"].empty()) {
     std::vector<std::string> worst;
     for (const nlohmann::json& tile : (*merged_relative)["per_tile"]) {
       if (worst.size() == 3) break;
