@@ -152,15 +152,18 @@ struct WheelOdometrySigmas {
   double yaw_rad = 0.002;
   // Of sideways slip of the vehicle origin, m.
   double lateral_m = 0.02;
-  // Of motion along the vehicle's z axis (grade changes), m.
+  // Of motion along the vehicle's z axis off the arc over the grade change (the body
+  // pitching on its suspension), m.
   double vertical_m = 0.05;
   // Of the change of roll and of pitch, rad.
   double roll_pitch_rad = 0.01;
 };
 
-// Planar wheel odometry: the vehicle origin moves on a circular arc of the measured length
-// and heading change in the x-y plane of frame a; sideways slip, vertical motion and
-// roll/pitch change are softly held at zero. Parameters: world_from_a rotation (4),
+// Wheel odometry: the vehicle origin moves on an arc of the measured length and heading
+// change, in the x-y plane of frame a as far as its heading goes and, over grade changes, up
+// or down along half the change of pitch (the vehicle drives along its x axis on the road);
+// sideways slip, vertical motion off that arc and roll/pitch change are softly held at
+// zero. Parameters: world_from_a rotation (4),
 // translation (3), world_from_b rotation (4), translation (3), odometry calibration (2):
 // [distance scale (true = scale * measured), yaw-rate bias (rad/s, measured = true +
 // bias * duration)]; hold the calibration block constant at {1, 0} to trust the odometer.
@@ -221,7 +224,10 @@ class WheelOdometryCostFunctor {
 
     residuals[0] = (along - chord) / T(sigmas_.distance_m);
     residuals[1] = lateral / T(sigmas_.lateral_m);
-    residuals[2] = b_in_a[2] / T(sigmas_.vertical_m);
+    // Vertically the chord points along half the pitch change too: up by half the angle
+    // that b's forward axis rises above a's.
+    const T b_forward_rise = (a_from_b_q * Eigen::Matrix<T, 3, 1>::UnitX())[2];
+    residuals[2] = (b_in_a[2] - T(0.5) * along * b_forward_rise) / T(sigmas_.vertical_m);
     residuals[3] = T(2.0) * error_q.x() / T(sigmas_.roll_pitch_rad);
     residuals[4] = T(2.0) * error_q.y() / T(sigmas_.roll_pitch_rad);
     residuals[5] = T(2.0) * error_q.z() / T(sigmas_.yaw_rad);

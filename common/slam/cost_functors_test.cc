@@ -166,6 +166,37 @@ TEST(WheelOdometryCostFunctor, ZeroOnAnArcAndAccountsForCalibration) {
   EXPECT_NEAR(residuals[1], 0.0, 1e-9);
 }
 
+TEST(WheelOdometryCostFunctor, FollowsHalfThePitchChangeThroughASag) {
+  // Drive 2 m over a sag of radius 400 m, heading east: the nose rises by 5 mrad and b is
+  // 5 mm above a's x axis, which the arc explains and a level chord would not.
+  const double distance_m = 2.0;
+  const double pitch_change_rad = 0.005;
+  const double radius_m = distance_m / pitch_change_rad;
+  const geo::Rigid3d world_from_a(
+      Eigen::Quaterniond(Eigen::AngleAxisd(0.02, Eigen::Vector3d::UnitY())), {3.0, 1.0, 2.0});
+  const geo::Rigid3d a_from_b(
+      Eigen::Quaterniond(Eigen::AngleAxisd(-pitch_change_rad, Eigen::Vector3d::UnitY())),
+      {radius_m * std::sin(pitch_change_rad), 0.0,
+       radius_m * (1.0 - std::cos(pitch_change_rad))});
+  PoseParameters a = PoseParameters::FromRigid(world_from_a);
+  PoseParameters b = PoseParameters::FromRigid(world_from_a * a_from_b);
+  const WheelOdometrySigmas sigmas{0.02, 0.003, 0.02, 0.001, 0.01};
+  const WheelOdometryCostFunctor functor(WheelOdometryMeasurement{distance_m, 0.0, 0.5}, sigmas);
+  double calibration[2] = {1.0, 0.0};
+  double residuals[6];
+  ASSERT_TRUE(functor(a.rotation(), a.translation(), b.rotation(), b.translation(), calibration,
+                      residuals));
+  EXPECT_NEAR(residuals[2], 0.0, 1e-3);
+  // The pitch change itself is held by its own sigma: 5 mrad is half of 10 mrad.
+  EXPECT_NEAR(std::abs(residuals[4]), 0.5, 1e-3);
+  for (int i : {0, 1, 3, 5}) EXPECT_NEAR(residuals[i], 0.0, 1e-3) << i;
+  // Raising b by 1 mm off the arc costs one vertical sigma.
+  b.translation_m[2] += 0.001;
+  ASSERT_TRUE(functor(a.rotation(), a.translation(), b.rotation(), b.translation(), calibration,
+                      residuals));
+  EXPECT_NEAR(std::abs(residuals[2]), 1.0, 0.05);
+}
+
 TEST(WheelOdometryCostFunctor, IsInvariantToScalingTrajectoryAndOdometerScaleTogether) {
   // With a free odometer scale, the factor must not prefer a smaller world: scaling both
   // poses' translations and the scale by the same factor leaves every residual unchanged.

@@ -171,8 +171,11 @@ class SubmapEstimator {
     // Sideways slip of the vehicle origin (rear axle) per step, m; it also bounds how far the
     // heading may turn away from the direction of travel.
     double odometry_lateral_sigma_m = 0.005;
-    // Motion along the vehicle's z axis per step (grade changes, suspension), m.
-    double odometry_vertical_sigma_m = 0.02;
+    // Vertical motion per step off the arc that follows half the pitch change (the body
+    // pitching on its suspension; the simulated vehicles do not), m. On the Vaduz drives
+    // (scripts/bench.sh sim) 0.002 against 0.02 brings the error over 100 m from 0.175 to
+    // 0.168 m.
+    double odometry_vertical_sigma_m = 0.002;
     // Roll and pitch change per step, rad.
     double odometry_roll_pitch_sigma_rad = 0.005;
     // Estimate an odometer scale and a yaw-rate bias per submap, with priors around 1 and 0.
@@ -206,7 +209,12 @@ class SubmapEstimator {
     // without any fix, also its position) is held at the initial guess.
     int min_gps_fixes = 3;
     double min_gps_extent_m = 20.0;
-    // Weak prior that each keyframe stands about level, rad; 0 disables it.
+    // Weak prior that each keyframe stands about level, rad; 0 disables it. It also pulls
+    // graded roads towards level wherever landmarks do not hold the pitch (through sharp
+    // turns): on the Vaduz drives, without it 0.145 m of error over 100 m against 0.168 m,
+    // but on the built-in town's hills nothing then holds the roll of a submap on a straight
+    // road, and merged sessions disagree by twice as much (services/merge tests); a prior
+    // on the roll alone (0.05 rad) gave 0.203 m.
     double tilt_prior_sigma_rad = 0.05;
 
     // Solver iteration limits per stage.
