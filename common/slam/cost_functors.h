@@ -163,8 +163,8 @@ struct WheelOdometrySigmas {
 // change, in the x-y plane of frame a as far as its heading goes and, over grade changes, up
 // or down along half the change of pitch (the vehicle drives along its x axis on the road);
 // sideways slip, vertical motion off that arc and roll/pitch change are softly held at
-// zero. Parameters: world_from_a rotation (4),
-// translation (3), world_from_b rotation (4), translation (3), odometry calibration (2):
+// zero. Parameters: world_from_a rotation (4), translation (3), world_from_b rotation (4),
+// translation (3), odometry calibration (2):
 // [distance scale (true = scale * measured), yaw-rate bias (rad/s, measured = true +
 // bias * duration)]; hold the calibration block constant at {1, 0} to trust the odometer.
 // Residual (6): [along-arc, lateral, vertical, roll, pitch, yaw] / sigmas.
