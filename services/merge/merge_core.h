@@ -339,7 +339,11 @@ class MergeCore {
     slam::WheelOdometrySigmas odometry_sigmas = DefaultOdometrySigmas();
     double odometry_distance_sigma_per_m = 0.003;
     // Weak prior on each keyframe's tilt against the submap's own estimate, rad (0: none).
-    double gravity_prior_sigma_rad = 0.02;
+    // Every keyframe adds its own, so it is loose: on the standard scenario (semedge-eval)
+    // 0.1 against 0.02 brings the mean absolute roll error from 3.3 to 2.5 mrad and the map's
+    // relative F1 at 0.1 m from 0.769 to 0.789; 0.3 gives the same F1 with larger tilt
+    // errors (rms 4.1 against 3.3 mrad).
+    double gravity_prior_sigma_rad = 0.1;
 
     // --- GPS.
     // With the bias model, fix = antenna + bias + white noise, the bias a state per

@@ -209,13 +209,17 @@ class SubmapEstimator {
     // without any fix, also its position) is held at the initial guess.
     int min_gps_fixes = 3;
     double min_gps_extent_m = 20.0;
-    // Weak prior that each keyframe stands about level, rad; 0 disables it. It also pulls
-    // graded roads towards level wherever landmarks do not hold the pitch (through sharp
-    // turns): on the Vaduz drives, without it 0.145 m of error over 100 m against 0.168 m,
-    // but on the built-in town's hills nothing then holds the roll of a submap on a straight
-    // road, and merged sessions disagree by twice as much (services/merge tests); a prior
-    // on the roll alone (0.05 rad) gave 0.203 m.
-    double tilt_prior_sigma_rad = 0.05;
+    // Weak prior that each keyframe stands about level, rad; 0 disables it. Without it
+    // nothing holds the roll of a submap on a straight road (on the built-in town's hills
+    // merged sessions then disagree by twice as much, services/merge tests). Every keyframe
+    // adds its own, so a tight one pulls whole roads level: at 0.05 rad the submaps kept
+    // half the roads' crossfall and flattened their grades, and on the Vaduz drives
+    // (scripts/bench.sh sim) the error over 100 m was 0.168 m against 0.150 m at 0.1-0.2
+    // and 0.145 m without; on the standard scenario (semedge-eval) the merged keyframes'
+    // mean absolute roll error fell from 5.1 to 3.3 mrad and the map's relative F1 at
+    // 0.1 m rose from 0.758 to 0.769 (0.4: 0.772, but 0.903 of the dashes apart against
+    // 0.910). A prior on the roll alone (0.05 rad) gave 0.203 m.
+    double tilt_prior_sigma_rad = 0.2;
 
     // Solver iteration limits per stage.
     int pose_graph_max_iterations = 50;
