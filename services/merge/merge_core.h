@@ -404,13 +404,17 @@ class MergeCore {
   };
 
   // Loose where the submaps' truth leaves the planar arc model (sideways motion of several
-  // cm per keyframe step), tight on the heading change.
+  // cm per keyframe step), tight on the heading change. Vertically tight, so that each
+  // keyframe's pitch follows the grade its positions make (the mesh under the lifted
+  // contours is built from them): on the standard scenario (semedge-eval) 3 mm against 5 cm
+  // gives relative F1 at 0.1 m 0.800 against 0.789 and 6.5 against 6.8 cm; at 1 mm a
+  // random submap without GPS is bent by more than 1 m (MergeCore tests).
   static slam::WheelOdometrySigmas DefaultOdometrySigmas() {
     slam::WheelOdometrySigmas sigmas;
     sigmas.distance_m = 0.01;
     sigmas.yaw_rad = 0.001;
     sigmas.lateral_m = 0.1;
-    sigmas.vertical_m = 0.05;
+    sigmas.vertical_m = 0.003;
     sigmas.roll_pitch_rad = 0.01;
     return sigmas;
   }
