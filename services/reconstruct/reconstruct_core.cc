@@ -176,8 +176,21 @@ class Reconstruction {
     stage = Clock::now();
     SetFusionBox();
     grids_.resize(kClasses.size());
-    for (size_t v = 0; v < views_.size(); ++v) VoteBands(v);
-    for (size_t v = 0; v < views_.size(); ++v) VoteFootprint(v);
+    for (size_t v = 0; v < views_.size(); ++v) VoteBands(v, &grids_);
+    const bool far_fill = options_.far_range_m > options_.max_range_m;
+    std::vector<VoteGrid> far_grids(far_fill ? kClasses.size() : 0);
+    if (far_fill) {
+      range_m_ = options_.far_range_m;
+      for (size_t v = 0; v < views_.size(); ++v) VoteBands(v, &far_grids);
+      // The near views' footprints also claim the cells only far views voted on.
+      for (size_t c = 0; c < kClasses.size(); ++c) {
+        for (const auto& [bx, by] : far_grids[c].BlockCoordinates()) grids_[c].BlockAt(bx, by);
+      }
+      for (size_t v = 0; v < views_.size(); ++v) VoteFootprint(v, &far_grids);
+      range_m_ = options_.max_range_m;
+    }
+    for (size_t v = 0; v < views_.size(); ++v) VoteFootprint(v, &grids_);
+    if (far_fill) FillFromFar(&far_grids);
     for (const VoteGrid& grid : grids_) {
       summary_.num_grid_blocks += static_cast<int64_t>(grid.num_blocks());
     }
@@ -396,7 +409,7 @@ class Reconstruction {
     const Eigen::Vector3d& centre = view.tile_from_camera.translation;
     std::optional<GroundMesh::Hit> hit = mesh_->IntersectRay(centre, ray);
     if (!hit) return std::nullopt;
-    if ((hit->point_in_tile - centre).head<2>().norm() > options_.max_range_m) return std::nullopt;
+    if ((hit->point_in_tile - centre).head<2>().norm() > range_m_) return std::nullopt;
     if (std::abs(ray.dot(hit->normal_in_tile)) < std::sin(options_.min_grazing_deg * M_PI / 180.0)) {
       return std::nullopt;
     }
@@ -419,7 +432,7 @@ class Reconstruction {
   // With `only_class` >= 0 only that class is lifted and the summary's counts stay as they are.
   std::vector<GroundPolyline> LiftContours(const View& view, int only_class = -1) {
     std::vector<GroundPolyline> polylines;
-    const bool count = only_class < 0;
+    const bool count = only_class < 0 && range_m_ == options_.max_range_m;
     // Extractor outlines have negative shoelace area in the image: the inside lies to the
     // right of travel there (cross < 0), and the map to the ground may mirror that.
     const int open_inside_sign = -OrientationSign(view);
@@ -492,11 +505,16 @@ class Reconstruction {
   }
 
   // Step 3, band votes of one view.
-  void VoteBands(size_t view_index) {
+  void VoteBands(size_t view_index, std::vector<VoteGrid>* grids) {
     const View& view = views_[view_index];
     const std::vector<GroundPolyline> polylines = LiftContours(view);
     const double band = options_.band_m;
+    const bool far_pass = range_m_ > options_.max_range_m;
+    const Eigen::Vector2d camera = view.tile_from_camera.translation.head<2>();
     for (size_t c = 0; c < kClasses.size(); ++c) {
+      // The far views fill in markings only: the drivable area's far edges lie farther to
+      // the side, where the poses' tilt errors move them most.
+      if (far_pass && IsDrivable(static_cast<int>(c))) continue;
       // The box of this class' polylines, widened by the band.
       CellBox box{std::numeric_limits<int64_t>::max(), std::numeric_limits<int64_t>::max(),
                   std::numeric_limits<int64_t>::min(), std::numeric_limits<int64_t>::min()};
@@ -523,6 +541,10 @@ class Reconstruction {
         for (size_t s = 0; s < segments; ++s) {
           const Eigen::Vector2d& a = polyline.points[s];
           const Eigen::Vector2d& b = polyline.points[(s + 1) % n];
+          // The far views' pass: this view voted on the band of a near segment already.
+          if (far_pass && (a - camera).norm() <= options_.max_range_m && (b - camera).norm() <= options_.max_range_m) {
+            continue;
+          }
           const Eigen::Vector2d ab = b - a;
           const double length2 = ab.squaredNorm();
           const double length = std::sqrt(length2);
@@ -560,7 +582,7 @@ class Reconstruction {
           }
         }
       }
-      VoteGrid& grid = grids_[c];
+      VoteGrid& grid = (*grids)[c];
       // Cells in a row mostly share their block: look a block up once per run of them.
       int64_t block_x = std::numeric_limits<int64_t>::min();
       int64_t block_y = std::numeric_limits<int64_t>::min();
@@ -622,7 +644,7 @@ class Reconstruction {
   }
 
   // Step 3, the "seen" counts of the marking classes in the blocks that exist.
-  void VoteFootprint(size_t view_index) {
+  void VoteFootprint(size_t view_index, std::vector<VoteGrid>* grids) {
     const std::vector<Eigen::Vector2d> ring = Footprint(views_[view_index]);
     if (ring.size() < 3) return;
     double y_lo = ring[0].y();
@@ -639,7 +661,7 @@ class Reconstruction {
       for (const auto& [x, block] : row_blocks[c]) {
         if (x == bx) return block;
       }
-      Block* block = grids_[c].FindBlock(bx, block_row);
+      Block* block = (*grids)[c].FindBlock(bx, block_row);
       row_blocks[c].emplace_back(bx, block);
       return block;
     };
@@ -676,6 +698,23 @@ class Reconstruction {
           }
         }
       }
+    }
+  }
+
+  // The far views' votes in the cells that no near view voted on or held in its footprint.
+  // Frees `far_grids` as it goes.
+  void FillFromFar(std::vector<VoteGrid>* far_grids) {
+    for (size_t c = 0; c < kClasses.size(); ++c) {
+      VoteGrid& far_grid = (*far_grids)[c];
+      for (const auto& [bx, by] : far_grid.BlockCoordinates()) {
+        const Block& far = *far_grid.FindBlock(bx, by);
+        Block& near = *grids_[c].BlockAt(bx, by);
+        for (size_t i = 0; i < far.size(); ++i) {
+          const CellVotes& cell = near[i];
+          if (cell.inside == 0 && cell.outside == 0 && cell.touched == 0 && cell.seen == 0) near[i] = far[i];
+        }
+      }
+      far_grid = VoteGrid();
     }
   }
 
@@ -1167,6 +1206,8 @@ class Reconstruction {
   std::vector<GroundSample> samples_;
   std::unique_ptr<GroundMesh> mesh_;
   std::vector<VoteGrid> grids_;
+  // Lift's range: Options::max_range_m, Options::far_range_m while the far views vote.
+  double range_m_ = options_.max_range_m;
   CellBox fusion_box_;
   std::vector<Nearest> nearest_;
   std::map<int, std::vector<ImageBox>> contour_boxes_;
@@ -1195,6 +1236,9 @@ absl::Status ReconstructCore::Options::Validate() const {
     return absl::InvalidArgumentError("crown_min_road_width_m, crown_max_road_width_m: need 0 < min < max");
   if (!(crown_carry_m >= 0.0)) return absl::InvalidArgumentError("crown_carry_m: must be >= 0");
   if (!(max_range_m > 0.0)) return absl::InvalidArgumentError("max_range_m: must be > 0");
+  if (!(far_range_m == 0.0 || far_range_m > max_range_m) || !std::isfinite(far_range_m)) {
+    return absl::InvalidArgumentError("far_range_m: must be 0 (off) or more than max_range_m");
+  }
   if (!(min_grazing_deg >= 0.0 && min_grazing_deg < 90.0))
     return absl::InvalidArgumentError("min_grazing_deg: must be in [0, 90)");
   if (!(densify_px > 0.5)) return absl::InvalidArgumentError("densify_px: must be > 0.5");

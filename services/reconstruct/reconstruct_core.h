@@ -19,6 +19,9 @@
 //     removes false blobs. A cell is inside when it has Options::min_inside_votes and its
 //     inside ratio reaches Options::inside_ratio. Outlines come from cv::findContours on the
 //     mask, simplified with Douglas-Peucker (common/geo/douglas_peucker.h).
+//     The cells of marking classes that no keyframe voted on or held in its footprint take
+//     the votes of the keyframes that saw them farther away (Options::far_range_m), counted
+//     on a grid of their own.
 //     The drivable area keeps only the parts of its outline that face cells voted outside:
 //     its output is the road edges (class DRIVABLE_AREA, type "boundary"), open polylines.
 //  4. Refine: the vertices (kept on the mesh) move so that their projections fit the observed
@@ -82,6 +85,16 @@ class ReconstructCore {
     // F1 0.736; 14 m: 0.746); with true poses (scripts/bench.sh reconstruct) the mean error
     // falls from 3.7 to 2.9 cm and F1@0.1 from 0.889 to 0.880 (less recall).
     double max_range_m = 12.0;
+    // Markings in cells that no view within max_range_m voted on or held in its footprint
+    // (the mouths of side roads, the stretch ahead where a drive ends or turns away) come
+    // from the views that saw them within this range, m (0: off; keep it at most the
+    // recorder's contour_range_m less 1.5 m). Their error grows with the range, so they never
+    // outvote a nearer view, and the drivable area's edges, farther to the side, are left
+    // out. On the standard scenario (semedge-eval) 15 m against none gives relative F1@0.1
+    // 0.803 against 0.800 and F1@0.2 0.897 against 0.893 (recall@0.1 0.774 against 0.768),
+    // the mean error 6.6 against 6.5 cm; with true poses (scripts/bench.sh reconstruct)
+    // F1@0.1 0.889 against 0.880 (17 m, the drivable area too: 0.800 and 0.891, 7.0 cm).
+    double far_range_m = 15.0;
     // Rays meeting the ground at a smaller angle than this are dropped, degrees.
     double min_grazing_deg = 2.0;
     // Image segments of contours are split to at most this length before lifting, px.

@@ -102,6 +102,39 @@ TEST(ReconstructCore, FalseBlobSeenOnceIsOutvoted) {
   EXPECT_EQ(result->edges.size(), 1u);
 }
 
+// The dash of DashScene seen by two drives only from 13.5 m and farther (they come back on
+// the road beyond it, looking away): beyond Options::max_range_m, so only the far views
+// (Options::far_range_m) can give it.
+TEST(ReconstructCore, FarViewsFillWhatNoNearViewSaw) {
+  DashScene dash;
+  dash.submaps.clear();
+  dash.request.submaps.clear();
+  dash.request.tile_from_vehicle.clear();
+  for (int drive = 0; drive < 2; ++drive) {
+    std::vector<Eigen::Vector2d> positions;
+    for (double x = -16.0 + 0.7 * drive; x <= -5.0; x += 1.5) positions.emplace_back(x, -0.4 * drive);
+    for (double x = 14.0 + 0.7 * drive; x <= 24.0; x += 1.5) positions.emplace_back(x, -0.4 * drive);
+    dash.submaps.push_back(testing::MakeSubmap(dash.scene, "drive" + std::to_string(drive), positions, 20.0,
+                                               &dash.request.tile_from_vehicle));
+  }
+  for (const submap::Submap& submap : dash.submaps) dash.request.submaps.push_back(&submap);
+  ReconstructCore::Options options;
+  options.mesh.max_edge_m = 25.0;  // the ground mesh spans the gap between the two stretches
+  options.far_range_m = 19.0;
+  absl::StatusOr<ReconstructResult> result = ReconstructCore(options).Reconstruct(dash.request);
+  ASSERT_TRUE(result.ok()) << result.status();
+  ASSERT_EQ(result->edges.size(), 1u);
+  EXPECT_TRUE(result->edges[0].closed);
+  for (const Eigen::Vector3d& p : result->edges[0].points_in_tile) {
+    EXPECT_LT(DistanceToRing(p.head<2>(), dash.scene.rectangles[0]), 0.05) << p.transpose();
+  }
+
+  options.far_range_m = 0.0;
+  result = ReconstructCore(options).Reconstruct(dash.request);
+  ASSERT_TRUE(result.ok()) << result.status();
+  EXPECT_TRUE(result->edges.empty());
+}
+
 TEST(ReconstructCore, SeamSplitsOutlineWithoutGapOrDouble) {
   DashScene dash;
   const merge::TileFrame frame(kOrigin);
@@ -164,6 +197,11 @@ TEST(ReconstructCore, RejectsInvalidRequests) {
   ReconstructCore::Options options;
   options.cell_m = 0.0;
   EXPECT_EQ(ReconstructCore(options).Reconstruct(dash.request).status().code(), absl::StatusCode::kInvalidArgument);
+  options = ReconstructCore::Options();
+  options.far_range_m = options.max_range_m - 1.0;
+  const absl::Status far = ReconstructCore(options).Reconstruct(dash.request).status();
+  EXPECT_EQ(far.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(far.message().find("far_range_m"), std::string::npos) << far;
   options = ReconstructCore::Options();
   options.max_mask_cells = 100;
   EXPECT_EQ(ReconstructCore(options).Reconstruct(dash.request).status().code(),
