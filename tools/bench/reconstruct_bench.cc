@@ -47,6 +47,7 @@ ABSL_FLAG(double, km_per_session, 0.6, "route length per drive, km");
 ABSL_FLAG(bool, refine, true, "run step 4 (refinement)");
 ABSL_FLAG(double, max_range_m, -1.0, "ReconstructCore::Options::max_range_m (negative: default)");
 ABSL_FLAG(double, far_range_m, -1.0, "ReconstructCore::Options::far_range_m (negative: default; 0: off)");
+ABSL_FLAG(double, mesh_extend_m, -1.0, "GroundMesh::Options::extend_m (negative: default)");
 ABSL_FLAG(int, min_inside_votes, -1, "ReconstructCore::Options::min_inside_votes (negative: default)");
 ABSL_FLAG(double, inside_ratio, -1.0, "ReconstructCore::Options::inside_ratio (negative: default)");
 ABSL_FLAG(int, sure_inside_votes, -1, "ReconstructCore::Options::sure_inside_votes (negative: default)");
@@ -243,6 +244,7 @@ int Run() {
   options.refine = absl::GetFlag(FLAGS_refine);
   if (absl::GetFlag(FLAGS_max_range_m) >= 0) options.max_range_m = absl::GetFlag(FLAGS_max_range_m);
   if (absl::GetFlag(FLAGS_far_range_m) >= 0) options.far_range_m = absl::GetFlag(FLAGS_far_range_m);
+  if (absl::GetFlag(FLAGS_mesh_extend_m) >= 0) options.mesh.extend_m = absl::GetFlag(FLAGS_mesh_extend_m);
   if (absl::GetFlag(FLAGS_min_inside_votes) >= 0) options.min_inside_votes = absl::GetFlag(FLAGS_min_inside_votes);
   if (absl::GetFlag(FLAGS_inside_ratio) >= 0) options.inside_ratio = absl::GetFlag(FLAGS_inside_ratio);
   if (absl::GetFlag(FLAGS_sure_inside_votes) >= 0) options.sure_inside_votes = absl::GetFlag(FLAGS_sure_inside_votes);
