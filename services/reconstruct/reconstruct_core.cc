@@ -87,6 +87,8 @@ struct CellVotes {
   uint16_t touched = 0;
   // Keyframes whose view footprint held the cell.
   uint16_t seen = 0;
+
+  bool empty() const { return inside == 0 && outside == 0 && touched == 0 && seen == 0; }
 };
 
 constexpr int kBlockBits = 6;
@@ -136,6 +138,7 @@ class VoteGrid {
     return coordinates;
   }
   size_t num_blocks() const { return blocks_.size(); }
+  void EraseBlock(int64_t bx, int64_t by) { blocks_.erase(Pack(bx, by)); }
 
  private:
   std::unordered_map<int64_t, std::unique_ptr<Block>> blocks_;
@@ -176,20 +179,21 @@ class Reconstruction {
     stage = Clock::now();
     SetFusionBox();
     grids_.resize(kClasses.size());
-    for (size_t v = 0; v < views_.size(); ++v) VoteBands(v, &grids_);
     const bool far_fill = options_.far_range_m > options_.max_range_m;
     std::vector<VoteGrid> far_grids(far_fill ? kClasses.size() : 0);
+    for (const View& view : views_) {
+      const LiftedContours lifted = LiftContours(view, far_fill ? options_.far_range_m : 0.0);
+      VoteBands(view, lifted.near, /*far_pass=*/false, &grids_);
+      if (far_fill) VoteBands(view, lifted.far, /*far_pass=*/true, &far_grids);
+    }
     if (far_fill) {
-      range_m_ = options_.far_range_m;
-      for (size_t v = 0; v < views_.size(); ++v) VoteBands(v, &far_grids);
       // The near views' footprints also claim the cells only far views voted on.
       for (size_t c = 0; c < kClasses.size(); ++c) {
         for (const auto& [bx, by] : far_grids[c].BlockCoordinates()) grids_[c].BlockAt(bx, by);
       }
-      for (size_t v = 0; v < views_.size(); ++v) VoteFootprint(v, &far_grids);
-      range_m_ = options_.max_range_m;
+      for (const View& view : views_) VoteFootprint(view, options_.far_range_m, &far_grids);
     }
-    for (size_t v = 0; v < views_.size(); ++v) VoteFootprint(v, &grids_);
+    for (const View& view : views_) VoteFootprint(view, options_.max_range_m, &grids_);
     if (far_fill) FillFromFar(&far_grids);
     for (const VoteGrid& grid : grids_) {
       summary_.num_grid_blocks += static_cast<int64_t>(grid.num_blocks());
@@ -312,7 +316,7 @@ class Reconstruction {
         if (behind_m > options_.crown_view_max_m) break;
         if (behind_m < options_.crown_view_min_m) continue;
         auto it = lifted.find(u);
-        if (it == lifted.end()) it = lifted.emplace(u, LiftContours(views_[u], drivable)).first;
+        if (it == lifted.end()) it = lifted.emplace(u, LiftContours(views_[u], 0.0, drivable).near).first;
         // Crossings of the lateral line through the sample, nearest on either side.
         double left_m = std::numeric_limits<double>::infinity();
         double right_m = -std::numeric_limits<double>::infinity();
@@ -401,15 +405,15 @@ class Reconstruction {
   }
   double CellCentre(int64_t index) const { return (static_cast<double>(index) + 0.5) * options_.cell_m; }
 
-  // The ground point seen through a pixel, within range and not grazing.
-  std::optional<Eigen::Vector3d> Lift(const View& view, const Eigen::Vector2d& px) const {
+  // The ground point seen through a pixel, within `range_m` and not grazing.
+  std::optional<Eigen::Vector3d> Lift(const View& view, const Eigen::Vector2d& px, double range_m) const {
     const Eigen::Vector3d ray_in_camera((px.x() - view.intrinsics.cx_px) / view.intrinsics.fx_px,
                                         (px.y() - view.intrinsics.cy_px) / view.intrinsics.fy_px, 1.0);
     const Eigen::Vector3d ray = (view.tile_from_camera.rotation * ray_in_camera).normalized();
     const Eigen::Vector3d& centre = view.tile_from_camera.translation;
     std::optional<GroundMesh::Hit> hit = mesh_->IntersectRay(centre, ray);
     if (!hit) return std::nullopt;
-    if ((hit->point_in_tile - centre).head<2>().norm() > range_m_) return std::nullopt;
+    if ((hit->point_in_tile - centre).head<2>().norm() > range_m) return std::nullopt;
     if (std::abs(ray.dot(hit->normal_in_tile)) < std::sin(options_.min_grazing_deg * M_PI / 180.0)) {
       return std::nullopt;
     }
@@ -420,28 +424,40 @@ class Reconstruction {
   int OrientationSign(const View& view) const {
     const double u = 0.5 * view.width_px;
     const double v = view.height_px - 2.0;
-    const std::optional<Eigen::Vector3d> a = Lift(view, {u, v});
-    const std::optional<Eigen::Vector3d> b = Lift(view, {u + 40.0, v});
-    const std::optional<Eigen::Vector3d> c = Lift(view, {u, v - 40.0});
+    const std::optional<Eigen::Vector3d> a = Lift(view, {u, v}, options_.max_range_m);
+    const std::optional<Eigen::Vector3d> b = Lift(view, {u + 40.0, v}, options_.max_range_m);
+    const std::optional<Eigen::Vector3d> c = Lift(view, {u, v - 40.0}, options_.max_range_m);
     if (!a || !b || !c) return -1;  // a forward camera over the ground mirrors the image
     // In the image (x right, y down) a->b->c has negative shoelace area.
     return Cross((*b - *a).head<2>(), (*c - *a).head<2>()) < 0 ? 1 : -1;
   }
 
-  // The lifted pieces of a view's contours.
+  // The lifted pieces of a view's contours: `near` within Options::max_range_m and, where
+  // `far_range_m` is larger, `far` within that range. Each point is lifted once, at the larger
+  // range; a point beyond max_range_m ends the near pieces there as Lift's range would.
   // With `only_class` >= 0 only that class is lifted and the summary's counts stay as they are.
-  std::vector<GroundPolyline> LiftContours(const View& view, int only_class = -1) {
-    std::vector<GroundPolyline> polylines;
-    const bool count = only_class < 0 && range_m_ == options_.max_range_m;
+  struct LiftedContours {
+    std::vector<GroundPolyline> near;
+    std::vector<GroundPolyline> far;
+  };
+  LiftedContours LiftContours(const View& view, double far_range_m, int only_class = -1) {
+    LiftedContours result;
+    const bool far = far_range_m > options_.max_range_m;
+    const double range_m = far ? far_range_m : options_.max_range_m;
+    const Eigen::Vector2d camera = view.tile_from_camera.translation.head<2>();
+    const bool count = only_class < 0;
     // Extractor outlines have negative shoelace area in the image: the inside lies to the
     // right of travel there (cross < 0), and the map to the ground may mirror that.
     const int open_inside_sign = -OrientationSign(view);
+    std::vector<Eigen::Vector2d> dense;
+    std::vector<std::optional<Eigen::Vector3d>> lifted;
+    std::vector<std::optional<Eigen::Vector3d>> lifted_near;
     for (const submap::Contour& contour : *view.contours) {
       const int class_index = ClassIndex(contour.semantic_class);
       if (class_index < 0 || contour.points_px.size() < 2) continue;
       if (only_class >= 0 && class_index != only_class) continue;
       // Densify in the image so that the lifted polyline follows the mesh.
-      std::vector<Eigen::Vector2d> dense;
+      dense.clear();
       const size_t n = contour.points_px.size();
       const size_t segments = contour.closed ? n : n - 1;
       for (size_t i = 0; i < segments; ++i) {
@@ -452,64 +468,72 @@ class Reconstruction {
       }
       if (!contour.closed) dense.push_back(contour.points_px.back());
       if (count) summary_.num_contour_points += static_cast<int64_t>(contour.points_px.size());
-      std::vector<std::optional<Eigen::Vector3d>> lifted(dense.size());
-      bool all = true;
+      lifted.assign(dense.size(), std::nullopt);
+      lifted_near.assign(dense.size(), std::nullopt);
       for (size_t i = 0; i < dense.size(); ++i) {
-        lifted[i] = Lift(view, dense[i]);
-        all = all && lifted[i].has_value();
+        lifted[i] = Lift(view, dense[i], range_m);
+        if (lifted[i] && (lifted[i]->head<2>() - camera).norm() <= options_.max_range_m) lifted_near[i] = lifted[i];
         if (!count) continue;
-        if (lifted[i]) {
+        if (lifted_near[i]) {
           ++summary_.num_points_lifted;
         } else {
           ++summary_.num_points_rejected;
         }
       }
-      if (contour.closed && all) {
-        GroundPolyline polyline;
-        polyline.class_index = class_index;
-        polyline.closed = true;
-        for (const auto& p : lifted) polyline.points.push_back(p->head<2>());
-        if (polyline.points.size() < 3) continue;
-        polyline.inside_sign = SignedArea(polyline.points) > 0 ? 1 : -1;
-        polylines.push_back(std::move(polyline));
-        continue;
-      }
-      // Runs of lifted points; a dropped point cuts the run.
-      size_t first = 0;
-      if (contour.closed) {
-        while (first < lifted.size() && lifted[first]) ++first;  // start after a dropped point
-      }
-      GroundPolyline run;
-      run.class_index = class_index;
-      run.inside_sign = open_inside_sign;
-      run.start_cut = contour.closed ? true : contour.start_cut;
-      auto flush = [&](bool end_cut) {
-        if (run.points.size() >= 2) {
-          run.end_cut = end_cut;
-          polylines.push_back(run);
-        }
-        run.points.clear();
-        run.start_cut = true;
-      };
-      for (size_t k = 0; k < lifted.size(); ++k) {
-        const size_t i = (first + k) % lifted.size();
-        if (lifted[i]) {
-          run.points.push_back(lifted[i]->head<2>());
-        } else {
-          flush(true);
-        }
-      }
-      flush(contour.closed ? true : contour.end_cut);
+      AppendPieces(contour, class_index, open_inside_sign, lifted_near, &result.near);
+      if (far) AppendPieces(contour, class_index, open_inside_sign, lifted, &result.far);
     }
-    return polylines;
+    return result;
   }
 
-  // Step 3, band votes of one view.
-  void VoteBands(size_t view_index, std::vector<VoteGrid>* grids) {
-    const View& view = views_[view_index];
-    const std::vector<GroundPolyline> polylines = LiftContours(view);
+  // The pieces of one contour whose points `lifted` holds: the whole outline where every point
+  // of a closed contour lifted, else the runs of lifted points, a dropped point cutting them.
+  static void AppendPieces(const submap::Contour& contour, int class_index, int open_inside_sign,
+                           const std::vector<std::optional<Eigen::Vector3d>>& lifted,
+                           std::vector<GroundPolyline>* pieces) {
+    if (contour.closed && std::all_of(lifted.begin(), lifted.end(), [](const auto& p) { return p.has_value(); })) {
+      GroundPolyline polyline;
+      polyline.class_index = class_index;
+      polyline.closed = true;
+      for (const auto& p : lifted) polyline.points.push_back(p->head<2>());
+      if (polyline.points.size() < 3) return;
+      polyline.inside_sign = SignedArea(polyline.points) > 0 ? 1 : -1;
+      pieces->push_back(std::move(polyline));
+      return;
+    }
+    size_t first = 0;
+    if (contour.closed) {
+      while (first < lifted.size() && lifted[first]) ++first;  // start after a dropped point
+    }
+    GroundPolyline run;
+    run.class_index = class_index;
+    run.inside_sign = open_inside_sign;
+    run.start_cut = contour.closed ? true : contour.start_cut;
+    auto flush = [&](bool end_cut) {
+      if (run.points.size() >= 2) {
+        run.end_cut = end_cut;
+        pieces->push_back(run);
+      }
+      run.points.clear();
+      run.start_cut = true;
+    };
+    for (size_t k = 0; k < lifted.size(); ++k) {
+      const size_t i = (first + k) % lifted.size();
+      if (lifted[i]) {
+        run.points.push_back(lifted[i]->head<2>());
+      } else {
+        flush(true);
+      }
+    }
+    flush(contour.closed ? true : contour.end_cut);
+  }
+
+  // Step 3, band votes of one view's lifted pieces. In the far pass (`far_pass`, the pieces
+  // lifted to Options::far_range_m), segments within max_range_m, which the near pass voted
+  // on, are skipped.
+  void VoteBands(const View& view, const std::vector<GroundPolyline>& polylines, bool far_pass,
+                 std::vector<VoteGrid>* grids) {
     const double band = options_.band_m;
-    const bool far_pass = range_m_ > options_.max_range_m;
     const Eigen::Vector2d camera = view.tile_from_camera.translation.head<2>();
     for (size_t c = 0; c < kClasses.size(); ++c) {
       // The far views fill in markings only: the drivable area's far edges lie farther to
@@ -612,28 +636,28 @@ class Reconstruction {
     }
   }
 
-  // The ground seen by a view: the lifted image below the horizon within range.
-  std::vector<Eigen::Vector2d> Footprint(const View& view) const {
+  // The ground seen by a view: the lifted image below the horizon within `range_m`.
+  std::vector<Eigen::Vector2d> Footprint(const View& view, double range_m) const {
     std::vector<Eigen::Vector2d> near_points;
     std::vector<Eigen::Vector2d> far_points;
     const double bottom = view.height_px - 0.5;
     const int columns = 16;
     for (int k = 0; k <= columns; ++k) {
       const double u = std::min(view.width_px * static_cast<double>(k) / columns, view.width_px - 0.5);
-      const std::optional<Eigen::Vector3d> near = Lift(view, {u, bottom});
+      const std::optional<Eigen::Vector3d> near = Lift(view, {u, bottom}, range_m);
       if (!near) continue;
       // The farthest row still within range (range grows towards the horizon).
       double lo = bottom;
       double hi = 0.0;
       for (int i = 0; i < 12; ++i) {
         const double mid = 0.5 * (lo + hi);
-        if (Lift(view, {u, mid})) {
+        if (Lift(view, {u, mid}, range_m)) {
           lo = mid;
         } else {
           hi = mid;
         }
       }
-      const std::optional<Eigen::Vector3d> far = Lift(view, {u, lo});
+      const std::optional<Eigen::Vector3d> far = Lift(view, {u, lo}, range_m);
       if (!far) continue;
       near_points.push_back(near->head<2>());
       far_points.push_back(far->head<2>());
@@ -644,8 +668,8 @@ class Reconstruction {
   }
 
   // Step 3, the "seen" counts of the marking classes in the blocks that exist.
-  void VoteFootprint(size_t view_index, std::vector<VoteGrid>* grids) {
-    const std::vector<Eigen::Vector2d> ring = Footprint(views_[view_index]);
+  void VoteFootprint(const View& view, double range_m, std::vector<VoteGrid>* grids) {
+    const std::vector<Eigen::Vector2d> ring = Footprint(view, range_m);
     if (ring.size() < 3) return;
     double y_lo = ring[0].y();
     double y_hi = ring[0].y();
@@ -702,17 +726,20 @@ class Reconstruction {
   }
 
   // The far views' votes in the cells that no near view voted on or held in its footprint.
-  // Frees `far_grids` as it goes.
+  // Frees `far_grids` as it goes, and the near blocks that were made only for the footprints
+  // and are left empty.
   void FillFromFar(std::vector<VoteGrid>* far_grids) {
     for (size_t c = 0; c < kClasses.size(); ++c) {
       VoteGrid& far_grid = (*far_grids)[c];
       for (const auto& [bx, by] : far_grid.BlockCoordinates()) {
         const Block& far = *far_grid.FindBlock(bx, by);
         Block& near = *grids_[c].BlockAt(bx, by);
+        bool empty = true;
         for (size_t i = 0; i < far.size(); ++i) {
-          const CellVotes& cell = near[i];
-          if (cell.inside == 0 && cell.outside == 0 && cell.touched == 0 && cell.seen == 0) near[i] = far[i];
+          if (near[i].empty()) near[i] = far[i];
+          empty = empty && near[i].empty();
         }
+        if (empty) grids_[c].EraseBlock(bx, by);
       }
       far_grid = VoteGrid();
     }
@@ -1206,8 +1233,6 @@ class Reconstruction {
   std::vector<GroundSample> samples_;
   std::unique_ptr<GroundMesh> mesh_;
   std::vector<VoteGrid> grids_;
-  // Lift's range: Options::max_range_m, Options::far_range_m while the far views vote.
-  double range_m_ = options_.max_range_m;
   CellBox fusion_box_;
   std::vector<Nearest> nearest_;
   std::map<int, std::vector<ImageBox>> contour_boxes_;
