@@ -138,7 +138,6 @@ class VoteGrid {
     return coordinates;
   }
   size_t num_blocks() const { return blocks_.size(); }
-  void EraseBlock(int64_t bx, int64_t by) { blocks_.erase(Pack(bx, by)); }
 
  private:
   std::unordered_map<int64_t, std::unique_ptr<Block>> blocks_;
@@ -726,20 +725,17 @@ class Reconstruction {
   }
 
   // The far views' votes in the cells that no near view voted on or held in its footprint.
-  // Frees `far_grids` as it goes, and the near blocks that were made only for the footprints
-  // and are left empty.
+  // Frees `far_grids` as it goes. (No near block is left empty: a far block holds at least
+  // one cell a far view touched, and that cell's votes fill the near one where it is empty.)
   void FillFromFar(std::vector<VoteGrid>* far_grids) {
     for (size_t c = 0; c < kClasses.size(); ++c) {
       VoteGrid& far_grid = (*far_grids)[c];
       for (const auto& [bx, by] : far_grid.BlockCoordinates()) {
         const Block& far = *far_grid.FindBlock(bx, by);
         Block& near = *grids_[c].BlockAt(bx, by);
-        bool empty = true;
         for (size_t i = 0; i < far.size(); ++i) {
           if (near[i].empty()) near[i] = far[i];
-          empty = empty && near[i].empty();
         }
-        if (empty) grids_[c].EraseBlock(bx, by);
       }
       far_grid = VoteGrid();
     }
