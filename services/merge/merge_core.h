@@ -390,6 +390,11 @@ class MergeCore {
     // --- Solvers.
     int pose_graph_max_iterations = 100;
     int bundle_max_iterations = 50;
+    // Relative decrease of the cost at which a solve stops. The map wants the bundle
+    // adjustment converged: on the standard scenario (semedge-eval) 1e-5 gives relative
+    // F1@0.1 0.793 against 0.803 (also when only the first bundle round stops early), with 9
+    // bundle iterations against 13 on the 44-session tile of scripts/bench.sh merge; 1e-7
+    // gives 0.805 with 17.
     double function_tolerance = 1e-6;
     // From this many keyframes to optimize, SuiteSparse's Cholesky instead of Eigen's (it
     // is faster on large tiles; it may start OpenMP threads: run workers with
