@@ -181,7 +181,7 @@ class Reconstruction {
     const bool far_fill = options_.far_range_m > options_.max_range_m;
     std::vector<VoteGrid> far_grids(far_fill ? kClasses.size() : 0);
     for (const View& view : views_) {
-      const LiftedContours lifted = LiftContours(view, far_fill ? options_.far_range_m : 0.0);
+      const LiftedContours lifted = LiftContours(view, far_fill);
       VoteBands(view, lifted.near, /*far_pass=*/false, &grids_);
       if (far_fill) VoteBands(view, lifted.far, /*far_pass=*/true, &far_grids);
     }
@@ -315,7 +315,7 @@ class Reconstruction {
         if (behind_m > options_.crown_view_max_m) break;
         if (behind_m < options_.crown_view_min_m) continue;
         auto it = lifted.find(u);
-        if (it == lifted.end()) it = lifted.emplace(u, LiftContours(views_[u], 0.0, drivable).near).first;
+        if (it == lifted.end()) it = lifted.emplace(u, LiftContours(views_[u], /*with_far=*/false, drivable).near).first;
         // Crossings of the lateral line through the sample, nearest on either side.
         double left_m = std::numeric_limits<double>::infinity();
         double right_m = -std::numeric_limits<double>::infinity();
@@ -431,18 +431,17 @@ class Reconstruction {
     return Cross((*b - *a).head<2>(), (*c - *a).head<2>()) < 0 ? 1 : -1;
   }
 
-  // The lifted pieces of a view's contours: `near` within Options::max_range_m and, where
-  // `far_range_m` is larger, `far` within that range. Each point is lifted once, at the larger
+  // The lifted pieces of a view's contours: `near` within Options::max_range_m and, with
+  // `with_far`, `far` within Options::far_range_m. Each point is lifted once, at the larger
   // range; a point beyond max_range_m ends the near pieces there as Lift's range would.
   // With `only_class` >= 0 only that class is lifted and the summary's counts stay as they are.
   struct LiftedContours {
     std::vector<GroundPolyline> near;
     std::vector<GroundPolyline> far;
   };
-  LiftedContours LiftContours(const View& view, double far_range_m, int only_class = -1) {
+  LiftedContours LiftContours(const View& view, bool with_far, int only_class = -1) {
     LiftedContours result;
-    const bool far = far_range_m > options_.max_range_m;
-    const double range_m = far ? far_range_m : options_.max_range_m;
+    const double range_m = with_far ? options_.far_range_m : options_.max_range_m;
     const Eigen::Vector2d camera = view.tile_from_camera.translation.head<2>();
     const bool count = only_class < 0;
     // Extractor outlines have negative shoelace area in the image: the inside lies to the
@@ -480,7 +479,7 @@ class Reconstruction {
         }
       }
       AppendPieces(contour, class_index, open_inside_sign, lifted_near, &result.near);
-      if (far) AppendPieces(contour, class_index, open_inside_sign, lifted, &result.far);
+      if (with_far) AppendPieces(contour, class_index, open_inside_sign, lifted, &result.far);
     }
     return result;
   }
