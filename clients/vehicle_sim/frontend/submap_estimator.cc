@@ -269,6 +269,12 @@ ceres::Solver::Options SolverOptions(const SubmapEstimator::Options& options,
   solver_options.function_tolerance = options.function_tolerance;
   solver_options.initial_trust_region_radius = options.initial_trust_region_radius;
   solver_options.num_threads = options.num_threads;
+  // A submap is small (a few hundred keyframes and landmarks along one chain): Eigen's
+  // simplicial Cholesky of the whole normal equations, landmarks included, beats eliminating
+  // the landmarks first (SPARSE_SCHUR, whose reduced system Ceres assembles anew each
+  // iteration) and SuiteSparse's supernodal factorization, by about 1.8x on the frontend's
+  // time (scripts/bench.sh sim) with the same iterations.
+  solver_options.sparse_linear_algebra_library_type = ceres::EIGEN_SPARSE;
   solver_options.logging_type = ceres::SILENT;
   solver_options.minimizer_progress_to_stdout = false;
   return solver_options;
@@ -521,7 +527,7 @@ absl::StatusOr<SubmapEstimate> SubmapEstimator::Estimate(
   summary.triangulation_seconds = SecondsSince(stage_start);
 
   // Builds the full problem over `observations`: reprojection with a robust loss plus the
-  // motion factors, landmarks eliminated first by the Schur complement.
+  // motion factors.
   const geo::Rigid3d& camera_from_vehicle = calibration.camera_from_vehicle;
   const auto build_bundle = [&](const std::vector<BundleObservation>& observations,
                                 ceres::Problem* problem) {
@@ -545,24 +551,6 @@ absl::StatusOr<SubmapEstimate> SubmapEstimator::Estimate(
     }
     if (observations.empty()) delete loss;
   };
-  const auto bundle_solver_options = [&](int max_iterations, ceres::Problem* problem) {
-    ceres::Solver::Options solver_options =
-        SolverOptions(options, max_iterations, ceres::SPARSE_SCHUR);
-    auto ordering = std::make_shared<ceres::ParameterBlockOrdering>();
-    for (Eigen::Vector3d& landmark : state.landmarks_in_enu) {
-      if (problem->HasParameterBlock(landmark.data())) {
-        ordering->AddElementToGroup(landmark.data(), 0);
-      }
-    }
-    for (KeyframeVariables& variables : state.keyframes) {
-      ordering->AddElementToGroup(variables.pose.rotation(), 1);
-      ordering->AddElementToGroup(variables.pose.translation(), 1);
-      if (state.model_gps_bias) ordering->AddElementToGroup(variables.gps_bias_in_enu.data(), 1);
-    }
-    ordering->AddElementToGroup(state.odometry_calibration.data(), 1);
-    solver_options.linear_solver_ordering = ordering;
-    return solver_options;
-  };
 
   // (c) Robust bundle adjustment over poses and landmarks, motion factors kept.
   stage_start = Clock::now();
@@ -570,7 +558,9 @@ absl::StatusOr<SubmapEstimate> SubmapEstimator::Estimate(
     ceres::Problem problem;
     build_bundle(bundle_observations, &problem);
     const bool usable = SolveStage(
-        "bundle", bundle_solver_options(options.bundle_max_iterations, &problem), &problem,
+        "bundle",
+        SolverOptions(options, options.bundle_max_iterations, ceres::SPARSE_NORMAL_CHOLESKY),
+        &problem,
         &summary.bundle_initial_cost, &summary.bundle_final_cost, &summary.bundle_iterations,
         &summary.reason);
     summary.bundle_seconds = SecondsSince(stage_start);
@@ -633,7 +623,8 @@ absl::StatusOr<SubmapEstimate> SubmapEstimator::Estimate(
     ceres::Problem problem;
     build_bundle(inliers, &problem);
     const bool usable = SolveStage(
-        "refinement", bundle_solver_options(options.refinement_max_iterations, &problem),
+        "refinement",
+        SolverOptions(options, options.refinement_max_iterations, ceres::SPARSE_NORMAL_CHOLESKY),
         &problem, &summary.refinement_initial_cost, &summary.final_cost,
         &summary.refinement_iterations, &summary.reason);
     summary.refinement_seconds = SecondsSince(stage_start);
