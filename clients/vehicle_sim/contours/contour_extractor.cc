@@ -1,11 +1,11 @@
 #include "clients/vehicle_sim/contours/contour_extractor.h"
 
 #include <algorithm>
-#include <array>
 #include <cmath>
 #include <cstdint>
 #include <utility>
 
+#include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "absl/strings/str_format.h"
@@ -18,26 +18,31 @@ namespace {
 
 using Point = Eigen::Vector2d;
 
-// One transmitted class: the contour class and the label values that make up its segments.
+// One transmitted class: the contour class and the range of label values that make up its
+// segments (cv::inRange makes its mask, vectorized, in one pass over the image).
 struct ClassSpec {
   submap::SemanticClass semantic_class;
-  std::array<bool, 256> member{};
+  LabelClass first_label;
+  LabelClass last_label;
 };
 
+constexpr bool Follows(LabelClass a, LabelClass b) {
+  return static_cast<uint8_t>(b) == static_cast<uint8_t>(a) + 1;
+}
+
 std::vector<ClassSpec> TransmittedClasses() {
-  auto spec = [](submap::SemanticClass semantic_class, std::initializer_list<LabelClass> labels) {
-    ClassSpec result{semantic_class, {}};
-    for (LabelClass label : labels) result.member[static_cast<uint8_t>(label)] = true;
-    return result;
-  };
+  // The drivable area is the road surface with everything painted on it.
+  static_assert(Follows(LabelClass::kDrivable, LabelClass::kLaneMarking) &&
+                    Follows(LabelClass::kLaneMarking, LabelClass::kCrosswalk) &&
+                    Follows(LabelClass::kCrosswalk, LabelClass::kStopLine) &&
+                    Follows(LabelClass::kStopLine, LabelClass::kArrow),
+                "the drivable area's labels must form one range");
   return {
-      spec(v1::SEMANTIC_CLASS_LANE_MARKING, {LabelClass::kLaneMarking}),
-      spec(v1::SEMANTIC_CLASS_DRIVABLE_AREA,
-           {LabelClass::kDrivable, LabelClass::kLaneMarking, LabelClass::kCrosswalk, LabelClass::kStopLine,
-            LabelClass::kArrow}),
-      spec(v1::SEMANTIC_CLASS_CROSSWALK, {LabelClass::kCrosswalk}),
-      spec(v1::SEMANTIC_CLASS_STOP_LINE, {LabelClass::kStopLine}),
-      spec(v1::SEMANTIC_CLASS_ARROW, {LabelClass::kArrow}),
+      {v1::SEMANTIC_CLASS_LANE_MARKING, LabelClass::kLaneMarking, LabelClass::kLaneMarking},
+      {v1::SEMANTIC_CLASS_DRIVABLE_AREA, LabelClass::kDrivable, LabelClass::kArrow},
+      {v1::SEMANTIC_CLASS_CROSSWALK, LabelClass::kCrosswalk, LabelClass::kCrosswalk},
+      {v1::SEMANTIC_CLASS_STOP_LINE, LabelClass::kStopLine, LabelClass::kStopLine},
+      {v1::SEMANTIC_CLASS_ARROW, LabelClass::kArrow, LabelClass::kArrow},
   };
 }
 
@@ -245,21 +250,11 @@ absl::StatusOr<ContourSet> ContourExtractor::Extract(const cv::Mat& labels) cons
   // Rows above first_row_px are not used: the contours run as if the image began there.
   const int first_row = std::clamp(options_.first_row_px, 0, labels.rows - 1);
   const cv::Mat used = labels.rowRange(first_row, labels.rows);
-  std::array<int, 256> histogram{};
-  for (int row = 0; row < used.rows; ++row) {
-    const uint8_t* line = used.ptr<uint8_t>(row);
-    for (int col = 0; col < used.cols; ++col) ++histogram[line[col]];
-  }
   cv::Mat mask;
-  cv::Mat table(1, 256, CV_8UC1);
   for (const ClassSpec& spec : TransmittedClasses()) {
-    bool present = false;
-    for (int label = 0; label < 256; ++label) {
-      table.at<uint8_t>(0, label) = spec.member[label] ? 255 : 0;
-      present = present || (spec.member[label] && histogram[label] > 0);
-    }
-    if (!present) continue;
-    cv::LUT(used, table, mask);
+    cv::inRange(used, cv::Scalar(static_cast<uint8_t>(spec.first_label)),
+                cv::Scalar(static_cast<uint8_t>(spec.last_label)), mask);
+    if (cv::countNonZero(mask) == 0) continue;
     std::vector<std::vector<cv::Point>> outer;
     cv::findContours(mask, outer, cv::RETR_EXTERNAL, cv::CHAIN_APPROX_NONE);
     for (size_t i = 0; i < outer.size(); ++i) {
