@@ -137,10 +137,14 @@ absl::StatusOr<LabelRenderer> LabelRenderer::Create(const World& world,
 }
 
 Ring3 LabelRenderer::DensifyOnGround(const Polyline3& ring_in_enu,
+                                     RingKind kind,
+                                     uint32_t index,
                                      const Eigen::Vector2d& camera_xy) const {
   Ring3 dense;
   const size_t n = ring_in_enu.size();
   dense.reserve(n);
+  if (ground_vertices_.size() >= kMaxCachedEdges) ground_vertices_.clear();
+  const uint64_t ring_key = (static_cast<uint64_t>(kind) << 63) | (uint64_t{index} << 32);
   for (size_t i = 0; i < n; ++i) {
     const Eigen::Vector3d& a = ring_in_enu[i];
     const Eigen::Vector3d& b = ring_in_enu[i + 1 == n ? 0 : i + 1];
@@ -150,11 +154,17 @@ Ring3 LabelRenderer::DensifyOnGround(const Polyline3& ring_in_enu,
     const double length_m = (b_xy - a_xy).norm();
     if (length_m <= options_.densify_spacing_m) continue;
     if (DistanceToSegment(camera_xy, a_xy, b_xy) > options_.densify_radius_m) continue;
-    const int pieces = static_cast<int>(std::ceil(length_m / options_.densify_spacing_m));
-    for (int k = 1; k < pieces; ++k) {
-      const Eigen::Vector2d xy = a_xy + (b_xy - a_xy) * (static_cast<double>(k) / pieces);
-      dense.emplace_back(xy.x(), xy.y(), world_->GroundHeight(xy));
+    const auto [cached, added] = ground_vertices_.try_emplace(ring_key | static_cast<uint32_t>(i));
+    std::vector<Eigen::Vector3d>& inserted = cached->second;
+    if (added) {
+      const int pieces = static_cast<int>(std::ceil(length_m / options_.densify_spacing_m));
+      inserted.reserve(pieces - 1);
+      for (int k = 1; k < pieces; ++k) {
+        const Eigen::Vector2d xy = a_xy + (b_xy - a_xy) * (static_cast<double>(k) / pieces);
+        inserted.emplace_back(xy.x(), xy.y(), world_->GroundHeight(xy));
+      }
     }
+    dense.insert(dense.end(), inserted.begin(), inserted.end());
   }
   return dense;
 }
@@ -234,7 +244,7 @@ LabelImage LabelRenderer::Render(const geo::Rigid3d& enu_from_camera,
   for (BoundaryId id : boundary_ids) {
     const Boundary& boundary = world_->boundary(id);
     if (!boundary.closed) continue;
-    Ring2 ring_px = ProjectRing(to_camera(DensifyOnGround(boundary.points_in_enu, camera_xy)),
+    Ring2 ring_px = ProjectRing(to_camera(DensifyOnGround(boundary.points_in_enu, RingKind::kBoundary, static_cast<uint32_t>(id.value), camera_xy)),
                                 /*far_clip=*/true,
                                 rng);
     if (!ring_px.empty()) drivable_rings_px.push_back(std::move(ring_px));
@@ -251,7 +261,7 @@ LabelImage LabelRenderer::Render(const geo::Rigid3d& enu_from_camera,
     for (MarkingId id : marking_ids) {
       const Marking& marking = world_->marking(id);
       if (marking.edge_class != edge_class) continue;
-      Ring2 ring_px = ProjectRing(to_camera(DensifyOnGround(marking.outline_in_enu, camera_xy)),
+      Ring2 ring_px = ProjectRing(to_camera(DensifyOnGround(marking.outline_in_enu, RingKind::kMarking, static_cast<uint32_t>(id.value), camera_xy)),
                                   /*far_clip=*/true,
                                   rng);
       if (ring_px.empty()) continue;

@@ -15,6 +15,9 @@
 // world boundary. Consumers of contours should ignore points farther than the range.
 // The painter's order ignores the ground hiding itself behind a crest.
 //
+// The ground-following vertices of an edge are computed once and kept: Render() fills that
+// cache, so a renderer must not be used by two threads at once (make one per thread).
+//
 // Example:
 //   absl::StatusOr<LabelRenderer> renderer =
 //       LabelRenderer::Create(world, calibration, LabelRenderer::Options());
@@ -28,6 +31,7 @@
 #include <cstdint>
 #include <random>
 #include <string>
+#include <unordered_map>
 #include <vector>
 
 #include <Eigen/Core>
@@ -127,8 +131,15 @@ class LabelRenderer {
   LabelRenderer(const World& world, const PinholeCamera& camera, const Options& options)
       : world_(&world), camera_(camera), options_(options) {}
 
-  // The ring with ground-following vertices inserted into edges near the camera.
-  Ring3 DensifyOnGround(const Polyline3& ring_in_enu, const Eigen::Vector2d& camera_xy) const;
+  // A world ring, for the cache of ground-following vertices.
+  enum class RingKind : uint64_t { kBoundary = 0, kMarking = 1 };
+
+  // The ring with ground-following vertices inserted into edges near the camera; `ring_in_enu`
+  // is the world's ring `index` of `kind`.
+  Ring3 DensifyOnGround(const Polyline3& ring_in_enu,
+                        RingKind kind,
+                        uint32_t index,
+                        const Eigen::Vector2d& camera_xy) const;
   // Clips a ring given in the camera frame to [near, max_range] (or [near, inf) when
   // `far_clip` is false), projects it and applies the jitter noise; empty if nothing is left.
   Ring2 ProjectRing(const Ring3& ring_in_camera, bool far_clip, std::mt19937_64& rng) const;
@@ -138,6 +149,10 @@ class LabelRenderer {
   const World* world_;
   PinholeCamera camera_;
   Options options_;
+  // The inserted vertices of each densified edge, by (kind, ring index, edge index); cleared
+  // when it holds kMaxCachedEdges, so that a long drive's memory stays bounded.
+  static constexpr size_t kMaxCachedEdges = 1 << 18;
+  mutable std::unordered_map<uint64_t, std::vector<Eigen::Vector3d>> ground_vertices_;
 };
 
 }  // namespace semedge::vehicle_sim
