@@ -244,9 +244,9 @@ LabelImage LabelRenderer::Render(const geo::Rigid3d& enu_from_camera,
   for (BoundaryId id : boundary_ids) {
     const Boundary& boundary = world_->boundary(id);
     if (!boundary.closed) continue;
-    Ring2 ring_px = ProjectRing(to_camera(DensifyOnGround(boundary.points_in_enu, RingKind::kBoundary, static_cast<uint32_t>(id.value), camera_xy)),
-                                /*far_clip=*/true,
-                                rng);
+    const Ring3 dense = DensifyOnGround(
+        boundary.points_in_enu, RingKind::kBoundary, static_cast<uint32_t>(id.value), camera_xy);
+    Ring2 ring_px = ProjectRing(to_camera(dense), /*far_clip=*/true, rng);
     if (!ring_px.empty()) drivable_rings_px.push_back(std::move(ring_px));
   }
   image.num_boundary_rings = static_cast<int>(drivable_rings_px.size());
@@ -261,9 +261,9 @@ LabelImage LabelRenderer::Render(const geo::Rigid3d& enu_from_camera,
     for (MarkingId id : marking_ids) {
       const Marking& marking = world_->marking(id);
       if (marking.edge_class != edge_class) continue;
-      Ring2 ring_px = ProjectRing(to_camera(DensifyOnGround(marking.outline_in_enu, RingKind::kMarking, static_cast<uint32_t>(id.value), camera_xy)),
-                                  /*far_clip=*/true,
-                                  rng);
+      const Ring3 dense = DensifyOnGround(
+          marking.outline_in_enu, RingKind::kMarking, static_cast<uint32_t>(id.value), camera_xy);
+      Ring2 ring_px = ProjectRing(to_camera(dense), /*far_clip=*/true, rng);
       if (ring_px.empty()) continue;
       if (options_.miss_probability > 0.0 && missed(rng)) {
         ++image.num_markings_missed;
