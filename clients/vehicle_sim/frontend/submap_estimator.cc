@@ -260,21 +260,19 @@ void AddMotionFactors(const std::vector<KeyframeInput>& keyframes,
   }
 }
 
-ceres::Solver::Options SolverOptions(const SubmapEstimator::Options& options,
-                                     int max_iterations,
-                                     ceres::LinearSolverType linear_solver) {
+// Every stage solves the whole normal equations by Eigen's simplicial Cholesky. A submap is
+// small (a few hundred keyframes and landmarks along one chain): in the bundle adjustment
+// this beats eliminating the landmarks first (SPARSE_SCHUR, whose reduced system Ceres
+// assembles anew each iteration) and SuiteSparse's supernodal factorization, by about 1.8x on
+// the frontend's time (scripts/bench.sh sim) with the same iterations.
+ceres::Solver::Options SolverOptions(const SubmapEstimator::Options& options, int max_iterations) {
   ceres::Solver::Options solver_options;
-  solver_options.linear_solver_type = linear_solver;
+  solver_options.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
+  solver_options.sparse_linear_algebra_library_type = ceres::EIGEN_SPARSE;
   solver_options.max_num_iterations = max_iterations;
   solver_options.function_tolerance = options.function_tolerance;
   solver_options.initial_trust_region_radius = options.initial_trust_region_radius;
   solver_options.num_threads = options.num_threads;
-  // A submap is small (a few hundred keyframes and landmarks along one chain): Eigen's
-  // simplicial Cholesky of the whole normal equations, landmarks included, beats eliminating
-  // the landmarks first (SPARSE_SCHUR, whose reduced system Ceres assembles anew each
-  // iteration) and SuiteSparse's supernodal factorization, by about 1.8x on the frontend's
-  // time (scripts/bench.sh sim) with the same iterations.
-  solver_options.sparse_linear_algebra_library_type = ceres::EIGEN_SPARSE;
   solver_options.logging_type = ceres::SILENT;
   solver_options.minimizer_progress_to_stdout = false;
   return solver_options;
@@ -454,7 +452,7 @@ absl::StatusOr<SubmapEstimate> SubmapEstimator::Estimate(
     AddMotionFactors(keyframes, options, &state, &problem);
     const bool usable = SolveStage(
         "pose_graph",
-        SolverOptions(options, options.pose_graph_max_iterations, ceres::SPARSE_NORMAL_CHOLESKY),
+        SolverOptions(options, options.pose_graph_max_iterations),
         &problem, &summary.pose_graph_initial_cost, &summary.pose_graph_final_cost,
         &summary.pose_graph_iterations, &summary.reason);
     summary.pose_graph_seconds = SecondsSince(stage_start);
@@ -559,7 +557,7 @@ absl::StatusOr<SubmapEstimate> SubmapEstimator::Estimate(
     build_bundle(bundle_observations, &problem);
     const bool usable = SolveStage(
         "bundle",
-        SolverOptions(options, options.bundle_max_iterations, ceres::SPARSE_NORMAL_CHOLESKY),
+        SolverOptions(options, options.bundle_max_iterations),
         &problem,
         &summary.bundle_initial_cost, &summary.bundle_final_cost, &summary.bundle_iterations,
         &summary.reason);
@@ -624,7 +622,7 @@ absl::StatusOr<SubmapEstimate> SubmapEstimator::Estimate(
     build_bundle(inliers, &problem);
     const bool usable = SolveStage(
         "refinement",
-        SolverOptions(options, options.refinement_max_iterations, ceres::SPARSE_NORMAL_CHOLESKY),
+        SolverOptions(options, options.refinement_max_iterations),
         &problem, &summary.refinement_initial_cost, &summary.final_cost,
         &summary.refinement_iterations, &summary.reason);
     summary.refinement_seconds = SecondsSince(stage_start);
