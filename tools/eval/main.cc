@@ -44,6 +44,9 @@ ABSL_FLAG(int, vehicles, 4, "vehicles uploading at once");
 ABSL_FLAG(int, threads, 2, "drives recorded in parallel");
 ABSL_FLAG(int, merge_workers, 2, "semedge-merge processes (services mode; attached mode starts none)");
 ABSL_FLAG(int, reconstruct_workers, 2, "semedge-reconstruct processes (services mode; attached mode starts none)");
+ABSL_FLAG(double, merge_margin_m, 40.0,
+          "submaps and keyframes this close to a tile join its merge, metres (the merge workers' --margin_m; "
+          "attached mode: the stack's own setting applies)");
 ABSL_FLAG(bool, serve, false, "keep the services up after the report until interrupted (services mode)");
 ABSL_FLAG(std::string, out, "", "output directory (report.json, report.md, pictures)");
 ABSL_FLAG(std::string, sweep_sessions, "",
@@ -108,6 +111,7 @@ int Main(const char* argv0) {
   options.vehicles = absl::GetFlag(FLAGS_vehicles);
   options.merge_workers = absl::GetFlag(FLAGS_merge_workers);
   options.reconstruct_workers = absl::GetFlag(FLAGS_reconstruct_workers);
+  options.merge_margin_m = absl::GetFlag(FLAGS_merge_margin_m);
   options.bin_dir = absl::GetFlag(FLAGS_bin_dir);
   options.keep_serving = absl::GetFlag(FLAGS_serve) && !options.inproc;
   if (options.bin_dir.empty()) {

@@ -139,16 +139,25 @@ absl::StatusOr<LabelRenderer> LabelRenderer::Create(const World& world,
 Ring3 LabelRenderer::DensifyOnGround(const Polyline3& ring_in_enu,
                                      RingKind kind,
                                      uint32_t index,
-                                     const Eigen::Vector2d& camera_xy) const {
+                                     const Eigen::Vector2d& camera_xy,
+                                     const std::vector<int>* candidate_edges) const {
   Ring3 dense;
   const size_t n = ring_in_enu.size();
   dense.reserve(n);
   if (ground_vertices_.size() >= kMaxCachedEdges) ground_vertices_.clear();
   const uint64_t ring_key = (static_cast<uint64_t>(kind) << 63) | (uint64_t{index} << 32);
+  size_t next_candidate = 0;
   for (size_t i = 0; i < n; ++i) {
     const Eigen::Vector3d& a = ring_in_enu[i];
     const Eigen::Vector3d& b = ring_in_enu[i + 1 == n ? 0 : i + 1];
     dense.push_back(a);
+    if (candidate_edges != nullptr) {
+      if (next_candidate == candidate_edges->size() ||
+          (*candidate_edges)[next_candidate] != static_cast<int>(i)) {
+        continue;
+      }
+      ++next_candidate;
+    }
     const Eigen::Vector2d a_xy = a.head<2>();
     const Eigen::Vector2d b_xy = b.head<2>();
     const double length_m = (b_xy - a_xy).norm();
@@ -240,12 +249,23 @@ LabelImage LabelRenderer::Render(const geo::Rigid3d& enu_from_camera,
     if (RingContainsXy(boundary.points_in_enu, camera_xy)) boundary_ids.push_back(boundary.id);
   }
   std::sort(boundary_ids.begin(), boundary_ids.end());
+  // The few edges of each (possibly long) ring that may need densifying, sorted as the rings.
+  const std::vector<World::BoundarySegment> near_segments =
+      world_->BoundarySegmentsNear(camera_xy, options_.densify_radius_m);
+  auto next_segment = near_segments.begin();
+  std::vector<int> candidate_edges;
   std::vector<Ring2> drivable_rings_px;
   for (BoundaryId id : boundary_ids) {
     const Boundary& boundary = world_->boundary(id);
     if (!boundary.closed) continue;
-    const Ring3 dense = DensifyOnGround(
-        boundary.points_in_enu, RingKind::kBoundary, static_cast<uint32_t>(id.value), camera_xy);
+    candidate_edges.clear();
+    while (next_segment != near_segments.end() && next_segment->boundary < id) ++next_segment;
+    for (; next_segment != near_segments.end() && next_segment->boundary == id; ++next_segment) {
+      candidate_edges.push_back(next_segment->index);
+    }
+    const Ring3 dense = DensifyOnGround(boundary.points_in_enu, RingKind::kBoundary,
+                                        static_cast<uint32_t>(id.value), camera_xy,
+                                        &candidate_edges);
     Ring2 ring_px = ProjectRing(to_camera(dense), /*far_clip=*/true, rng);
     if (!ring_px.empty()) drivable_rings_px.push_back(std::move(ring_px));
   }
@@ -261,8 +281,9 @@ LabelImage LabelRenderer::Render(const geo::Rigid3d& enu_from_camera,
     for (MarkingId id : marking_ids) {
       const Marking& marking = world_->marking(id);
       if (marking.edge_class != edge_class) continue;
-      const Ring3 dense = DensifyOnGround(
-          marking.outline_in_enu, RingKind::kMarking, static_cast<uint32_t>(id.value), camera_xy);
+      const Ring3 dense = DensifyOnGround(marking.outline_in_enu, RingKind::kMarking,
+                                          static_cast<uint32_t>(id.value), camera_xy,
+                                          /*candidate_edges=*/nullptr);
       Ring2 ring_px = ProjectRing(to_camera(dense), /*far_clip=*/true, rng);
       if (ring_px.empty()) continue;
       if (options_.miss_probability > 0.0 && missed(rng)) {

@@ -135,11 +135,13 @@ class LabelRenderer {
   enum class RingKind : uint64_t { kBoundary = 0, kMarking = 1 };
 
   // The ring with ground-following vertices inserted into edges near the camera; `ring_in_enu`
-  // is the world's ring `index` of `kind`.
+  // is the world's ring `index` of `kind`. Only the edges in `candidate_edges` (sorted; a
+  // superset of those within densify_radius_m), or every edge where it is null, are looked at.
   Ring3 DensifyOnGround(const Polyline3& ring_in_enu,
                         RingKind kind,
                         uint32_t index,
-                        const Eigen::Vector2d& camera_xy) const;
+                        const Eigen::Vector2d& camera_xy,
+                        const std::vector<int>* candidate_edges) const;
   // Clips a ring given in the camera frame to [near, max_range] (or [near, inf) when
   // `far_clip` is false), projects it and applies the jitter noise; empty if nothing is left.
   Ring2 ProjectRing(const Ring3& ring_in_camera, bool far_clip, std::mt19937_64& rng) const;

@@ -101,7 +101,15 @@ World::World(Content content) : content_(std::move(content)) {
     InsertPolyline(marking.id.value, marking.outline_in_enu, true, &marking_index_);
   }
   for (const Boundary& boundary : content_.boundaries) {
-    InsertPolyline(boundary.id.value, boundary.points_in_enu, boundary.closed, &boundary_index_);
+    const Polyline3& points = boundary.points_in_enu;
+    const size_t n = points.size();
+    // A single point counts as a segment from it to itself.
+    const size_t segments = n <= 1 ? n : (boundary.closed ? n : n - 1);
+    for (size_t i = 0; i < segments; ++i) {
+      boundary_segment_index_.InsertSegment(static_cast<int>(boundary_segments_.size()),
+                                            points[i].head<2>(), points[(i + 1) % n].head<2>());
+      boundary_segments_.push_back({boundary.id, static_cast<int>(i)});
+    }
   }
   for (const Landmark& landmark : content_.landmarks) {
     const Eigen::Vector2d xy = landmark.point_in_enu.head<2>();
@@ -172,15 +180,28 @@ std::vector<MarkingId> World::MarkingsNear(const Eigen::Vector2d& xy_in_enu,
   return out;
 }
 
+std::vector<World::BoundarySegment> World::BoundarySegmentsNear(const Eigen::Vector2d& xy_in_enu,
+                                                                double radius_m) const {
+  std::vector<BoundarySegment> out;
+  for (int i : boundary_segment_index_.QueryBox(xy_in_enu - Offset(radius_m),
+                                                xy_in_enu + Offset(radius_m))) {
+    out.push_back(boundary_segments_[i]);
+  }
+  return out;
+}
+
 std::vector<BoundaryId> World::BoundariesNear(const Eigen::Vector2d& xy_in_enu,
                                               double radius_m) const {
+  // A segment within the radius has its nearest point in the query box, so in a cell that the
+  // grid holds the segment in: the candidates hold every segment that counts.
   std::vector<BoundaryId> out;
-  for (int i :
-       boundary_index_.QueryBox(xy_in_enu - Offset(radius_m), xy_in_enu + Offset(radius_m))) {
-    const Boundary& boundary = content_.boundaries[i];
-    if (DistanceToPolyline(xy_in_enu, Horizontal(boundary.points_in_enu), boundary.closed) <=
+  for (const BoundarySegment& segment : BoundarySegmentsNear(xy_in_enu, radius_m)) {
+    if (!out.empty() && out.back() == segment.boundary) continue;
+    const Polyline3& points = boundary(segment.boundary).points_in_enu;
+    const size_t next = (static_cast<size_t>(segment.index) + 1) % points.size();
+    if (DistanceToSegment(xy_in_enu, points[segment.index].head<2>(), points[next].head<2>()) <=
         radius_m) {
-      out.emplace_back(i);
+      out.push_back(segment.boundary);
     }
   }
   return out;

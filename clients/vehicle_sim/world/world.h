@@ -132,6 +132,17 @@ class World {
   // Items with some part within `radius_m` (horizontal) of the point.
   std::vector<MarkingId> MarkingsNear(const Eigen::Vector2d& xy_in_enu, double radius_m) const;
   std::vector<BoundaryId> BoundariesNear(const Eigen::Vector2d& xy_in_enu, double radius_m) const;
+  // Segment `index` of a boundary runs from its point `index` to the next (for a closed one,
+  // the last back to the first).
+  struct BoundarySegment {
+    BoundaryId boundary;
+    int index = 0;
+  };
+  // Every boundary segment that may come within `radius_m` (horizontal) of the point: a
+  // superset of those that do, from the grid, sorted by boundary and then segment. Lets a
+  // caller look at a few segments of a long ring instead of all of them.
+  std::vector<BoundarySegment> BoundarySegmentsNear(const Eigen::Vector2d& xy_in_enu,
+                                                    double radius_m) const;
   std::vector<LandmarkId> LandmarksNear(const Eigen::Vector2d& xy_in_enu, double radius_m) const;
   // Indices into surface_triangles() whose bounding box comes within `radius_m`.
   std::vector<int> SurfaceTrianglesNear(const Eigen::Vector2d& xy_in_enu, double radius_m) const;
@@ -149,7 +160,9 @@ class World {
  private:
   Content content_;
   GridIndex marking_index_{20.0};
-  GridIndex boundary_index_{20.0};
+  // The boundaries' segments, numbered boundary by boundary, and the grid of their numbers.
+  std::vector<BoundarySegment> boundary_segments_;
+  GridIndex boundary_segment_index_{20.0};
   GridIndex landmark_index_{20.0};
   GridIndex triangle_index_{10.0};
   GridIndex patch_index_{20.0};
