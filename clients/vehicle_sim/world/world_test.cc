@@ -237,6 +237,52 @@ TEST(BuiltInWorld, NeighbourhoodQueriesMatchBruteForce) {
   EXPECT_FALSE(world.SurfaceTrianglesNear(marking.outline_in_enu[0].head<2>(), 1.0).empty());
 }
 
+TEST(BuiltInWorld, BoundaryQueriesMatchBruteForce) {
+  const World& world = TestWorld();
+  std::mt19937_64 rng(7);
+  const Polyline3& some_ring = world.boundaries().front().points_in_enu;
+  std::uniform_real_distribution<double> offset_m(-60.0, 60.0);
+  std::uniform_real_distribution<double> radius_m(0.5, 40.0);
+  int num_found = 0;
+  for (int trial = 0; trial < 200; ++trial) {
+    const Eigen::Vector2d point = some_ring[rng() % some_ring.size()].head<2>() +
+                                  Eigen::Vector2d(offset_m(rng), offset_m(rng));
+    const double radius = radius_m(rng);
+    std::vector<BoundaryId> brute;
+    std::vector<World::BoundarySegment> within;
+    for (const Boundary& boundary : world.boundaries()) {
+      const Polyline3& points = boundary.points_in_enu;
+      const size_t n = points.size();
+      const size_t segments = n <= 1 ? n : (boundary.closed ? n : n - 1);
+      for (size_t i = 0; i < segments; ++i) {
+        if (DistanceToSegment(point, points[i].head<2>(), points[(i + 1) % n].head<2>()) <= radius) {
+          within.push_back({boundary.id, static_cast<int>(i)});
+        }
+      }
+      Polyline2 horizontal;
+      for (const Eigen::Vector3d& p : points) horizontal.push_back(p.head<2>());
+      if (DistanceToPolyline(point, horizontal, boundary.closed) <= radius) {
+        brute.push_back(boundary.id);
+      }
+    }
+    std::vector<BoundaryId> fast = world.BoundariesNear(point, radius);
+    EXPECT_EQ(fast, brute) << "trial " << trial;
+    num_found += static_cast<int>(fast.size());
+    // Every segment within the radius is among the candidates, which come sorted.
+    const std::vector<World::BoundarySegment> candidates = world.BoundarySegmentsNear(point, radius);
+    const auto before = [](const World::BoundarySegment& a, const World::BoundarySegment& b) {
+      return a.boundary != b.boundary ? a.boundary < b.boundary : a.index < b.index;
+    };
+    EXPECT_TRUE(std::is_sorted(candidates.begin(), candidates.end(), before));
+    for (const World::BoundarySegment& segment : within) {
+      EXPECT_TRUE(std::binary_search(candidates.begin(), candidates.end(), segment, before))
+          << "trial " << trial << ": segment " << segment.index << " of boundary "
+          << segment.boundary.value;
+    }
+  }
+  EXPECT_GT(num_found, 100);  // the trials do come near boundaries
+}
+
 TEST(BuiltInWorld, LandmarksBesideTheRoad) {
   const World& world = TestWorld();
   for (const Landmark& landmark : world.landmarks()) {
