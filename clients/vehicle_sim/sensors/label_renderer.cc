@@ -127,6 +127,17 @@ LabelRenderer::Options LabelRenderer::ExactOptions() {
   return options;
 }
 
+LabelRenderer::LabelRenderer(const World& world, const PinholeCamera& camera, const Options& options)
+    : world_(&world), camera_(camera), options_(options) {
+  boundary_boxes_.reserve(world.boundaries().size());
+  for (const Boundary& boundary : world.boundaries()) {
+    Eigen::AlignedBox2d box;
+    for (const Eigen::Vector3d& p : boundary.points_in_enu) box.extend(p.head<2>());
+    if (!box.isEmpty()) box.extend(box.min() - Eigen::Vector2d::Ones()).extend(box.max() + Eigen::Vector2d::Ones());
+    boundary_boxes_.push_back(box);
+  }
+}
+
 absl::StatusOr<LabelRenderer> LabelRenderer::Create(const World& world,
                                                     const submap::CameraCalibration& calibration,
                                                     const Options& options) {
@@ -246,6 +257,7 @@ LabelImage LabelRenderer::Render(const geo::Rigid3d& enu_from_camera,
   for (const Boundary& boundary : world_->boundaries()) {
     if (!boundary.closed || boundary.points_in_enu.size() < 3) continue;
     if (std::binary_search(boundary_ids.begin(), boundary_ids.begin() + num_near, boundary.id)) continue;
+    if (!boundary_boxes_[boundary.id.value].contains(camera_xy)) continue;
     if (RingContainsXy(boundary.points_in_enu, camera_xy)) boundary_ids.push_back(boundary.id);
   }
   std::sort(boundary_ids.begin(), boundary_ids.end());

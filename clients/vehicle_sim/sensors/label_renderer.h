@@ -35,6 +35,7 @@
 #include <vector>
 
 #include <Eigen/Core>
+#include <Eigen/Geometry>
 #include <opencv2/core.hpp>
 
 #include "absl/status/status.h"
@@ -128,8 +129,7 @@ class LabelRenderer {
  private:
   struct Pose;
 
-  LabelRenderer(const World& world, const PinholeCamera& camera, const Options& options)
-      : world_(&world), camera_(camera), options_(options) {}
+  LabelRenderer(const World& world, const PinholeCamera& camera, const Options& options);
 
   // A world ring, for the cache of ground-following vertices.
   enum class RingKind : uint64_t { kBoundary = 0, kMarking = 1 };
@@ -151,6 +151,9 @@ class LabelRenderer {
   const World* world_;
   PinholeCamera camera_;
   Options options_;
+  // Horizontal bounds of each world boundary, grown by a metre: a point outside them lies
+  // outside the ring.
+  std::vector<Eigen::AlignedBox2d> boundary_boxes_;
   // The inserted vertices of each densified edge, by (kind, ring index, edge index); cleared
   // when it holds kMaxCachedEdges, so that a long drive's memory stays bounded.
   static constexpr size_t kMaxCachedEdges = 1 << 18;
