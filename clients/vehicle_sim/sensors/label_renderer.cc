@@ -133,7 +133,10 @@ LabelRenderer::LabelRenderer(const World& world, const PinholeCamera& camera, co
   for (const Boundary& boundary : world.boundaries()) {
     Eigen::AlignedBox2d box;
     for (const Eigen::Vector3d& p : boundary.points_in_enu) box.extend(p.head<2>());
-    if (!box.isEmpty()) box.extend(box.min() - Eigen::Vector2d::Ones()).extend(box.max() + Eigen::Vector2d::Ones());
+    if (!box.isEmpty()) {
+      box.min() -= Eigen::Vector2d::Ones();
+      box.max() += Eigen::Vector2d::Ones();
+    }
     boundary_boxes_.push_back(box);
   }
 }
