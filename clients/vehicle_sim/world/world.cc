@@ -16,14 +16,23 @@ Polyline2 Horizontal(const Polyline3& points) {
   return out;
 }
 
+// Calls visit(i, a, b) for every segment i of the polyline, a and b its ends (horizontal);
+// the last segment of a closed one runs back to the first point, and a single point counts
+// as a segment from it to itself.
+template <typename Points, typename Visit>
+void ForEachSegment(const Points& points, bool closed, Visit&& visit) {
+  const size_t n = points.size();
+  const size_t segments = n <= 1 ? n : (closed ? n : n - 1);
+  for (size_t i = 0; i < segments; ++i) {
+    visit(i, points[i].template head<2>(), points[(i + 1) % n].template head<2>());
+  }
+}
+
 template <typename Points>
 void InsertPolyline(int item, const Points& points, bool closed, GridIndex* index) {
-  const size_t n = points.size();
-  if (n == 1) index->InsertSegment(item, points[0].template head<2>(), points[0].template head<2>());
-  const size_t segments = closed ? n : n - 1;
-  for (size_t i = 0; i < segments && n >= 2; ++i) {
-    index->InsertSegment(item, points[i].template head<2>(), points[(i + 1) % n].template head<2>());
-  }
+  ForEachSegment(points, closed, [&](size_t, const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
+    index->InsertSegment(item, a, b);
+  });
 }
 
 Eigen::Vector2d Offset(double r) { return Eigen::Vector2d(r, r); }
@@ -101,15 +110,11 @@ World::World(Content content) : content_(std::move(content)) {
     InsertPolyline(marking.id.value, marking.outline_in_enu, true, &marking_index_);
   }
   for (const Boundary& boundary : content_.boundaries) {
-    const Polyline3& points = boundary.points_in_enu;
-    const size_t n = points.size();
-    // A single point counts as a segment from it to itself.
-    const size_t segments = n <= 1 ? n : (boundary.closed ? n : n - 1);
-    for (size_t i = 0; i < segments; ++i) {
-      boundary_segment_index_.InsertSegment(static_cast<int>(boundary_segments_.size()),
-                                            points[i].head<2>(), points[(i + 1) % n].head<2>());
-      boundary_segments_.push_back({boundary.id, static_cast<int>(i)});
-    }
+    ForEachSegment(boundary.points_in_enu, boundary.closed,
+                   [&](size_t i, const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
+                     boundary_segment_index_.InsertSegment(static_cast<int>(boundary_segments_.size()), a, b);
+                     boundary_segments_.push_back({boundary.id, static_cast<int>(i)});
+                   });
   }
   for (const Landmark& landmark : content_.landmarks) {
     const Eigen::Vector2d xy = landmark.point_in_enu.head<2>();
