@@ -844,6 +844,7 @@ ceres::Solver::Options SolverOptions(const MergeCore::Options& options,
   solver_options.linear_solver_type = linear_solver;
   solver_options.max_num_iterations = max_iterations;
   solver_options.function_tolerance = options.function_tolerance;
+  if (options.dogleg) solver_options.trust_region_strategy_type = ceres::DOGLEG;
   solver_options.num_threads = 1;  // determinism
   // Eigen's simplicial Cholesky is faster on small problems and single-threaded; CHOLMOD's
   // supernodal one wins once many sessions share the roads (the factor fills in).

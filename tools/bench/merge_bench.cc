@@ -43,6 +43,8 @@ ABSL_FLAG(double, margin_m, 40.0, "tile margin, as semedge-merge --margin_m");
 ABSL_FLAG(std::string, out, "build/bench/merge.json", "JSON figures");
 ABSL_FLAG(bool, compare_ordering, true,
           "merge the most sessions once more with Ceres's default ordering, as a baseline");
+ABSL_FLAG(bool, compare_trust_region, true,
+          "merge the most sessions once more by Levenberg-Marquardt instead of dogleg, as a baseline");
 
 namespace semedge::merge {
 namespace {
@@ -168,17 +170,26 @@ int Main() {
     std::fprintf(stderr, "merging %d sessions ...\n", n);
     runs.push_back(Merge(full, tile, testing::SubmapsOf(*recording, subset), {}, n, nullptr));
   }
-  // The largest merge once more with Ceres's default ordering, as a baseline of the nested
-  // dissection ordering (MergeCore::Options::nested_dissection).
+  // The largest merge once more with one option changed, as a baseline of that option.
+  const auto merge_largest = [&](const MergeCore::Options& options, const char* what) {
+    const int n = counts.back();
+    std::fprintf(stderr, "merging %d sessions %s ...\n", n, what);
+    const std::vector<std::string> subset(sessions.begin(), sessions.begin() + n);
+    return Merge(MergeCore(options), tile, testing::SubmapsOf(*recording, subset), {}, n, nullptr);
+  };
+  // Ceres's default ordering, against nested dissection (MergeCore::Options::nested_dissection).
   Run minimum_degree;
   if (absl::GetFlag(FLAGS_compare_ordering)) {
     MergeCore::Options options;
     options.nested_dissection = false;
-    const MergeCore baseline(options);
-    const int n = counts.back();
-    std::fprintf(stderr, "merging %d sessions with the default ordering ...\n", n);
-    const std::vector<std::string> subset(sessions.begin(), sessions.begin() + n);
-    minimum_degree = Merge(baseline, tile, testing::SubmapsOf(*recording, subset), {}, n, nullptr);
+    minimum_degree = merge_largest(options, "with the default ordering");
+  }
+  // Levenberg-Marquardt, against dogleg (MergeCore::Options::dogleg).
+  Run levenberg_marquardt;
+  if (absl::GetFlag(FLAGS_compare_trust_region)) {
+    MergeCore::Options options;
+    options.dogleg = false;
+    levenberg_marquardt = merge_largest(options, "by Levenberg-Marquardt");
   }
   // Incremental: the solution of all but the last session, held; the last one added.
   const int all = static_cast<int>(sessions.size());
@@ -232,6 +243,18 @@ int Main() {
     report.Add("default_ordering_bundle_s", minimum_degree.bundle_s);
     report.Add("default_ordering_peak_rss_mib", minimum_degree.peak_mib);
     report.Add("nested_dissection_vs_default", last.seconds / minimum_degree.seconds);
+  }
+  if (absl::GetFlag(FLAGS_compare_trust_region)) {
+    std::printf("  trust region at %d sessions: dogleg %.3f s (pose graph %.3f s, bundle %.3f s, %d bundle "
+                "iterations), Levenberg-Marquardt %.3f s (pose graph %.3f s, bundle %.3f s, %d): %.2fx the time%s\n",
+                last.sessions, last.seconds, last.pose_graph_s, last.bundle_s, last.bundle_iterations,
+                levenberg_marquardt.seconds, levenberg_marquardt.pose_graph_s, levenberg_marquardt.bundle_s,
+                levenberg_marquardt.bundle_iterations, last.seconds / levenberg_marquardt.seconds,
+                levenberg_marquardt.success ? "" : "  (baseline FAILED)");
+    report.Add("levenberg_marquardt_seconds", levenberg_marquardt.seconds);
+    report.Add("levenberg_marquardt_pose_graph_s", levenberg_marquardt.pose_graph_s);
+    report.Add("levenberg_marquardt_bundle_s", levenberg_marquardt.bundle_s);
+    report.Add("dogleg_vs_levenberg_marquardt", last.seconds / levenberg_marquardt.seconds);
   }
   if (all >= 2) {
     std::printf("  incremental: session %d added to the held solution of %d: %.3f s, %.0f keyframes/s "
