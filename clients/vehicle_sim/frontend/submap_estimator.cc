@@ -523,6 +523,14 @@ absl::StatusOr<SubmapEstimate> SubmapEstimator::Estimate(
   summary.num_observations_rejected_by_triangulation =
       static_cast<int>(rejected_observations.size());
   summary.triangulation_seconds = SecondsSince(stage_start);
+  // Without observations the bundle adjustment and the refinement would only solve the pose
+  // graph's problem again (the whole-drive odometer calibration asks for none).
+  if (bundle_observations.empty() && rejected_observations.empty()) {
+    summary.bundle_initial_cost = summary.bundle_final_cost = summary.pose_graph_final_cost;
+    summary.refinement_initial_cost = summary.final_cost = summary.pose_graph_final_cost;
+    absl::StrAppend(&summary.reason, " bundle=SKIPPED refinement=SKIPPED (no observations)");
+    return finish(true);
+  }
 
   // Builds the full problem over `observations`: reprojection with a robust loss plus the
   // motion factors.

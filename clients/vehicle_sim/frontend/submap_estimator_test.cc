@@ -623,6 +623,13 @@ void ExpectPoseGraphAloneWithoutObservations(const SceneOptions& scene_options) 
   EXPECT_TRUE(estimate->summary.success) << estimate->summary.BriefReport();
   EXPECT_EQ(estimate->summary.num_landmarks, 0);
   EXPECT_TRUE(estimate->landmarks.empty());
+  // The bundle stages, which would solve the same problem again, are skipped.
+  EXPECT_GT(estimate->summary.pose_graph_iterations, 0);
+  EXPECT_EQ(estimate->summary.bundle_iterations, 0);
+  EXPECT_EQ(estimate->summary.refinement_iterations, 0);
+  EXPECT_EQ(estimate->summary.final_cost, estimate->summary.pose_graph_final_cost);
+  EXPECT_NE(estimate->summary.reason.find("bundle=SKIPPED"), std::string::npos)
+      << estimate->summary.reason;
   const RelativePoseErrors optimized = RelativePoseErrorsOver100M(
       estimate->enu_from_vehicle, scene.true_enu_from_vehicle, scene_options.spacing_m);
   std::printf("pose graph alone: scale %+.3f %% (GPS track %+.3f %%)\n",
