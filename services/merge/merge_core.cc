@@ -1270,9 +1270,11 @@ bool BundleAdjust(const Prepared& prepared,
                                                               ceres::SPARSE_NORMAL_CHOLESKY,
                                                               NumFreeKeyframes(prepared, options));
 
+  ceres::Solver::Options later_rounds_options = solver_options;
+  later_rounds_options.function_tolerance = options.later_rounds_function_tolerance;
   for (int round = 0; round < options.bundle_rounds; ++round) {
     if (!Solve(absl::StrCat("bundle_", round).c_str(),
-               solver_options,
+               round == 0 ? solver_options : later_rounds_options,
                options.nested_dissection,
                &problem,
                round == 0 ? &summary->bundle_initial_cost : nullptr,
@@ -1446,6 +1448,8 @@ absl::Status MergeCore::Options::Validate() const {
     return absl::InvalidArgumentError("bundle_max_iterations: need at least 1");
   if (!positive(function_tolerance))
     return absl::InvalidArgumentError("function_tolerance: must be positive");
+  if (!positive(later_rounds_function_tolerance))
+    return absl::InvalidArgumentError("later_rounds_function_tolerance: must be positive");
   return absl::OkStatus();
 }
 

@@ -396,6 +396,12 @@ class MergeCore {
     // bundle iterations against 13 on the 44-session tile of scripts/bench.sh merge; 1e-7
     // gives 0.805 with 17.
     double function_tolerance = 1e-6;
+    // The same for the bundle rounds after the first, which start from its converged solution
+    // with only the removed outliers' pull gone: on the 44-session tile of scripts/bench.sh
+    // merge 1e-4 takes 2 iterations there against 5 (12.4 s against 14.1 s for the merge), with
+    // the same standard scenario (semedge-eval: relative F1@0.1 0.806, per-tile keyframe
+    // errors unchanged).
+    double later_rounds_function_tolerance = 1e-4;
     // From this many keyframes to optimize, SuiteSparse's Cholesky instead of Eigen's (it
     // is faster on large tiles; it may start OpenMP threads: run workers with
     // OMP_NUM_THREADS=1).

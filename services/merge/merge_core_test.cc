@@ -684,6 +684,9 @@ TEST(MergeCore, RejectsInvalidOptions) {
   options.opposite_candidate_ahead_m = -1.0;
   EXPECT_FALSE(options.Validate().ok());
   options = MergeCore::Options();
+  options.later_rounds_function_tolerance = 0.0;
+  EXPECT_NE(options.Validate().message().find("later_rounds_function_tolerance"), std::string::npos);
+  options = MergeCore::Options();
   options.matching.max_ratio = 1.5;
   const absl::Status status = options.Validate();
   EXPECT_EQ(status.code(), absl::StatusCode::kInvalidArgument);
