@@ -394,7 +394,7 @@ class MergeCore {
     // adjustment converged: on the standard scenario (semedge-eval) 1e-5 gives relative
     // F1@0.1 0.793 against 0.803 (also when only the first bundle round stops early), with 9
     // bundle iterations against 13 on the 44-session tile of scripts/bench.sh merge; 1e-7
-    // gives 0.805 with 17.
+    // gives 0.805 with 17 (all measured by Levenberg-Marquardt, before `dogleg`).
     double function_tolerance = 1e-6;
     // The same for the bundle rounds after the first, which start from its converged solution
     // with only the removed outliers' pull gone: on the 44-session tile of scripts/bench.sh
@@ -412,9 +412,10 @@ class MergeCore {
     bool nested_dissection = true;
     // Every solve by Powell's dogleg instead of Levenberg-Marquardt: after a rejected step
     // dogleg shrinks its region on the factorization it has, where Levenberg-Marquardt
-    // factors the damped system anew. Same solution on the standard scenario (semedge-eval:
-    // relative F1@0.1 0.806 against 0.803) in fewer factorizations; scripts/bench.sh merge
-    // compares the two at its largest count.
+    // factors the damped system anew. As good a map on the standard scenario (semedge-eval:
+    // relative F1@0.1 0.806 against 0.803) in fewer factorizations: 0.87x the merge time on
+    // the 44-session tile of scripts/bench.sh merge, which compares the two at its largest
+    // count.
     bool dogleg = true;
 
     absl::Status Validate() const;
