@@ -103,12 +103,16 @@ for cid in "$MERGE_CID" "$REC_CID"; do
   [ "$(docker inspect -f '{{.State.Running}} {{.RestartCount}}' "$cid")" = "true 0" ] ||
     fail "container ${cid:0:12} did not keep running through the cut"
   # Its pending database calls end once the network is back (or after the TCP user timeout).
+  # Where the cut fell between a claim's commit and its reply, the worker never held the job
+  # it is charged with: it retries the claim and reports the lost database as listen_lost
+  # (or claim_failed) instead of a lost lease.
+  noticed='lease_lost|job_dropped|job_fail_unrecorded|heartbeat_failed|listen_lost|claim_failed'
   deadline=$((SECONDS + 90))
-  until docker logs "$cid" 2>&1 | grep -qE 'lease_lost|job_dropped|job_fail_unrecorded|heartbeat_failed'; do
+  until docker logs "$cid" 2>&1 | grep -qE "$noticed"; do
     [ "$SECONDS" -lt "$deadline" ] || fail "container ${cid:0:12} logged nothing about its lost lease or database in 90 s"
     sleep 1
   done
-  say "container ${cid:0:12}: $(docker logs "$cid" 2>&1 | grep -oE 'lease_lost|job_dropped|job_fail_unrecorded|heartbeat_failed' | sort | uniq -c | tr -s ' \n' ' ')"
+  say "container ${cid:0:12}: $(docker logs "$cid" 2>&1 | grep -oE "$noticed" | sort | uniq -c | tr -s ' \n' ' ')"
 done
 wait_healthy 120 merge reconstruct
 
