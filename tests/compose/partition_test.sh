@@ -99,14 +99,19 @@ check_taken_over reconstruct "$REC_JOB" "$REC_WORKER" "$REC_CID"
 check_jobs_and_versions
 
 # The cut-off workers noticed, survived and are healthy again.
-for cid in "$MERGE_CID" "$REC_CID"; do
+for kind in merge reconstruct; do
+  if [ "$kind" = merge ]; then cid=$MERGE_CID job=$MERGE_JOB; else cid=$REC_CID job=$REC_JOB; fi
   [ "$(docker inspect -f '{{.State.Running}} {{.RestartCount}}' "$cid")" = "true 0" ] ||
     fail "container ${cid:0:12} did not keep running through the cut"
   # Its pending database calls end once the network is back (or after the TCP user timeout).
-  # Where the cut fell between a claim's commit and its reply, the worker never held the job
-  # it is charged with: it retries the claim and reports the lost database as listen_lost
-  # (or claim_failed) instead of a lost lease.
-  noticed='lease_lost|job_dropped|job_fail_unrecorded|heartbeat_failed|listen_lost|claim_failed'
+  # A worker that knew it held the job reports the lost lease. Where the cut fell between the
+  # claim's commit and its reply, the worker never learned of the job it is charged with (no
+  # job_claimed for it): it retries the claim and can report only the lost database.
+  noticed='lease_lost|job_dropped|job_fail_unrecorded|heartbeat_failed'
+  if ! docker logs "$cid" 2>&1 | grep -qE "job_claimed job_id=$job "; then
+    say "container ${cid:0:12} never logged its claim of $kind job $job: the cut took the claim's reply"
+    noticed='listen_lost|claim_failed'
+  fi
   deadline=$((SECONDS + 90))
   until docker logs "$cid" 2>&1 | grep -qE "$noticed"; do
     [ "$SECONDS" -lt "$deadline" ] || fail "container ${cid:0:12} logged nothing about its lost lease or database in 90 s"
