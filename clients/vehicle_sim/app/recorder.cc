@@ -657,6 +657,12 @@ ContourExtractor::Options Recorder::DefaultContourOptions() {
   return options;
 }
 
+SubmapEstimator::Options Recorder::DefaultEstimatorOptions() {
+  SubmapEstimator::Options options;
+  options.keypoint_sigma_px = LandmarkObserver::Options().keypoint_sigma_px;
+  return options;
+}
+
 submap::CameraCalibration Recorder::DefaultCalibration() {
   submap::CameraCalibration calibration;
   calibration.width_px = 1280;

@@ -126,7 +126,7 @@ class Recorder {
     LabelRenderer::Options renderer;
     LandmarkObserver::Options landmarks;
     ContourExtractor::Options contours = DefaultContourOptions();
-    SubmapEstimator::Options estimator;
+    SubmapEstimator::Options estimator = DefaultEstimatorOptions();
     // Progress on stderr where it is a terminal.
     bool progress = true;
     // Calibrate the wheel odometry over each whole drive before the per-submap frontend.
@@ -151,6 +151,11 @@ class Recorder {
 
   // The extractor's options as recorded: 1.5 px tolerance, segments of at least 200 px.
   static ContourExtractor::Options DefaultContourOptions();
+
+  // The frontend's options as recorded: keypoints weighted by the simulated detector's own
+  // noise, 0.5 px (LandmarkObserver::Options::keypoint_sigma_px), where the estimator's
+  // default takes twice that.
+  static SubmapEstimator::Options DefaultEstimatorOptions();
 
   // A forward camera 1.4 m high, 1280x720, 70 degrees horizontal field of view, pitched
   // down by 3 degrees.
