@@ -1460,7 +1460,8 @@ std::string MergeSummary::BriefReport() const {
       "  closures: %d pairs tried, %d verified, %d rejected by consensus, %d by gating, %d "
       "accepted "
       "(after the pose graph: rms %.3f m, %.4f rad)\n"
-      "  pose graph: %d submap links (%d left out), %d rounds, %d iterations, cost %.1f -> %.1f\n"
+      "  pose graph: %d submap links (%d left out), %d rounds, %d iterations, cost %.1f -> %.1f; "
+      "keyframes in %d groups joined by GPS alone (the largest %d)\n"
       "  bundle: %d landmarks (%d merged, %d merges refused), %d observations (%d across sessions, "
       "%d removed), "
       "%d iterations, cost %.1f -> %.1f, rms %.3f px\n"
@@ -1487,6 +1488,8 @@ std::string MergeSummary::BriefReport() const {
       pose_graph_iterations,
       pose_graph_initial_cost,
       pose_graph_final_cost,
+      num_joined_groups,
+      largest_group_keyframes,
       num_landmarks,
       num_landmarks_merged,
       num_landmark_merges_refused,
@@ -1551,6 +1554,39 @@ absl::StatusOr<LoopClosureSet> MergeCore::FindLoopClosures(const MergeRequest& r
   absl::StatusOr<Prepared> prepared = Prepare(request);
   if (!prepared.ok()) return prepared.status();
   return FindClosures(*prepared, options_);
+}
+
+// Groups of the merged keyframes that only GPS places relative to each other: a submap's
+// keyframes form one piece (its own relative poses chain them, across the stretches outside
+// the region too), which the odometry links between consecutive submaps and the accepted
+// closures join.
+struct JoinedGroups {
+  int count = 0;
+  int largest_keyframes = 0;
+};
+
+JoinedGroups CountJoinedGroups(const Prepared& prepared, const std::vector<Closure>& closures) {
+  std::vector<int> parent(prepared.submaps.size());
+  for (size_t s = 0; s < parent.size(); ++s) parent[s] = static_cast<int>(s);
+  auto root = [&parent](int s) {
+    while (parent[s] != s) s = parent[s] = parent[parent[s]];
+    return s;
+  };
+  auto join = [&](int node_a, int node_b) {
+    parent[root(prepared.nodes[node_a].submap)] = root(prepared.nodes[node_b].submap);
+  };
+  for (const auto& [previous, node] : prepared.submap_links) join(previous, node);
+  for (const Closure& closure : closures) {
+    if (closure.accepted) join(closure.query, closure.reference);
+  }
+  std::map<int, int> keyframes_of_group;
+  for (const Node& node : prepared.nodes) ++keyframes_of_group[root(node.submap)];
+  JoinedGroups groups;
+  groups.count = static_cast<int>(keyframes_of_group.size());
+  for (const auto& [group, keyframes] : keyframes_of_group) {
+    groups.largest_keyframes = std::max(groups.largest_keyframes, keyframes);
+  }
+  return groups;
 }
 
 absl::StatusOr<MergeResult> MergeCore::Optimize(const MergeRequest& request,
@@ -1632,6 +1668,9 @@ absl::StatusOr<MergeResult> MergeCore::Optimize(const MergeRequest& request,
         RotationAngle(estimated.rotation, closure.source->reference_from_query.rotation), 2);
   }
   for (auto& [pair, entry] : pairs) summary.session_pairs.push_back(entry);
+  const JoinedGroups groups = CountJoinedGroups(prepared, closures);
+  summary.num_joined_groups = groups.count;
+  summary.largest_group_keyframes = groups.largest_keyframes;
   for (const Closure& closure : closures) result.closure_status[closure.index] = closure.status;
   if (summary.num_closures_accepted > 0) {
     summary.closure_rms_translation_m = std::sqrt(sum_squared_m / summary.num_closures_accepted);

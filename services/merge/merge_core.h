@@ -158,6 +158,14 @@ struct MergeSummary {
   // (Options::link_consecutive_submaps).
   int num_submap_links = 0;
   int num_submap_links_skipped = 0;
+  // The keyframes fall into this many groups that nothing but GPS places relative to each
+  // other: no accepted closure and no odometry link joins a submap of one group to a submap
+  // of another (e.g. roads of the tile that meet only beyond its margin). The tile's shape
+  // across groups is then only as good as the GPS of their sessions; 1 when all are joined,
+  // 0 without keyframes.
+  int num_joined_groups = 0;
+  // Keyframes of the largest group.
+  int largest_group_keyframes = 0;
   // Of the accepted closures after the pose graph: root mean square translation error, m,
   // and rotation error, rad.
   double closure_rms_translation_m = 0.0;

@@ -315,12 +315,14 @@ TEST_F(MergeCoreSimTest, JoinsASessionsSubmapsByTheirOdometry) {
   submaps[1].anchor.longitude_deg = moved.longitude_deg;
   const Eigen::Vector3d true_step = truth_->at(first).translation - truth_->at(last).translation;
   int num_links = -1;
+  int num_groups = -1;
   auto step_error = [&](const MergeCore::Options& options) {
     absl::StatusOr<MergeResult> result = MergeCore(options).Merge(Request({&submaps[0], &submaps[1]}));
     EXPECT_TRUE(result.ok()) << result.status();
     if (!result.ok()) return -1.0;
     EXPECT_TRUE(result->summary.success) << result->summary.reason;
     num_links = result->summary.num_submap_links;
+    num_groups = result->summary.num_joined_groups;
     const Eigen::Vector3d step =
         result->Find(first)->tile_from_vehicle.translation - result->Find(last)->tile_from_vehicle.translation;
     return (step - true_step).head<2>().norm();
@@ -329,9 +331,11 @@ TEST_F(MergeCoreSimTest, JoinsASessionsSubmapsByTheirOdometry) {
   options.match_within_session = false;
   const double joined_m = step_error(options);
   EXPECT_EQ(num_links, 1);
+  EXPECT_EQ(num_groups, 1);
   options.link_consecutive_submaps = false;
   const double apart_m = step_error(options);
   EXPECT_EQ(num_links, 0);
+  EXPECT_EQ(num_groups, 2) << "nothing but GPS (none here) places the two submaps";
   std::printf("step across the submap boundary, error: joined %.3f m, not joined %.3f m\n", joined_m, apart_m);
   EXPECT_LT(joined_m, 0.3);
   EXPECT_GT(apart_m, 2.0);
@@ -341,6 +345,41 @@ TEST_F(MergeCoreSimTest, JoinsASessionsSubmapsByTheirOdometry) {
   submaps[1].keyframes.front().odometry = submap::Odometry();
   EXPECT_NEAR(step_error(options), apart_m, 1e-6);
   EXPECT_EQ(num_links, 0);
+}
+
+TEST_F(MergeCoreSimTest, CountsTheGroupsThatOnlyGpsPlaces) {
+  const MergeRequest request = SessionsRequest({kSessionA, kSessionB});
+  const MergeCore core(MergeCore::Options{});
+  absl::StatusOr<LoopClosureSet> closures = core.FindLoopClosures(request);
+  ASSERT_TRUE(closures.ok()) << closures.status();
+  absl::StatusOr<MergeResult> joined = core.Optimize(request, *closures);
+  ASSERT_TRUE(joined.ok()) << joined.status();
+  EXPECT_EQ(joined->summary.num_joined_groups, 1);
+  EXPECT_EQ(joined->summary.largest_group_keyframes, joined->summary.num_keyframes);
+  ASSERT_EQ(joined->summary.num_submap_links, 2) << "each session's two submaps are joined by odometry";
+
+  // Without the closures between the sessions, each session is a group of its own.
+  LoopClosureSet within_sessions = *closures;
+  std::map<std::string, std::string> session_of;
+  for (const submap::Submap* submap : request.submaps) session_of[submap->submap_id] = submap->session_id;
+  std::vector<LoopClosure>& kept = within_sessions.closures;
+  kept.erase(std::remove_if(kept.begin(), kept.end(),
+                            [&](const LoopClosure& closure) {
+                              return session_of.at(closure.query.submap_id) !=
+                                     session_of.at(closure.reference.submap_id);
+                            }),
+             kept.end());
+  ASSERT_LT(within_sessions.closures.size(), closures->closures.size());
+  absl::StatusOr<MergeResult> apart = core.Optimize(request, within_sessions);
+  ASSERT_TRUE(apart.ok()) << apart.status();
+  EXPECT_EQ(apart->summary.num_joined_groups, 2);
+  int largest = 0;
+  for (const std::string session : {kSessionA, kSessionB}) {
+    int keyframes = 0;
+    for (const AlignedKeyframe& keyframe : apart->keyframes) keyframes += keyframe.session_id == session ? 1 : 0;
+    largest = std::max(largest, keyframes);
+  }
+  EXPECT_EQ(apart->summary.largest_group_keyframes, largest);
 }
 
 TEST_F(MergeCoreSimTest, RejectsInjectedWrongClosures) {

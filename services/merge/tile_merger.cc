@@ -52,6 +52,8 @@ std::string TileMerger::Outcome::StatsJson() const {
       {"pairs_tried", summary.num_pairs_tried},
       {"closures_verified", summary.num_closures_verified},
       {"closures_accepted", summary.num_closures_accepted},
+      {"joined_groups", summary.num_joined_groups},
+      {"largest_group_keyframes", summary.largest_group_keyframes},
       {"inter_session_pairs_tried", inter_tried},
       {"inter_session_closures_accepted", inter_accepted},
       {"landmarks_merged", summary.num_landmarks_merged},
@@ -116,9 +118,10 @@ absl::StatusOr<jobs::JobResult> TileMerger::Run(const jobs::Job& job, const jobs
   const MergeSummary& s = outcome.summary;
   logger_->info(
       "tile_merged tile={} job={} attempt={} submaps={} sessions={} keyframes={} warm={} closures={}/{} "
-      "landmarks_merged={} rms_px={:.3f} load_s={:.3f} merge_s={:.3f} kf_per_s={:.0f}",
+      "groups={} landmarks_merged={} rms_px={:.3f} load_s={:.3f} merge_s={:.3f} kf_per_s={:.0f}",
       job.tile.ToString(), job.job_id, job.attempt, outcome.num_submaps, s.num_sessions, s.num_keyframes,
-      s.num_keyframes_warm_started, s.num_closures_accepted, s.num_closures_verified, s.num_landmarks_merged,
+      s.num_keyframes_warm_started, s.num_closures_accepted, s.num_closures_verified, s.num_joined_groups,
+      s.num_landmarks_merged,
       s.rms_reprojection_error_px, outcome.load_seconds, s.total_seconds, s.keyframes_per_second());
   jobs::JobResult result;
   const geo::TileKey tile = job.tile;

@@ -202,8 +202,11 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
     nlohmann::json per_tile = nlohmann::json::array();
     for (const TileAlignedErrors::Tile& tile : tiles) {
       const geo::TileKey key{geo::kProcessingZoom, tile.tile.value >> 32, tile.tile.value & 0xffffffff};
-      per_tile.push_back(
-          {{"tile", key.ToString()}, {"keyframes", tile.num_points}, {"mean_m", tile.mean_m}, {"max_m", tile.max_m}});
+      nlohmann::json entry = {
+          {"tile", key.ToString()}, {"keyframes", tile.num_points}, {"mean_m", tile.mean_m}, {"max_m", tile.max_m}};
+      const auto groups = result.joined_groups.find(key.ToString());
+      if (groups != result.joined_groups.end()) entry["joined_groups"] = groups->second;
+      per_tile.push_back(std::move(entry));
     }
     return nlohmann::json{{"mean_m", stats.mean_m}, {"median_m", stats.median_m}, {"rmse_m", stats.rmse_m},
                           {"max_m", stats.max_m}, {"keyframes", stats.count}, {"tiles", errors->num_tiles},
@@ -425,8 +428,12 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
     std::vector<std::string> worst;
     for (const nlohmann::json& tile : (*merged_relative)["per_tile"]) {
       if (worst.size() == 3) break;
-      worst.push_back(absl::StrFormat("%s %.3f m (%d keyframes)", tile["tile"].get<std::string>(),
-                                      tile["mean_m"].get<double>(), tile["keyframes"].get<int64_t>()));
+      std::string groups;
+      if (tile.contains("joined_groups") && tile["joined_groups"].get<int>() > 1) {
+        groups = absl::StrFormat("; merged in %d groups joined by GPS alone", tile["joined_groups"].get<int>());
+      }
+      worst.push_back(absl::StrFormat("%s %.3f m (%d keyframes%s)", tile["tile"].get<std::string>(),
+                                      tile["mean_m"].get<double>(), tile["keyframes"].get<int64_t>(), groups));
     }
     absl::StrAppendFormat(&t, "  %-34s %s\n", "  worst tiles, merged", absl::StrJoin(worst, ", "));
   }

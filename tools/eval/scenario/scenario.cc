@@ -138,10 +138,11 @@ absl::StatusOr<std::vector<std::string>> StoredBlobs(db::Connection& conn, const
 using TilePoses = std::map<geo::TileKey, std::map<merge::KeyframeId, merge::GlobalPose>>;
 
 // Adds a tile's merge figures (tiles.merge_stats, TileMerger::Outcome::StatsJson).
-absl::Status AddMergeStats(const std::string& stats_json, ScenarioResult* result) {
+absl::Status AddMergeStats(const geo::TileKey& tile, const std::string& stats_json, ScenarioResult* result) {
   const nlohmann::json stats = nlohmann::json::parse(stats_json, nullptr, /*allow_exceptions=*/false);
   if (!stats.is_object()) return absl::DataLossError(absl::StrCat("tiles.merge_stats: not a JSON object: ", stats_json));
   ++result->tiles_merged;
+  if (stats.contains("joined_groups")) result->joined_groups[tile.ToString()] = stats.value("joined_groups", 0);
   result->inter_session_pairs_tried += stats.value("inter_session_pairs_tried", int64_t{0});
   result->inter_session_closures_accepted += stats.value("inter_session_closures_accepted", int64_t{0});
   return absl::OkStatus();
@@ -330,7 +331,7 @@ absl::StatusOr<TilePoses> ReadMergedTiles(db::Connection& conn,
   for (int r = 0; r < tiles->rows(); ++r) {
     const geo::TileKey tile{static_cast<int>(tiles->GetInt64(r, 0)), tiles->GetInt64(r, 1), tiles->GetInt64(r, 2)};
     if (!wanted.count(tile)) continue;
-    if (absl::Status added = AddMergeStats(std::string(tiles->Get(r, 3)), result); !added.ok()) return added;
+    if (absl::Status added = AddMergeStats(tile, std::string(tiles->Get(r, 3)), result); !added.ok()) return added;
     absl::StatusOr<merge::StoredPoses> stored = merge::LoadAlignedPoses(conn, tile);
     if (!stored.ok()) return stored.status();
     poses[tile] = std::move(stored->poses);
@@ -357,7 +358,7 @@ absl::StatusOr<TilePoses> MergeInProcess(const ScenarioOptions& options,
       return absl::InternalError(absl::StrCat("merge of tile ", tile.ToString(), " failed: ", merged->summary.reason));
     }
     outcome.summary = merged->summary;
-    if (absl::Status added = AddMergeStats(outcome.StatsJson(), result); !added.ok()) return added;
+    if (absl::Status added = AddMergeStats(tile, outcome.StatsJson(), result); !added.ok()) return added;
     poses[tile] = merged->GlobalPoses();
     Say(options, absl::StrCat("merge: ", ++done, " of ", tiles.size(), " tiles done"));
   }

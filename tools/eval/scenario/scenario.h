@@ -119,6 +119,9 @@ struct ScenarioResult {
   int tiles_merged = 0;
   int64_t inter_session_pairs_tried = 0;
   int64_t inter_session_closures_accepted = 0;
+  // Per merged tile ("z/x/y"), the groups of its keyframes that only GPS places relative to
+  // each other (MergeSummary::num_joined_groups).
+  std::map<std::string, int> joined_groups;
   // Accepted closures between sessions per keyframe pair tried (DESIGN.md, Evaluation).
   double registration_success() const {
     return inter_session_pairs_tried > 0
