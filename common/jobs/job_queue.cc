@@ -133,7 +133,14 @@ absl::StatusOr<ClaimResult> JobQueue::Claim(JobKind kind,
                                             std::chrono::milliseconds lease) {
   if (worker_id.empty()) return absl::InvalidArgumentError("worker_id: must not be empty");
   if (lease.count() <= 0) return absl::InvalidArgumentError("lease: must be positive");
-  return WithRetries([&] { return ClaimOnce(kind, worker_id, lease); });
+  absl::StatusOr<ClaimResult> result = ClaimOnce(kind, worker_id, lease);
+  std::vector<std::string> retried_errors;
+  for (int i = 1; i < kTransactionTries && WorthRetrying(result.status()); ++i) {
+    retried_errors.push_back(result.status().ToString());
+    result = ClaimOnce(kind, worker_id, lease);
+  }
+  if (result.ok()) result->retried_errors = std::move(retried_errors);
+  return result;
 }
 
 absl::StatusOr<ClaimResult> JobQueue::ClaimOnce(JobKind kind,

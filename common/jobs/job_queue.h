@@ -54,6 +54,11 @@ struct ClaimResult {
   std::optional<Job> job;
   // Jobs found exhausted on the way (their last worker died on the last attempt).
   std::vector<ParkedJob> parked;
+  // Errors of earlier tries of this claim, each tried again on a fresh connection: a
+  // serialization failure, a race on the one-running index, a lost connection. A try whose
+  // connection was lost after its commit took a job that nobody then renews: another worker
+  // takes it once its lease has run out.
+  std::vector<std::string> retried_errors;
 };
 
 enum class FailOutcome {

@@ -81,6 +81,27 @@ TEST_F(JobQueueTest, ClaimsTheOldestJobOfTheKind) {
   EXPECT_EQ(queue.Claim(JobKind::kMerge, "w5", 0ms).status().code(), absl::StatusCode::kInvalidArgument);
 }
 
+TEST_F(JobQueueTest, ReportsTheErrorsOfAClaimItTriedAgain) {
+  JobQueue queue(NoBackoff(), &pool_);
+  const int64_t job_id = InsertJob(JobKind::kMerge, TestTile(0));
+  // The first try of the claim fails; the second, on a fresh connection, takes the job.
+  FailTheNextJobUpdate();
+  absl::StatusOr<ClaimResult> claim = queue.Claim(JobKind::kMerge, "w1", 30s);
+  ASSERT_TRUE(claim.ok()) << claim.status();
+  ASSERT_TRUE(claim->job.has_value());
+  EXPECT_EQ(claim->job->job_id, job_id);
+  EXPECT_EQ(claim->job->attempt, 1) << "the failed try's update was rolled back";
+  ASSERT_EQ(claim->retried_errors.size(), 1u);
+  EXPECT_TRUE(absl::StrContains(claim->retried_errors[0], "injected failure")) << claim->retried_errors[0];
+  EXPECT_TRUE(absl::StrContains(claim->retried_errors[0], "ABORTED")) << claim->retried_errors[0];
+  // A claim that needed no second try reports none.
+  InsertJob(JobKind::kMerge, TestTile(1));
+  absl::StatusOr<ClaimResult> clean = queue.Claim(JobKind::kMerge, "w2", 30s);
+  ASSERT_TRUE(clean.ok()) << clean.status();
+  ASSERT_TRUE(clean->job.has_value());
+  EXPECT_TRUE(clean->retried_errors.empty());
+}
+
 TEST_F(JobQueueTest, ConcurrentClaimersTakeEveryJobExactlyOnce) {
   constexpr int kJobs = 80;
   constexpr int kClaimers = 8;

@@ -26,6 +26,27 @@ class JobsTest : public ::testing::Test {
     conn_.emplace(std::move(*conn));
   }
 
+  void TearDown() override {
+    if (conn_) RemoveInjectedFailure();
+  }
+
+  // The next update of a jobs row, in any transaction, fails with a serialization failure
+  // (SQLSTATE 40001, which a JobQueue call tries again); later ones run. Removed at TearDown.
+  void FailTheNextJobUpdate() {
+    Sql("CREATE SEQUENCE job_update_failures");
+    Sql("CREATE FUNCTION fail_next_job_update() RETURNS trigger LANGUAGE plpgsql AS $$ BEGIN "
+        "IF nextval('job_update_failures') = 1 THEN "
+        "RAISE EXCEPTION 'injected failure' USING ERRCODE = 'serialization_failure'; END IF; "
+        "RETURN NEW; END $$");
+    Sql("CREATE TRIGGER fail_next_job_update BEFORE UPDATE ON jobs FOR EACH ROW "
+        "EXECUTE FUNCTION fail_next_job_update()");
+  }
+  void RemoveInjectedFailure() {
+    Sql("DROP TRIGGER IF EXISTS fail_next_job_update ON jobs");
+    Sql("DROP FUNCTION IF EXISTS fail_next_job_update()");
+    Sql("DROP SEQUENCE IF EXISTS job_update_failures");
+  }
+
   static JobQueue::Options NoBackoff() {
     JobQueue::Options options;
     options.retry_backoff = std::chrono::milliseconds(0);

@@ -124,6 +124,9 @@ absl::StatusOr<WorkerSummary> Worker::Run() {
       SleepUnlessStopped(options_.poll_interval);
       continue;
     }
+    for (const std::string& error : claim->retried_errors) {
+      logger_->warn("claim_retried worker_id={} kind={} error=\"{}\"", options_.worker_id, kind, error);
+    }
     for (const ParkedJob& parked : claim->parked) {
       ++counters_.parked;
       logger_->error("job_parked job_id={} kind={} tile={} attempts={} error=\"{}\"", parked.job_id, kind,

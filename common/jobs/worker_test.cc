@@ -249,6 +249,27 @@ TEST_F(WorkerTest, AFailureAfterATakeOverIsDroppedAndLogged) {
   EXPECT_TRUE(logged) << "the worker's log says nothing about the dropped job";
 }
 
+TEST_F(WorkerTest, LogsAClaimItTriedAgain) {
+  JobQueue queue(NoBackoff(), &pool_);
+  const int64_t job_id = InsertJob(JobKind::kMerge, TestTile(0));
+  FailTheNextJobUpdate();
+  auto sink = std::make_shared<spdlog::sinks::ringbuffer_sink_mt>(64);
+  auto logger = std::make_shared<spdlog::logger>("worker_test", sink);
+  Worker worker(FastOptions("m1"), &queue, [&](const Job&, const JobControl&) -> absl::StatusOr<JobResult> {
+    return JobResult{};
+  }, logger);
+  ASSERT_TRUE(worker.Start().ok());
+  ASSERT_TRUE(Eventually([&] { return worker.summary().completed == 1; }));
+  worker.Stop(Worker::StopMode::kFinish);
+  EXPECT_EQ(JobState(job_id), "done");
+  bool logged = false;
+  for (const std::string& line : sink->last_formatted()) {
+    logged = logged || (absl::StrContains(line, "claim_retried worker_id=m1 kind=merge") &&
+                        absl::StrContains(line, "injected failure"));
+  }
+  EXPECT_TRUE(logged) << "the worker's log says nothing about the claim it tried again";
+}
+
 TEST_F(WorkerTest, StopFinishesTheCurrentJob) {
   JobQueue queue(NoBackoff(), &pool_);
   const int64_t job_id = InsertJob(JobKind::kMerge, TestTile(0));

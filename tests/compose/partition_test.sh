@@ -106,11 +106,12 @@ for kind in merge reconstruct; do
   # Its pending database calls end once the network is back (or after the TCP user timeout).
   # A worker that knew it held the job reports the lost lease. Where the cut fell between the
   # claim's commit and its reply, the worker never learned of the job it is charged with (no
-  # job_claimed for it): it retries the claim and can report only the lost database.
+  # job_claimed for it): it retries the claim and can report only the lost database, or the
+  # claim it tried again.
   noticed='lease_lost|job_dropped|job_fail_unrecorded|heartbeat_failed'
   if ! docker logs "$cid" 2>&1 | grep -qE "job_claimed job_id=$job "; then
     say "container ${cid:0:12} never logged its claim of $kind job $job: the cut took the claim's reply"
-    noticed='listen_lost|claim_failed'
+    noticed='listen_lost|claim_failed|claim_retried'
   fi
   deadline=$((SECONDS + 90))
   until docker logs "$cid" 2>&1 | grep -qE "$noticed"; do
