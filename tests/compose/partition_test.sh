@@ -108,15 +108,19 @@ for kind in merge reconstruct; do
   # claim's commit and its reply, the worker never learned of the job it is charged with (no
   # job_claimed for it): it retries the claim and can report only the lost database, or the
   # claim it tried again.
+  # (The logs are read whole before grep: under pipefail, grep -q leaving early would fail
+  # the pipeline with docker logs' SIGPIPE.)
   noticed='lease_lost|job_dropped|job_fail_unrecorded|heartbeat_failed'
-  if ! docker logs "$cid" 2>&1 | grep -qE "job_claimed job_id=$job "; then
+  logs="$(docker logs "$cid" 2>&1)"
+  if ! grep -qE "job_claimed job_id=$job " <<<"$logs"; then
     say "container ${cid:0:12} never logged its claim of $kind job $job: the cut took the claim's reply"
     noticed='listen_lost|claim_failed|claim_retried'
   fi
   deadline=$((SECONDS + 90))
-  until docker logs "$cid" 2>&1 | grep -qE "$noticed"; do
+  until grep -qE "$noticed" <<<"$logs"; do
     [ "$SECONDS" -lt "$deadline" ] || fail "container ${cid:0:12} logged nothing about its lost lease or database in 90 s"
     sleep 1
+    logs="$(docker logs "$cid" 2>&1)"
   done
   say "container ${cid:0:12}: $(docker logs "$cid" 2>&1 | grep -oE "$noticed" | sort | uniq -c | tr -s ' \n' ' ')"
 done
