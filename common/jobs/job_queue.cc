@@ -47,10 +47,15 @@ bool WorthRetrying(const absl::Status& status) {
          status.code() == absl::StatusCode::kUnavailable;
 }
 
+// Runs `fn` again while it fails with an error worth retrying; the errors it tried again go
+// to `retried_errors` where given.
 template <typename Fn>
-auto WithRetries(Fn fn) -> decltype(fn()) {
+auto WithRetries(Fn fn, std::vector<std::string>* retried_errors = nullptr) -> decltype(fn()) {
   auto result = fn();
-  for (int i = 1; i < kTransactionTries && WorthRetrying(StatusOf(result)); ++i) result = fn();
+  for (int i = 1; i < kTransactionTries && WorthRetrying(StatusOf(result)); ++i) {
+    if (retried_errors != nullptr) retried_errors->push_back(StatusOf(result).ToString());
+    result = fn();
+  }
   return result;
 }
 
@@ -133,12 +138,9 @@ absl::StatusOr<ClaimResult> JobQueue::Claim(JobKind kind,
                                             std::chrono::milliseconds lease) {
   if (worker_id.empty()) return absl::InvalidArgumentError("worker_id: must not be empty");
   if (lease.count() <= 0) return absl::InvalidArgumentError("lease: must be positive");
-  absl::StatusOr<ClaimResult> result = ClaimOnce(kind, worker_id, lease);
   std::vector<std::string> retried_errors;
-  for (int i = 1; i < kTransactionTries && WorthRetrying(result.status()); ++i) {
-    retried_errors.push_back(result.status().ToString());
-    result = ClaimOnce(kind, worker_id, lease);
-  }
+  absl::StatusOr<ClaimResult> result =
+      WithRetries([&] { return ClaimOnce(kind, worker_id, lease); }, &retried_errors);
   if (result.ok()) result->retried_errors = std::move(retried_errors);
   return result;
 }

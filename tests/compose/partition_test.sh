@@ -122,7 +122,7 @@ for kind in merge reconstruct; do
     sleep 1
     logs="$(docker logs "$cid" 2>&1)"
   done
-  say "container ${cid:0:12}: $(docker logs "$cid" 2>&1 | grep -oE "$noticed" | sort | uniq -c | tr -s ' \n' ' ')"
+  say "container ${cid:0:12}: $(grep -oE "$noticed" <<<"$logs" | sort | uniq -c | tr -s ' \n' ' ')"
 done
 wait_healthy 120 merge reconstruct
 
