@@ -2,6 +2,7 @@ semedge_add_library(NAME slam
   SRCS
     nested_dissection.cc
     pose_parameters.cc
+    solve.cc
     triangulation.cc
   PUBLIC_LINK
     semedge::geo
@@ -10,6 +11,7 @@ semedge_add_library(NAME slam
     absl::status
     absl::strings
   PRIVATE_LINK
+    OpenMP::OpenMP_CXX
     SuiteSparse::cholmod
 )
 semedge_add_test(NAME slam_test
@@ -17,7 +19,9 @@ semedge_add_test(NAME slam_test
     cost_functors_test.cc
     nested_dissection_test.cc
     pose_parameters_test.cc
+    solve_test.cc
     triangulation_test.cc
   LINK
     semedge::slam
+    OpenMP::OpenMP_CXX
 )

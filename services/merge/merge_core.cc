@@ -24,6 +24,7 @@
 #include "common/slam/nested_dissection.h"
 #include "common/slam/pinhole_camera.h"
 #include "common/slam/pose_parameters.h"
+#include "common/slam/solve.h"
 #include "common/submap/validate.h"
 #include "services/merge/merge_cost_functors.h"
 
@@ -887,7 +888,7 @@ bool Solve(const char* name,
       absl::StrAppend(reason, reason->empty() ? "" : " ", name, "_ordering=default (", ordering.status().message(), ")");
     }
   }
-  ceres::Solve(ordered, problem, &summary);
+  slam::SolveOnCallingThread(ordered, problem, &summary);
   if (initial_cost != nullptr) *initial_cost = summary.initial_cost;
   *final_cost = summary.final_cost;
   *iterations += static_cast<int>(summary.iterations.size());

@@ -7,6 +7,7 @@ semedge_add_library(NAME reconstruct_core
   PUBLIC_LINK
     semedge::geo
     semedge::merge_core
+    semedge::slam
     semedge::submap
     Ceres::ceres
     Eigen3::Eigen

@@ -16,6 +16,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "common/geo/douglas_peucker.h"
+#include "common/slam/solve.h"
 #include "services/merge/tile_frame.h"
 #include "services/reconstruct/refine_cost_functors.h"
 
@@ -1130,7 +1131,7 @@ class Reconstruction {
         solver_options.num_threads = 1;
         solver_options.logging_type = ceres::SILENT;
         ceres::Solver::Summary solver_summary;
-        ceres::Solve(solver_options, &problem, &solver_summary);
+        slam::SolveOnCallingThread(solver_options, &problem, &solver_summary);
         after = rms();
         for (size_t i = 0; i < n; ++i) {
           const Eigen::Vector2d p(xy[i][0], xy[i][1]);

@@ -1,0 +1,16 @@
+#include "common/slam/solve.h"
+
+#include <omp.h>
+
+namespace semedge::slam {
+
+void SolveOnCallingThread(const ceres::Solver::Options& options,
+                          ceres::Problem* problem,
+                          ceres::Solver::Summary* summary) {
+  const int max_active_levels = omp_get_max_active_levels();
+  omp_set_max_active_levels(0);
+  ceres::Solve(options, problem, summary);
+  omp_set_max_active_levels(max_active_levels);
+}
+
+}  // namespace semedge::slam
