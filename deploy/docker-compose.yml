@@ -124,8 +124,8 @@ services:
     environment:
       SEMEDGE_DB_URL: postgresql://semedge_merge@postgis:5432/semedge
       SEMEDGE_DB_PASSWORD_FILE: /run/secrets/db_password_merge
-      # One thread per worker (scale with replicas): SuiteSparse's OpenMP threads would
-      # otherwise spin on the cores the other workers use.
+      # One thread per worker (scale with replicas). The solves hold SuiteSparse's OpenMP
+      # teams to their own thread (common/slam/solve.h); this covers any other OpenMP region.
       OMP_NUM_THREADS: "1"
     secrets:
       - db_password_merge

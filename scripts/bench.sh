@@ -32,8 +32,8 @@ case "$NAME" in
     MARTIN_ARGS=()
     [ -x "$MARTIN" ] && MARTIN_ARGS=(--martin "$MARTIN")
     exec build/bin/semedge-bench-tiles --out build/bench/tiles.json "${MARTIN_ARGS[@]}" "$@" ;;
-  # One thread, as the workers run: merge and reconstruct solve with Ceres, whose SuiteSparse
-  # would otherwise start OpenMP threads that spin beside it (unless OMP_NUM_THREADS is set).
+  # One thread, as the workers run (the solves hold SuiteSparse's OpenMP teams to their own
+  # thread themselves, common/slam/solve.h; this covers any other OpenMP region).
   sim | merge | reconstruct | load)
     OMP_NUM_THREADS="${OMP_NUM_THREADS:-1}" exec "build/bin/semedge-bench-$NAME" --out "build/bench/$NAME.json" "$@" ;;
   # The standard scenario through the services: Vaduz, 20 sessions of 2 km, seed 1, GPS sigma

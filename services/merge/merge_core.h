@@ -410,10 +410,11 @@ class MergeCore {
     // the same standard scenario (semedge-eval: relative F1@0.1 0.806, per-tile keyframe
     // errors unchanged).
     double later_rounds_function_tolerance = 1e-4;
-    // From this many keyframes to optimize, SuiteSparse's Cholesky instead of Eigen's (it
-    // is faster on large tiles; it may start OpenMP threads: run workers with
-    // OMP_NUM_THREADS=1).
-    int suite_sparse_min_keyframes = 1500;
+    // From this many keyframes to optimize, SuiteSparse's Cholesky instead of Eigen's. On the
+    // tile of scripts/bench.sh merge, 2 cores, Eigen's was faster at 70 keyframes (0.08
+    // against 0.10 s) and SuiteSparse's from 229 (0.30-0.35 against 0.41 s; 1162 keyframes:
+    // 2.2 against 3.3 s).
+    int suite_sparse_min_keyframes = 200;
     // SuiteSparse's solves ordered by nested dissection (slam::NestedDissectionOrdering),
     // not by Ceres's default minimum degree, which fills the factor in more where many
     // sessions share the roads (scripts/bench.sh merge compares the two).

@@ -198,8 +198,8 @@ absl::Status RunWorkers(const ScenarioOptions& options,
     std::vector<std::string> args = {absl::StrCat("--db_url=", db_url), absl::StrCat("--worker_id=eval-", name),
                                      "--poll_ms=500"};
     args.insert(args.end(), extra_args.begin(), extra_args.end());
-    // One thread per worker, as deployed (OMP_NUM_THREADS: SuiteSparse's OpenMP threads would
-    // spin beside it), unless this environment says otherwise.
+    // One thread per worker, as deployed (OMP_NUM_THREADS, for any OpenMP region that the
+    // solves, common/slam/solve.h, do not hold already), unless this environment says otherwise.
     absl::StatusOr<std::unique_ptr<ServiceProcess>> worker = ServiceProcess::Start(
         name, (fs::path(options.bin_dir) / absl::StrCat("semedge-", kind)).string(), args,
         (logs / (name + ".log")).string(), {"OMP_NUM_THREADS=1"});
