@@ -7,7 +7,6 @@ semedge_add_library(NAME reconstruct_core
   PUBLIC_LINK
     semedge::geo
     semedge::merge_core
-    semedge::slam
     semedge::submap
     Ceres::ceres
     Eigen3::Eigen
@@ -15,6 +14,7 @@ semedge_add_library(NAME reconstruct_core
     absl::statusor
     absl::strings
   PRIVATE_LINK
+    semedge::slam
     OpenCV::opencv
     absl::str_format
 )
