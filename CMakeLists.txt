@@ -45,8 +45,13 @@ add_library(semedge_cholmod INTERFACE)
 target_include_directories(semedge_cholmod INTERFACE ${CHOLMOD_INCLUDE_DIR})
 target_link_libraries(semedge_cholmod INTERFACE ${CHOLMOD_LIBRARY})
 add_library(SuiteSparse::cholmod ALIAS semedge_cholmod)
-# CHOLMOD's OpenMP threads are held to the solving thread (common/slam/solve.h).
-find_package(OpenMP REQUIRED COMPONENTS CXX)
+# CHOLMOD's OpenMP threads are held to the solving thread (common/slam/solve.h). The fuzz
+# build's clang has no OpenMP runtime here, and its targets solve nothing.
+if(SEMEDGE_FUZZ)
+  find_package(OpenMP COMPONENTS CXX)
+else()
+  find_package(OpenMP REQUIRED COMPONENTS CXX)
+endif()
 pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)
 pkg_check_modules(GEOGRAPHICLIB REQUIRED IMPORTED_TARGET geographiclib)
 

@@ -11,17 +11,22 @@ semedge_add_library(NAME slam
     absl::status
     absl::strings
   PRIVATE_LINK
-    OpenMP::OpenMP_CXX
     SuiteSparse::cholmod
 )
+set(slam_test_srcs
+  cost_functors_test.cc
+  nested_dissection_test.cc
+  pose_parameters_test.cc
+  triangulation_test.cc
+)
+# Without OpenMP (the fuzz build) solves are plain ceres::Solve, and there is nothing to test.
+if(TARGET OpenMP::OpenMP_CXX)
+  target_link_libraries(semedge_slam PRIVATE OpenMP::OpenMP_CXX)
+  list(APPEND slam_test_srcs solve_test.cc)
+endif()
 semedge_add_test(NAME slam_test
-  SRCS
-    cost_functors_test.cc
-    nested_dissection_test.cc
-    pose_parameters_test.cc
-    solve_test.cc
-    triangulation_test.cc
+  SRCS ${slam_test_srcs}
   LINK
     semedge::slam
-    OpenMP::OpenMP_CXX
+    $<TARGET_NAME_IF_EXISTS:OpenMP::OpenMP_CXX>
 )
