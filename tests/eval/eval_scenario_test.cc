@@ -237,6 +237,39 @@ TEST_F(EvalScenarioTest, AttachedModeMeasuresARunningStack) {
   EXPECT_TRUE(absl::StartsWith(refused.status().message(), "token_secret_file:")) << refused.status();
 }
 
+// The diagnostic that reconstructs from the true poses: the map then lies nearer the world's
+// markings, while the pose figures still measure the merge.
+TEST_F(EvalScenarioTest, ReconstructsFromTheTruePosesWhenAsked) {
+  ScenarioOptions options = Options((*root_ / "truth").string());
+  options.inproc = true;
+  options.reconstruct_from_truth = true;
+  const nlohmann::json truth = Run(options, nullptr);
+  ASSERT_TRUE(truth.is_object());
+  EXPECT_EQ(truth["map_from"], "true poses");
+  EXPECT_GT(truth["trajectory"]["ate_merged_m"].get<double>(), 0.1);  // two sessions, GPS sigma 1.5 m
+  EXPECT_GT(truth["map"]["edges"].get<int>(), 10);
+  options.reconstruct_from_truth = false;
+  options.out_dir = (*root_ / "merged").string();
+  const nlohmann::json merged = Run(options, nullptr);
+  ASSERT_TRUE(merged.is_object());
+  EXPECT_EQ(merged["map_from"], "merged poses");
+  EXPECT_EQ(merged["trajectory"]["ate_merged_m"], truth["trajectory"]["ate_merged_m"]);
+  // The true poses take the merge's error out of the map (here 0.11 m against 0.28 mean error;
+  // F1 at 0.1 m 0.52 against 0.26).
+  const nlohmann::json& from_truth = truth["accuracy"]["absolute"]["all"];
+  const nlohmann::json& from_merge = merged["accuracy"]["absolute"]["all"];
+  EXPECT_LT(from_truth["mean_m"].get<double>(), 0.6 * from_merge["mean_m"].get<double>());
+  EXPECT_GT(from_truth["f1"]["0.1"].get<double>(), from_merge["f1"]["0.1"].get<double>() + 0.15);
+
+  // Only in process: the services reconstruct from what the merge stored.
+  options.inproc = false;
+  options.reconstruct_from_truth = true;
+  absl::StatusOr<ScenarioResult> refused = RunScenario(options, *world_);
+  ASSERT_FALSE(refused.ok());
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_TRUE(absl::StartsWith(refused.status().message(), "reconstruct_from_truth:")) << refused.status();
+}
+
 // The sweep over session counts: one run per count, the GPS bound falling with more
 // sessions, the figures and the picture written.
 TEST_F(EvalScenarioTest, SweepsTheNumberOfSessions) {

@@ -365,6 +365,30 @@ absl::StatusOr<TilePoses> MergeInProcess(const ScenarioOptions& options,
   return poses;
 }
 
+// The tiles' keyframes as `tiles` holds them, each at its true pose.
+absl::StatusOr<TilePoses> TruePoses(const TilePoses& tiles,
+                                    const std::map<std::pair<std::string, int>, KeyframePose>& truth,
+                                    const vehicle_sim::World& world) {
+  TilePoses true_poses;
+  for (const auto& [tile, poses] : tiles) {
+    auto& out = true_poses[tile];
+    for (const auto& [id, pose] : poses) {
+      const auto true_pose = truth.find({id.submap_id, id.keyframe_index});
+      if (true_pose == truth.end()) {
+        return absl::DataLossError(absl::StrCat("no truth for ", id.submap_id, " keyframe ", id.keyframe_index));
+      }
+      merge::GlobalPose global;
+      const vehicle_sim::GeodeticPoint p = world.frame().ToGeodetic(true_pose->second.position);
+      global.position = {p.latitude_deg, p.longitude_deg, p.altitude_m};
+      // As the evaluation reads merged poses back: the ENU frames at the keyframe and at the
+      // world's origin differ by microradians here.
+      global.enu_from_vehicle = true_pose->second.rotation;
+      out.emplace(id, global);
+    }
+  }
+  return true_poses;
+}
+
 // Per keyframe, its pose from the tile that contains it, else from any tile that merged it.
 std::map<std::pair<std::string, int>, merge::GlobalPose> PickKeyframePoses(const TilePoses& tiles) {
   std::map<std::pair<std::string, int>, merge::GlobalPose> picked;
@@ -388,6 +412,9 @@ std::map<std::pair<std::string, int>, merge::GlobalPose> PickKeyframePoses(const
 
 absl::StatusOr<ScenarioResult> RunScenario(const ScenarioOptions& options, const vehicle_sim::World& world) {
   if (options.out_dir.empty()) return absl::InvalidArgumentError("out_dir: empty");
+  if (options.reconstruct_from_truth && !options.inproc) {
+    return absl::InvalidArgumentError("reconstruct_from_truth: a diagnostic of the inproc mode");
+  }
   if (options.attached()) {
     if (options.inproc) return absl::InvalidArgumentError("ingest_target: attached mode runs through services, not inproc");
     if (options.db_url.empty()) return absl::InvalidArgumentError("db_url: attached mode needs the stack's database");
@@ -405,6 +432,7 @@ absl::StatusOr<ScenarioResult> RunScenario(const ScenarioOptions& options, const
   }
   ScenarioResult result;
   result.mode = options.inproc ? "inproc" : options.attached() ? "attached" : "services";
+  result.map_from_truth = options.reconstruct_from_truth;
   const Clock::time_point start = Clock::now();
   StageTimer timer(&result);
   const fs::path out(options.out_dir);
@@ -583,8 +611,13 @@ absl::StatusOr<ScenarioResult> RunScenario(const ScenarioOptions& options, const
     if (!poses.ok()) return poses.status();
     tile_poses = std::move(*poses);
     timer.Done("merge");
+    absl::StatusOr<TilePoses> true_poses;
+    if (options.reconstruct_from_truth) {
+      true_poses = TruePoses(tile_poses, *truth, world);
+      if (!true_poses.ok()) return true_poses.status();
+    }
     absl::StatusOr<std::vector<ScenarioResult::MapEdge>> edges =
-        ReconstructInProcess(options, submaps, tile_poses, world);
+        ReconstructInProcess(options, submaps, options.reconstruct_from_truth ? *true_poses : tile_poses, world);
     if (!edges.ok()) return edges.status();
     result.edges = std::move(*edges);
     timer.Done("reconstruct");

@@ -41,6 +41,10 @@ struct ScenarioOptions {
   vehicle_sim::WorldSpec world;
   vehicle_sim::Recorder::Options record;
   bool inproc = false;
+  // A diagnostic (inproc only): reconstruct from the true keyframe poses instead of the merged
+  // ones, so that the map's error splits into what the merge and what the reconstruction leave.
+  // The pose figures still measure the merge.
+  bool reconstruct_from_truth = false;
   // An existing database; empty: a throwaway PostGIS cluster.
   std::string db_url;
   // Attached mode: the running stack's ingest service and tile server (gRPC, HOST:PORT) and
@@ -95,6 +99,8 @@ struct KeyframePose {
 
 struct ScenarioResult {
   std::string mode;
+  // The map was reconstructed from the true keyframe poses (ScenarioOptions::reconstruct_from_truth).
+  bool map_from_truth = false;
   vehicle_sim::RecordSummary record;
   std::optional<vehicle_sim::ReplaySummary> replay;
   // Stages that ran, and those the backend does not have yet (with the reason).
