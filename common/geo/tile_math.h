@@ -16,6 +16,11 @@ namespace semedge::geo {
 // small enough that a tile job's submaps fit in memory.
 inline constexpr int kProcessingZoom = 16;
 inline constexpr int kMaxZoom = 24;
+// How far a processing tile's published edges may reach beyond its bounds, m: a small closed
+// outline (a dash, an arrow, a stop line) across a seam is published whole by the tile that
+// holds its centre (reconstruct_core.h, step 5), so that caches of served tiles invalidate
+// this far around a republished tile (services/tiles/tile_cache.h).
+inline constexpr double kMaxEdgeOverhangM = 5.0;
 // Web mercator's latitude limit.
 inline constexpr double kMaxLatitudeDeg = 85.0511287798066;
 

@@ -7,6 +7,7 @@
 #include <limits>
 #include <map>
 #include <memory>
+#include <optional>
 #include <set>
 #include <unordered_map>
 
@@ -1175,9 +1176,29 @@ class Reconstruction {
     return 0.5 * (lo + hi);
   }
 
+  // The mean of a small closed outline's vertices (the point that decides which tile keeps it
+  // whole), or nothing for an open or a large edge.
+  std::optional<Eigen::Vector3d> SmallOutlineCentre(const ReconstructedEdge& edge) const {
+    if (!edge.closed || edge.points_in_tile.empty() || options_.whole_outline_radius_m <= 0.0) return std::nullopt;
+    Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+    for (const Eigen::Vector3d& p : edge.points_in_tile) centre += p;
+    centre /= static_cast<double>(edge.points_in_tile.size());
+    for (const Eigen::Vector3d& p : edge.points_in_tile) {
+      if ((p - centre).head<2>().norm() > options_.whole_outline_radius_m) return std::nullopt;
+    }
+    return centre;
+  }
+
   void ClipToCore(ReconstructedEdge& edge, std::vector<ReconstructedEdge>* out) {
     const std::vector<Eigen::Vector3d>& points = edge.points_in_tile;
     const size_t n = points.size();
+    if (const std::optional<Eigen::Vector3d> centre = SmallOutlineCentre(edge); centre.has_value()) {
+      if (!std::all_of(points.begin(), points.end(), [this](const Eigen::Vector3d& p) { return InCore(p); })) {
+        ++summary_.num_outlines_across_seam;
+      }
+      if (InCore(*centre)) out->push_back(std::move(edge));
+      return;
+    }
     std::vector<bool> inside(n);
     size_t num_inside = 0;
     for (size_t i = 0; i < n; ++i) {
@@ -1240,12 +1261,12 @@ class Reconstruction {
 std::string ReconstructSummary::BriefReport() const {
   return absl::StrFormat(
       "submaps=%d keyframes=%d skipped=%d mesh_vertices=%d mesh_triangles=%d contour_points=%d lifted=%d "
-      "rejected=%d grid_blocks=%d grid_mb=%.1f regions=%d edges=%d clipped=%d residuals=%d "
+      "rejected=%d grid_blocks=%d grid_mb=%.1f regions=%d edges=%d clipped=%d whole_across_seam=%d residuals=%d "
       "residual_px=%.3f->%.3f mesh_s=%.3f fuse_s=%.3f extract_s=%.3f refine_s=%.3f (solve %.3f) clip_s=%.3f "
       "total_s=%.3f",
       num_submaps, num_keyframes, num_keyframes_skipped, num_mesh_vertices, num_mesh_triangles, num_contour_points,
       num_points_lifted, num_points_rejected, num_grid_blocks, grid_bytes / 1048576.0, num_regions, num_edges,
-      num_edges_clipped, num_refine_residuals, mean_residual_before_px, mean_residual_after_px, mesh_seconds,
+      num_edges_clipped, num_outlines_across_seam, num_refine_residuals, mean_residual_before_px, mean_residual_after_px, mesh_seconds,
       fuse_seconds, extract_seconds, refine_seconds, refine_solve_seconds, clip_seconds, total_seconds);
 }
 
@@ -1275,6 +1296,11 @@ absl::Status ReconstructCore::Options::Validate() const {
   if (!(min_boundary_length_m >= 0.0)) return absl::InvalidArgumentError("min_boundary_length_m: must be >= 0");
   if (!(max_dash_length_m > 0.0)) return absl::InvalidArgumentError("max_dash_length_m: must be > 0");
   if (!(core_margin_m >= 0.0)) return absl::InvalidArgumentError("core_margin_m: must be >= 0");
+  if (!(whole_outline_radius_m >= 0.0 && whole_outline_radius_m <= geo::kMaxEdgeOverhangM &&
+        (whole_outline_radius_m == 0.0 || whole_outline_radius_m < core_margin_m))) {
+    return absl::InvalidArgumentError(absl::StrCat("whole_outline_radius_m: must be 0 or in (0, ", geo::kMaxEdgeOverhangM,
+                                                   "] and below core_margin_m"));
+  }
   if (max_mask_cells < 1) return absl::InvalidArgumentError("max_mask_cells: must be >= 1");
   if (refine_iterations < 0) return absl::InvalidArgumentError("refine_iterations: must be >= 0");
   if (!(huber_px > 0.0)) return absl::InvalidArgumentError("huber_px: must be > 0");

@@ -27,11 +27,18 @@
 //  4. Refine: the vertices (kept on the mesh) move so that their projections fit the observed
 //     contour points of the keyframes that saw them (Ceres, Huber loss, point-to-segment
 //     residuals, a smoothness term and a weak prior; refine_cost_functors.h).
-//  5. Clip to the core box. Seam rule: every edge is cut exactly where it crosses the box
-//     (the crossing found on the segment in WGS84), and only the part inside is kept. A
+//  5. Clip to the core box. Seam rules: a small closed outline (every vertex within
+//     Options::whole_outline_radius_m of its centre, the mean of its vertices: a dash, an
+//     arrow, a crosswalk bar, a stop line) belongs whole to the tile whose core holds its
+//     centre, and the other tiles that reconstruct it drop it, so that a dash across a seam
+//     stays one outline, emitted once. Every other edge is cut exactly where it crosses the box
+//     (the crossing found on the segment in WGS84), and only the part inside is kept: a large
 //     closed outline that crosses the box becomes open pieces (in the outline's order) that
 //     end on the box; the neighbouring tile keeps the complementary pieces, so the two meet at
-//     the seam without gap or overlap, and no edge is emitted by both tiles.
+//     the seam without gap or overlap, and no edge is emitted by both tiles. (Two tiles see an
+//     outline through their own merged poses: one whose centre or radius lies within their
+//     difference, millimetres to centimetres, of the seam or the limit may come out of both
+//     tiles or of neither.)
 //
 // Deterministic: the same request gives the same result (single-threaded Ceres, sorted
 // iteration).
@@ -52,6 +59,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "common/geo/tile_math.h"
 #include "services/reconstruct/ground_mesh.h"
 #include "services/reconstruct/reconstruct_types.h"
 
@@ -124,6 +132,11 @@ class ReconstructCore {
     double max_dash_length_m = 6.0;
     // The fusion is restricted to the core box widened by this, m (with a core).
     double core_margin_m = 8.0;
+    // Step 5: closed outlines no larger than this around their centre are kept whole by the
+    // tile whose core holds the centre, m (0: every outline is cut at the core's edge). At
+    // most geo::kMaxEdgeOverhangM, which the served tiles' caches rely on, and less than
+    // core_margin_m, so that the fusion holds the whole outline.
+    double whole_outline_radius_m = geo::kMaxEdgeOverhangM;
     // Largest dense mask for the outline extraction of one class, cells
     // (RESOURCE_EXHAUSTED beyond it).
     int64_t max_mask_cells = int64_t{1} << 28;

@@ -135,15 +135,64 @@ TEST(ReconstructCore, FarViewsFillWhatNoNearViewSaw) {
   EXPECT_TRUE(result->edges.empty());
 }
 
+// The two core boxes west and east of a meridian through (seam_x_m, 0) of the tile frame.
+std::pair<geo::LonLatBox, geo::LonLatBox> BoxesAcross(double seam_x_m) {
+  const merge::TileFrame frame(kOrigin);
+  const geo::Wgs84 seam = frame.ToWgs84({seam_x_m, 0.0, 0.0});
+  const geo::LonLatBox west{seam.longitude_deg - 0.01, kOrigin.latitude_deg - 0.01, seam.longitude_deg,
+                            kOrigin.latitude_deg + 0.01};
+  const geo::LonLatBox east{seam.longitude_deg, kOrigin.latitude_deg - 0.01, seam.longitude_deg + 0.01,
+                            kOrigin.latitude_deg + 0.01};
+  return {west, east};
+}
+
+// A dash across the seam (from x = 10.02 to 13.02 m, the seam at 11 m) comes out whole, once:
+// from the tile east of the seam, which holds its centre.
+TEST(ReconstructCore, SeamKeepsSmallOutlineWholeInTheTileOfItsCentre) {
+  DashScene dash;
+  const auto [west, east] = BoxesAcross(11.0);
+  const ReconstructCore core{ReconstructCore::Options()};
+  absl::StatusOr<ReconstructResult> whole = core.Reconstruct(dash.request);
+  dash.request.core = west;
+  absl::StatusOr<ReconstructResult> a = core.Reconstruct(dash.request);
+  dash.request.core = east;
+  absl::StatusOr<ReconstructResult> b = core.Reconstruct(dash.request);
+  ASSERT_TRUE(whole.ok() && a.ok() && b.ok());
+  ASSERT_EQ(whole->edges.size(), 1u);
+  EXPECT_TRUE(a->edges.empty());
+  EXPECT_EQ(a->summary.num_outlines_across_seam, 1);
+  ASSERT_EQ(b->edges.size(), 1u);
+  EXPECT_EQ(b->summary.num_outlines_across_seam, 1);
+  EXPECT_EQ(b->summary.num_edges_clipped, 0);
+  const ReconstructedEdge& kept = b->edges[0];
+  EXPECT_TRUE(kept.closed);
+  EXPECT_EQ(kept.type, "dash");
+  ASSERT_EQ(kept.points_in_tile.size(), whole->edges[0].points_in_tile.size());
+  for (size_t i = 0; i < kept.points_in_tile.size(); ++i) {
+    EXPECT_NEAR((kept.points_in_tile[i] - whole->edges[0].points_in_tile[i]).norm(), 0.0, 1e-9);
+  }
+  // It reaches past the seam by no more than its radius.
+  double west_most = std::numeric_limits<double>::infinity();
+  for (const Eigen::Vector3d& p : kept.points_in_tile) west_most = std::min(west_most, p.x());
+  EXPECT_LT(west_most, 11.0 - 0.5);
+  EXPECT_GT(west_most, 11.0 - ReconstructCore::Options().whole_outline_radius_m);
+
+  // A radius above the overhang that the served tiles' caches allow is refused by name.
+  ReconstructCore::Options options;
+  options.whole_outline_radius_m = geo::kMaxEdgeOverhangM + 1.0;
+  const absl::Status refused = ReconstructCore(options).Reconstruct(dash.request).status();
+  EXPECT_EQ(refused.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(refused.message().find("whole_outline_radius_m"), std::string::npos) << refused;
+}
+
+// Outlines too large to keep whole (here: every outline, whole_outline_radius_m = 0) are cut
+// where they cross the seam, and the two tiles' pieces meet there.
 TEST(ReconstructCore, SeamSplitsOutlineWithoutGapOrDouble) {
   DashScene dash;
-  const merge::TileFrame frame(kOrigin);
-  const geo::Wgs84 seam = frame.ToWgs84({11.5, 0.0, 0.0});
-  geo::LonLatBox west{seam.longitude_deg - 0.01, kOrigin.latitude_deg - 0.01, seam.longitude_deg,
-                      kOrigin.latitude_deg + 0.01};
-  geo::LonLatBox east{seam.longitude_deg, kOrigin.latitude_deg - 0.01, seam.longitude_deg + 0.01,
-                      kOrigin.latitude_deg + 0.01};
-  const ReconstructCore core{ReconstructCore::Options()};
+  const auto [west, east] = BoxesAcross(11.5);
+  ReconstructCore::Options options;
+  options.whole_outline_radius_m = 0.0;
+  const ReconstructCore core{options};
   absl::StatusOr<ReconstructResult> whole = core.Reconstruct(dash.request);
   dash.request.core = west;
   absl::StatusOr<ReconstructResult> a = core.Reconstruct(dash.request);

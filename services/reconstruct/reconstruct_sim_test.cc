@@ -122,7 +122,8 @@ TEST_F(ReconstructSimTest, EdgesMatchGroundTruthWithTruePoses) {
 }
 
 // Two neighbouring processing tiles, each reconstructed in its own frame and clipped to its
-// core: their edges meet at the seam, and nothing is emitted by both.
+// core: their edges meet at the seam, the small outlines across it come whole from one of
+// them, and nothing is emitted by both.
 TEST_F(ReconstructSimTest, NeighbouringTilesMeetAtTheSeam) {
   const merge::TileFrame frame_a = merge::TileFrame::ForTile(*tile_);
   const vehicle_sim::GeodeticPoint origin = world_->frame().origin();
@@ -150,15 +151,25 @@ TEST_F(ReconstructSimTest, NeighbouringTilesMeetAtTheSeam) {
     submap::SemanticClass semantic_class;
     Eigen::Vector3d point;
   };
+  // Closed outlines that reach across the seam, by their centre in tile A's frame.
+  std::vector<Eigen::Vector3d> whole_a;
+  std::vector<Eigen::Vector3d> whole_b;
+  const double overhang_deg = ReconstructCore::Options().whole_outline_radius_m / metres_per_deg;
   auto seam_ends = [&](const ReconstructResult& result, const merge::TileFrame& frame, const geo::LonLatBox& box,
-                       std::vector<End>* ends) {
+                       std::vector<End>* ends, std::vector<Eigen::Vector3d>* whole) {
     for (const ReconstructedEdge& edge : result.edges) {
+      Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+      bool across = false;
       for (const Eigen::Vector3d& p : edge.points_in_tile) {
         const geo::Wgs84 g = frame.ToWgs84(p);
-        // Nothing outside the tile's own core (so nothing doubled across the seam).
-        EXPECT_GE(g.longitude_deg, box.min_longitude_deg - 1e-9);
-        EXPECT_LE(g.longitude_deg, box.max_longitude_deg + 1e-9);
+        centre += frame_a.ToTile(g);
+        // Nothing outside the tile's own core but small outlines, by their radius at most.
+        const double slack = edge.closed ? overhang_deg : 1e-9;
+        EXPECT_GE(g.longitude_deg, box.min_longitude_deg - slack);
+        EXPECT_LE(g.longitude_deg, box.max_longitude_deg + slack);
+        across |= g.longitude_deg < box.min_longitude_deg || g.longitude_deg > box.max_longitude_deg;
       }
+      if (across) whole->push_back(centre / static_cast<double>(edge.points_in_tile.size()));
       if (edge.closed) continue;
       for (const Eigen::Vector3d* p : {&edge.points_in_tile.front(), &edge.points_in_tile.back()}) {
         const geo::Wgs84 g = frame.ToWgs84(*p);
@@ -170,8 +181,14 @@ TEST_F(ReconstructSimTest, NeighbouringTilesMeetAtTheSeam) {
   };
   std::vector<End> ends_a;
   std::vector<End> ends_b;
-  seam_ends(*a, frame_a, box_a, &ends_a);
-  seam_ends(*b, frame_b, box_b, &ends_b);
+  seam_ends(*a, frame_a, box_a, &ends_a, &whole_a);
+  seam_ends(*b, frame_b, box_b, &ends_b, &whole_b);
+  // The outlines across the seam come from one tile each, never from both.
+  for (const Eigen::Vector3d& centre : whole_a) {
+    for (const Eigen::Vector3d& other : whole_b) EXPECT_GT((other - centre).head<2>().norm(), 0.5) << centre.transpose();
+  }
+  std::printf("seam: %zu small outlines across it kept whole by A, %zu by B\n", whole_a.size(), whole_b.size());
+  EXPECT_GT(whole_a.size() + whole_b.size(), 0u);
   auto matched = [](const std::vector<End>& from, const std::vector<End>& to, double* worst) {
     int count = 0;
     *worst = 0.0;
@@ -191,7 +208,8 @@ TEST_F(ReconstructSimTest, NeighbouringTilesMeetAtTheSeam) {
   const int matched_b = matched(ends_b, ends_a, &worst_b);
   std::printf("seam: %zu ends in A (%d within 5 cm of one in B), %zu in B (%d); worst pair below 0.5 m %.3f / %.3f m\n",
               ends_a.size(), matched_a, ends_b.size(), matched_b, worst_a, worst_b);
-  ASSERT_GT(ends_a.size(), 5u);
+  // The long edges across the seam (solid lines, road edges) end on it; the dashes stay whole.
+  ASSERT_GE(ends_a.size(), 4u);
   EXPECT_GE(matched_a, 0.7 * ends_a.size());
   EXPECT_GE(matched_b, 0.7 * ends_b.size());
 }

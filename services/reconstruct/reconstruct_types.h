@@ -36,7 +36,8 @@ struct ReconstructedEdge {
   // clients/vehicle_sim/world/world_types.h EdgeTypeName).
   std::string type;
   // A closed outline has the segment from the last point back to the first (not repeated).
-  // Outlines clipped by the core box become open pieces that end on the box.
+  // Large outlines clipped by the core box become open pieces that end on the box (small
+  // ones stay whole: ReconstructCore::Options::whole_outline_radius_m).
   bool closed = false;
   std::vector<Eigen::Vector3d> points_in_tile;
   // Keyframes (and their sessions) whose contours were fitted to the edge.
@@ -64,6 +65,9 @@ struct ReconstructSummary {
   int num_regions = 0;  // connected inside regions before filtering
   int num_edges = 0;
   int num_edges_clipped = 0;
+  // Small closed outlines across the core's edge, kept whole or left to the tile that holds
+  // their centre (not counted in num_edges_clipped).
+  int num_outlines_across_seam = 0;
   int num_refined_vertices = 0;
   int64_t num_refine_residuals = 0;
   double mean_residual_before_px = 0.0;

@@ -1,5 +1,6 @@
 #include "services/tiles/tile_cache.h"
 
+#include <algorithm>
 #include <cmath>
 
 namespace semedge::tiles {
@@ -13,13 +14,21 @@ size_t TileContent::ByteSize() const {
   return bytes;
 }
 
-bool ServedTileOverlaps(const geo::TileKey& served, const geo::TileKey& processing, double margin) {
+bool ServedTileOverlaps(const geo::TileKey& served,
+                        const geo::TileKey& processing,
+                        double margin,
+                        double processing_overhang_m) {
+  // The overhang in processing tiles, at the tile's edge farther from the equator (where a
+  // tile is smallest on the ground, so that the fraction is an upper bound over the tile).
+  const geo::LonLatBox bounds = geo::TileBounds(processing);
+  const double far_latitude_deg = std::max(std::abs(bounds.min_latitude_deg), std::abs(bounds.max_latitude_deg));
+  const double overhang = processing_overhang_m / geo::TileSizeMeters(processing.z, far_latitude_deg);
   // Both boxes in tile units of the served zoom (exact: powers of two).
   const double scale = std::ldexp(1.0, served.z - processing.z);
-  const double p_x0 = static_cast<double>(processing.x) * scale;
-  const double p_x1 = static_cast<double>(processing.x + 1) * scale;
-  const double p_y0 = static_cast<double>(processing.y) * scale;
-  const double p_y1 = static_cast<double>(processing.y + 1) * scale;
+  const double p_x0 = (static_cast<double>(processing.x) - overhang) * scale;
+  const double p_x1 = (static_cast<double>(processing.x + 1) + overhang) * scale;
+  const double p_y0 = (static_cast<double>(processing.y) - overhang) * scale;
+  const double p_y1 = (static_cast<double>(processing.y + 1) + overhang) * scale;
   const double s_x0 = static_cast<double>(served.x) - margin;
   const double s_x1 = static_cast<double>(served.x + 1) + margin;
   const double s_y0 = static_cast<double>(served.y) - margin;
@@ -34,6 +43,9 @@ absl::Status TileCache::Options::Validate() const {
   }
   if (!(margin >= 0.0 && margin < 1.0)) {
     return absl::InvalidArgumentError("cache.margin: must be in [0, 1)");
+  }
+  if (!(processing_overhang_m >= 0.0 && processing_overhang_m < 1000.0)) {
+    return absl::InvalidArgumentError("cache.processing_overhang_m: must be in [0, 1000)");
   }
   return absl::OkStatus();
 }
@@ -66,7 +78,7 @@ bool TileCache::Insert(const Key& key, std::shared_ptr<const TileContent> conten
   bool stale = ticket < floor_;
   // The log is ordered by generation: only its tail can be newer than the ticket.
   for (auto it = log_.rbegin(); !stale && it != log_.rend() && it->first > ticket; ++it) {
-    stale = ServedTileOverlaps(key.tile, it->second, options_.margin);
+    stale = ServedTileOverlaps(key.tile, it->second, options_.margin, options_.processing_overhang_m);
   }
   if (stale) {
     ++stats_.stale_refusals;
@@ -94,7 +106,7 @@ void TileCache::InvalidateProcessingTile(const geo::TileKey& processing) {
   }
   for (auto it = entries_.begin(); it != entries_.end();) {
     auto next = std::next(it);
-    if (ServedTileOverlaps(it->first.tile, processing, options_.margin)) {
+    if (ServedTileOverlaps(it->first.tile, processing, options_.margin, options_.processing_overhang_m)) {
       EraseLocked(it);
       ++stats_.invalidated_entries;
     }

@@ -59,8 +59,12 @@ struct TileContent {
 };
 
 // True when the served tile, grown by `margin` (a fraction of its size on each side), overlaps
-// the interior of the processing tile; tiles that only touch do not overlap.
-bool ServedTileOverlaps(const geo::TileKey& served, const geo::TileKey& processing, double margin);
+// the interior of the processing tile grown by `processing_overhang_m` on the ground (as far
+// as the processing tile's edges may reach beyond it); tiles that only touch do not overlap.
+bool ServedTileOverlaps(const geo::TileKey& served,
+                        const geo::TileKey& processing,
+                        double margin,
+                        double processing_overhang_m);
 
 // Served tiles in memory, least recently used evicted first, invalidated by publications.
 //
@@ -86,6 +90,10 @@ class TileCache {
     // Margin of served tiles, a fraction of their size (the MVT buffer over the extent):
     // a served tile shows edges of every processing tile that its grown box overlaps.
     double margin = 0.0;
+    // How far a processing tile's edges reach beyond its bounds, m: served tiles that far
+    // around a republished processing tile are invalidated too (small outlines across a seam
+    // belong whole to one tile, reconstruct_core.h).
+    double processing_overhang_m = geo::kMaxEdgeOverhangM;
 
     absl::Status Validate() const;
   };

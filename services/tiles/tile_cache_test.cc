@@ -19,14 +19,46 @@ TileCache::Key MvtKey(int z, int64_t x, int64_t y) { return TileCache::Key{{z, x
 // Processing tile 16/100/200 and tiles of other zooms around it.
 TEST(ServedTileOverlaps, FollowsTheTileTree) {
   const geo::TileKey processing{16, 100, 200};
-  EXPECT_TRUE(ServedTileOverlaps({16, 100, 200}, processing, 0.0));
-  EXPECT_FALSE(ServedTileOverlaps({16, 101, 200}, processing, 0.0));  // touches only
-  EXPECT_TRUE(ServedTileOverlaps({16, 101, 200}, processing, 1.0 / 64));  // its buffer reaches in
-  EXPECT_TRUE(ServedTileOverlaps({14, 25, 50}, processing, 0.0));  // ancestor
-  EXPECT_FALSE(ServedTileOverlaps({14, 26, 50}, processing, 0.0));
-  EXPECT_TRUE(ServedTileOverlaps({18, 403, 803}, processing, 0.0));  // descendant
-  EXPECT_FALSE(ServedTileOverlaps({18, 404, 803}, processing, 0.0));
-  EXPECT_TRUE(ServedTileOverlaps({0, 0, 0}, processing, 0.0));
+  EXPECT_TRUE(ServedTileOverlaps({16, 100, 200}, processing, 0.0, 0.0));
+  EXPECT_FALSE(ServedTileOverlaps({16, 101, 200}, processing, 0.0, 0.0));  // touches only
+  EXPECT_TRUE(ServedTileOverlaps({16, 101, 200}, processing, 1.0 / 64, 0.0));  // its buffer reaches in
+  EXPECT_TRUE(ServedTileOverlaps({14, 25, 50}, processing, 0.0, 0.0));  // ancestor
+  EXPECT_FALSE(ServedTileOverlaps({14, 26, 50}, processing, 0.0, 0.0));
+  EXPECT_TRUE(ServedTileOverlaps({18, 403, 803}, processing, 0.0, 0.0));  // descendant
+  EXPECT_FALSE(ServedTileOverlaps({18, 404, 803}, processing, 0.0, 0.0));
+  EXPECT_TRUE(ServedTileOverlaps({0, 0, 0}, processing, 0.0, 0.0));
+}
+
+// Edges reach up to the overhang beyond their processing tile (small outlines across a seam):
+// served tiles that near it count as overlapping, farther ones do not.
+TEST(ServedTileOverlaps, ReachesAsFarAsTheProcessingTilesOverhang) {
+  // Vaduz: a z16 tile is 417 m wide, a z22 tile 6.5 m.
+  const geo::TileKey processing = geo::TileContaining(9.52, 47.14, 16);
+  const int64_t right = (processing.x + 1) * 64;  // the first z22 column east of it
+  const int64_t row = processing.y * 64 + 10;
+  EXPECT_FALSE(ServedTileOverlaps({22, right, row}, processing, 0.0, 0.0));
+  EXPECT_TRUE(ServedTileOverlaps({22, right, row}, processing, 0.0, 5.0));      // within 5 m of the seam
+  EXPECT_FALSE(ServedTileOverlaps({22, right + 1, row}, processing, 0.0, 5.0));  // 6.5 m and more beyond
+  EXPECT_TRUE(ServedTileOverlaps({22, right + 1, row}, processing, 0.0, 8.0));
+  EXPECT_FALSE(ServedTileOverlaps({16, processing.x + 1, processing.y}, processing, 0.0, 0.0));
+  EXPECT_TRUE(ServedTileOverlaps({16, processing.x + 1, processing.y}, processing, 0.0, 5.0));
+}
+
+TEST(TileCache, InvalidatesServedTilesWithinTheOverhangOfARepublishedTile) {
+  const geo::TileKey processing = geo::TileContaining(9.52, 47.14, 16);
+  const geo::TileKey near{22, (processing.x + 1) * 64, processing.y * 64 + 10};
+  const geo::TileKey far{22, (processing.x + 1) * 64 + 2, processing.y * 64 + 10};
+  TileCache cache(TileCache::Options{});
+  cache.SetEnabled(true);
+  ASSERT_TRUE(cache.Insert(MvtKey(near.z, near.x, near.y), Content("near"), cache.Ticket()));
+  ASSERT_TRUE(cache.Insert(MvtKey(far.z, far.x, far.y), Content("far"), cache.Ticket()));
+  cache.InvalidateProcessingTile(processing);
+  EXPECT_EQ(cache.Find(MvtKey(near.z, near.x, near.y)), nullptr);
+  EXPECT_NE(cache.Find(MvtKey(far.z, far.x, far.y)), nullptr);
+
+  TileCache::Options bad;
+  bad.processing_overhang_m = -1.0;
+  EXPECT_NE(bad.Validate().message().find("processing_overhang_m"), std::string::npos);
 }
 
 TEST(TileCache, FindsWhatWasInsertedOnlyWhileEnabled) {
