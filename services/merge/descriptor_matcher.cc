@@ -6,7 +6,11 @@
 
 namespace semedge::merge {
 
-int HammingDistance(const submap::Descriptor& a, const submap::Descriptor& b) {
+namespace {
+
+// The distance of two descriptors, word by word; inlined into each variant of FillDistances
+// below, so that __builtin_popcountll becomes the instruction where the variant may use it.
+__attribute__((always_inline)) inline int DistanceOfWords(const submap::Descriptor& a, const submap::Descriptor& b) {
   int distance = 0;
   for (int word = 0; word < submap::kDescriptorBytes / 8; ++word) {
     uint64_t wa = 0;
@@ -17,6 +21,44 @@ int HammingDistance(const submap::Descriptor& a, const submap::Descriptor& b) {
   }
   return distance;
 }
+
+// The distance matrix, row q holding query q's distances to every reference descriptor.
+void FillDistancesPortable(const std::vector<const submap::Descriptor*>& query,
+                           const std::vector<const submap::Descriptor*>& reference,
+                           int* distances) {
+  for (const submap::Descriptor* q : query) {
+    for (const submap::Descriptor* r : reference) *distances++ = DistanceOfWords(*q, *r);
+  }
+}
+
+#if defined(__x86_64__)
+// The same with the POPCNT instruction (every x86-64 processor since 2008-2011; the portable
+// build's __builtin_popcountll is a library call, several times slower).
+__attribute__((target("popcnt"))) void FillDistancesPopcnt(const std::vector<const submap::Descriptor*>& query,
+                                                            const std::vector<const submap::Descriptor*>& reference,
+                                                            int* distances) {
+  for (const submap::Descriptor* q : query) {
+    for (const submap::Descriptor* r : reference) *distances++ = DistanceOfWords(*q, *r);
+  }
+}
+#endif
+
+void FillDistances(const std::vector<const submap::Descriptor*>& query,
+                   const std::vector<const submap::Descriptor*>& reference,
+                   int* distances) {
+#if defined(__x86_64__)
+  static const bool has_popcnt = __builtin_cpu_supports("popcnt");
+  if (has_popcnt) {
+    FillDistancesPopcnt(query, reference, distances);
+    return;
+  }
+#endif
+  FillDistancesPortable(query, reference, distances);
+}
+
+}  // namespace
+
+int HammingDistance(const submap::Descriptor& a, const submap::Descriptor& b) { return DistanceOfWords(a, b); }
 
 absl::Status DescriptorMatcher::Options::Validate() const {
   if (max_distance_bits < 0 || max_distance_bits > 8 * submap::kDescriptorBytes) {
@@ -37,12 +79,7 @@ std::vector<DescriptorMatch> DescriptorMatcher::Match(
   const int num_query = static_cast<int>(query.size());
   const int num_reference = static_cast<int>(reference.size());
   std::vector<int> distances(static_cast<size_t>(num_query) * num_reference);
-  for (int q = 0; q < num_query; ++q) {
-    for (int r = 0; r < num_reference; ++r) {
-      distances[static_cast<size_t>(q) * num_reference + r] =
-          HammingDistance(*query[q], *reference[r]);
-    }
-  }
+  FillDistances(query, reference, distances.data());
   // Nearest query descriptor of each reference (for the mutual check).
   std::vector<int> nearest_query(num_reference, -1);
   if (options.mutual_check) {

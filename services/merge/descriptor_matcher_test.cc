@@ -49,6 +49,29 @@ TEST(DescriptorMatcher, MatchesNoisyCopies) {
   EXPECT_EQ(matches[1].reference_index, 30);
 }
 
+// Match counts bits with the processor's POPCNT where it has one, HammingDistance portably:
+// the two agree on every pair.
+TEST(DescriptorMatcher, DistancesAgreeWithHammingDistance) {
+  std::mt19937 random(4);
+  std::vector<submap::Descriptor> reference(40);
+  for (submap::Descriptor& d : reference) d = RandomDescriptor(&random);
+  std::vector<submap::Descriptor> query(30);
+  for (size_t q = 0; q < query.size(); ++q) query[q] = Flipped(reference[q], static_cast<int>(q) * 8);
+  std::vector<const submap::Descriptor*> query_pointers;
+  std::vector<const submap::Descriptor*> reference_pointers;
+  for (const submap::Descriptor& d : query) query_pointers.push_back(&d);
+  for (const submap::Descriptor& d : reference) reference_pointers.push_back(&d);
+  DescriptorMatcher::Options everything;
+  everything.max_distance_bits = 256;
+  everything.max_ratio = 1.0;
+  everything.mutual_check = false;
+  const std::vector<DescriptorMatch> matches = DescriptorMatcher::Match(query_pointers, reference_pointers, everything);
+  ASSERT_GE(matches.size(), 10u);
+  for (const DescriptorMatch& m : matches) {
+    EXPECT_EQ(m.distance_bits, HammingDistance(query[m.query_index], reference[m.reference_index])) << m.query_index;
+  }
+}
+
 TEST(DescriptorMatcher, RatioTestDropsAmbiguousMatches) {
   std::mt19937 random(3);
   const submap::Descriptor base = RandomDescriptor(&random);
