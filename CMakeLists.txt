@@ -26,6 +26,18 @@ find_package(OpenSSL REQUIRED)
 find_package(PkgConfig REQUIRED)
 find_package(Eigen3 3.4 CONFIG REQUIRED)
 find_package(Ceres REQUIRED)
+# Debian's Ceres (and FindBLAS, which its FindSuiteSparse calls) names ATLAS's BLAS
+# (libf77blas, libatlas) beside libblas. Loaded first, ATLAS then supplies the dense kernels of
+# CHOLMOD's supernodal Cholesky (dgemm_, dsyrk_, dtrsm_), whatever Debian's alternatives choose
+# for libblas.so.3; left out, they come from that choice: OpenBLAS's serial build, with
+# scripts/setup.sh (README, "Merge, reconstruct, serving").
+foreach(target Ceres::ceres BLAS::BLAS)
+  if(TARGET ${target})
+    get_target_property(SEMEDGE_LINK ${target} INTERFACE_LINK_LIBRARIES)
+    list(FILTER SEMEDGE_LINK EXCLUDE REGEX "/lib(f77blas|atlas)\\.so$")
+    set_target_properties(${target} PROPERTIES INTERFACE_LINK_LIBRARIES "${SEMEDGE_LINK}")
+  endif()
+endforeach()
 find_package(nlohmann_json 3 CONFIG REQUIRED)
 # Debian ships OpenCV's CMake config only with the all-modules package; the modules used
 # here are found directly.

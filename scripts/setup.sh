@@ -12,9 +12,10 @@ PACKAGES=(
   # maths, vision, optimisation
   libeigen3-dev libboost-dev libceres-dev libopencv-core-dev libopencv-imgproc-dev libopencv-calib3d-dev
   libopencv-imgcodecs-dev libgeographiclib-dev
-  # LAPACK for SuiteSparse's supernodal Cholesky (the merge's large solves): OpenBLAS outranks
-  # ATLAS in Debian's alternatives; the serial build, as the workers run one thread. The BLAS
-  # kernels still bind to ATLAS, which Debian's Ceres links directly (README, "Merge, reconstruct, serving")
+  # BLAS and LAPACK for SuiteSparse's supernodal Cholesky (the merge's large solves): OpenBLAS
+  # outranks ATLAS in Debian's alternatives; the serial build, as the workers run one thread.
+  # CMakeLists.txt keeps ATLAS, which Debian's Ceres names, out of the link (README, "Merge,
+  # reconstruct, serving")
   libopenblas0-serial
   # storage
   libpq-dev postgresql-15 postgresql-15-postgis-3 postgresql-client-15
