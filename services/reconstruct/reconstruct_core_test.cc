@@ -135,28 +135,33 @@ TEST(ReconstructCore, FarViewsFillWhatNoNearViewSaw) {
   EXPECT_TRUE(result->edges.empty());
 }
 
-// The two core boxes west and east of a meridian through (seam_x_m, 0) of the tile frame.
-std::pair<geo::LonLatBox, geo::LonLatBox> BoxesAcross(double seam_x_m) {
+// The dash scene reconstructed without a core, and clipped to the cores west and east of a
+// meridian through (seam_x_m, 0) of the tile frame.
+struct AcrossSeam {
+  absl::StatusOr<ReconstructResult> whole;
+  absl::StatusOr<ReconstructResult> west;
+  absl::StatusOr<ReconstructResult> east;
+};
+
+AcrossSeam ReconstructAcross(double seam_x_m, const ReconstructCore::Options& options) {
+  DashScene dash;
   const merge::TileFrame frame(kOrigin);
   const geo::Wgs84 seam = frame.ToWgs84({seam_x_m, 0.0, 0.0});
-  const geo::LonLatBox west{seam.longitude_deg - 0.01, kOrigin.latitude_deg - 0.01, seam.longitude_deg,
-                            kOrigin.latitude_deg + 0.01};
-  const geo::LonLatBox east{seam.longitude_deg, kOrigin.latitude_deg - 0.01, seam.longitude_deg + 0.01,
-                            kOrigin.latitude_deg + 0.01};
-  return {west, east};
+  const ReconstructCore core{options};
+  AcrossSeam runs{core.Reconstruct(dash.request), absl::UnknownError("not run"), absl::UnknownError("not run")};
+  dash.request.core = geo::LonLatBox{seam.longitude_deg - 0.01, kOrigin.latitude_deg - 0.01, seam.longitude_deg,
+                                     kOrigin.latitude_deg + 0.01};
+  runs.west = core.Reconstruct(dash.request);
+  dash.request.core = geo::LonLatBox{seam.longitude_deg, kOrigin.latitude_deg - 0.01, seam.longitude_deg + 0.01,
+                                     kOrigin.latitude_deg + 0.01};
+  runs.east = core.Reconstruct(dash.request);
+  return runs;
 }
 
 // A dash across the seam (from x = 10.02 to 13.02 m, the seam at 11 m) comes out whole, once:
 // from the tile east of the seam, which holds its centre.
 TEST(ReconstructCore, SeamKeepsSmallOutlineWholeInTheTileOfItsCentre) {
-  DashScene dash;
-  const auto [west, east] = BoxesAcross(11.0);
-  const ReconstructCore core{ReconstructCore::Options()};
-  absl::StatusOr<ReconstructResult> whole = core.Reconstruct(dash.request);
-  dash.request.core = west;
-  absl::StatusOr<ReconstructResult> a = core.Reconstruct(dash.request);
-  dash.request.core = east;
-  absl::StatusOr<ReconstructResult> b = core.Reconstruct(dash.request);
+  const auto [whole, a, b] = ReconstructAcross(11.0, ReconstructCore::Options());
   ASSERT_TRUE(whole.ok() && a.ok() && b.ok());
   ASSERT_EQ(whole->edges.size(), 1u);
   EXPECT_TRUE(a->edges.empty());
@@ -180,7 +185,7 @@ TEST(ReconstructCore, SeamKeepsSmallOutlineWholeInTheTileOfItsCentre) {
   // A radius above the overhang that the served tiles' caches allow is refused by name.
   ReconstructCore::Options options;
   options.whole_outline_radius_m = geo::kMaxEdgeOverhangM + 1.0;
-  const absl::Status refused = ReconstructCore(options).Reconstruct(dash.request).status();
+  const absl::Status refused = ReconstructCore(options).Reconstruct(DashScene().request).status();
   EXPECT_EQ(refused.code(), absl::StatusCode::kInvalidArgument);
   EXPECT_NE(refused.message().find("whole_outline_radius_m"), std::string::npos) << refused;
 }
@@ -188,16 +193,9 @@ TEST(ReconstructCore, SeamKeepsSmallOutlineWholeInTheTileOfItsCentre) {
 // Outlines too large to keep whole (here: every outline, whole_outline_radius_m = 0) are cut
 // where they cross the seam, and the two tiles' pieces meet there.
 TEST(ReconstructCore, SeamSplitsOutlineWithoutGapOrDouble) {
-  DashScene dash;
-  const auto [west, east] = BoxesAcross(11.5);
   ReconstructCore::Options options;
   options.whole_outline_radius_m = 0.0;
-  const ReconstructCore core{options};
-  absl::StatusOr<ReconstructResult> whole = core.Reconstruct(dash.request);
-  dash.request.core = west;
-  absl::StatusOr<ReconstructResult> a = core.Reconstruct(dash.request);
-  dash.request.core = east;
-  absl::StatusOr<ReconstructResult> b = core.Reconstruct(dash.request);
+  const auto [whole, a, b] = ReconstructAcross(11.5, options);
   ASSERT_TRUE(whole.ok() && a.ok() && b.ok());
   ASSERT_EQ(whole->edges.size(), 1u);
   ASSERT_FALSE(a->edges.empty());
