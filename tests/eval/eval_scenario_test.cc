@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <map>
 #include <string>
 
 #include <gtest/gtest.h>
@@ -237,37 +238,47 @@ TEST_F(EvalScenarioTest, AttachedModeMeasuresARunningStack) {
   EXPECT_TRUE(absl::StartsWith(refused.status().message(), "token_secret_file:")) << refused.status();
 }
 
-// The diagnostic that reconstructs from the true poses: the map then lies nearer the world's
-// markings, while the pose figures still measure the merge.
+// The diagnostic that reconstructs from the true poses (or their positions or rotations): the
+// map then lies nearer the world's markings, while the pose figures still measure the merge.
 TEST_F(EvalScenarioTest, ReconstructsFromTheTruePosesWhenAsked) {
-  ScenarioOptions options = Options((*root_ / "truth").string());
-  options.inproc = true;
-  options.reconstruct_from_truth = true;
-  const nlohmann::json truth = Run(options, nullptr);
-  ASSERT_TRUE(truth.is_object());
-  EXPECT_EQ(truth["map_from"], "true poses");
-  EXPECT_GT(truth["trajectory"]["ate_merged_m"].get<double>(), 0.1);  // two sessions, GPS sigma 1.5 m
-  EXPECT_GT(truth["map"]["edges"].get<int>(), 10);
-  options.reconstruct_from_truth = false;
-  options.out_dir = (*root_ / "merged").string();
-  const nlohmann::json merged = Run(options, nullptr);
-  ASSERT_TRUE(merged.is_object());
+  std::map<TruthForMap, nlohmann::json> runs;
+  for (TruthForMap which : {TruthForMap::kNone, TruthForMap::kPose, TruthForMap::kPosition}) {
+    ScenarioOptions options = Options((*root_ / ("truth-" + std::to_string(static_cast<int>(which)))).string());
+    options.inproc = true;
+    options.reconstruct_from_truth = which;
+    runs[which] = Run(options, nullptr);
+    ASSERT_TRUE(runs[which].is_object());
+    EXPECT_EQ(runs[which]["map_from"], MapPosesName(which));
+    EXPECT_GT(runs[which]["map"]["edges"].get<int>(), 10);
+  }
+  const nlohmann::json& merged = runs[TruthForMap::kNone];
   EXPECT_EQ(merged["map_from"], "merged poses");
-  EXPECT_EQ(merged["trajectory"]["ate_merged_m"], truth["trajectory"]["ate_merged_m"]);
+  EXPECT_GT(merged["trajectory"]["ate_merged_m"].get<double>(), 0.1);  // two sessions, GPS sigma 1.5 m
+  EXPECT_EQ(merged["trajectory"]["ate_merged_m"], runs[TruthForMap::kPose]["trajectory"]["ate_merged_m"]);
   // The true poses take the merge's error out of the map (here 0.11 m against 0.28 mean error;
-  // F1 at 0.1 m 0.52 against 0.26).
-  const nlohmann::json& from_truth = truth["accuracy"]["absolute"]["all"];
+  // F1 at 0.1 m 0.52 against 0.26), the true positions beside merged rotations a part of it
+  // (0.24 m, F1 0.32).
+  const nlohmann::json& from_truth = runs[TruthForMap::kPose]["accuracy"]["absolute"]["all"];
+  const nlohmann::json& from_positions = runs[TruthForMap::kPosition]["accuracy"]["absolute"]["all"];
   const nlohmann::json& from_merge = merged["accuracy"]["absolute"]["all"];
   EXPECT_LT(from_truth["mean_m"].get<double>(), 0.6 * from_merge["mean_m"].get<double>());
   EXPECT_GT(from_truth["f1"]["0.1"].get<double>(), from_merge["f1"]["0.1"].get<double>() + 0.15);
+  EXPECT_LT(from_positions["mean_m"].get<double>(), 0.95 * from_merge["mean_m"].get<double>());
+  EXPECT_GT(from_positions["f1"]["0.1"].get<double>(), from_merge["f1"]["0.1"].get<double>() + 0.03);
 
-  // Only in process: the services reconstruct from what the merge stored.
-  options.inproc = false;
-  options.reconstruct_from_truth = true;
-  absl::StatusOr<ScenarioResult> refused = RunScenario(options, *world_);
+  // Only in process: the services reconstruct from what the merge stored. Unknown names are
+  // refused by the flag's name.
+  ScenarioOptions services = Options((*root_ / "truth-services").string());
+  services.reconstruct_from_truth = TruthForMap::kPose;
+  absl::StatusOr<ScenarioResult> refused = RunScenario(services, *world_);
   ASSERT_FALSE(refused.ok());
   EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_TRUE(absl::StartsWith(refused.status().message(), "reconstruct_from_truth:")) << refused.status();
+  EXPECT_EQ(*ParseTruthForMap("rotation"), TruthForMap::kRotation);
+  EXPECT_EQ(*ParseTruthForMap(""), TruthForMap::kNone);
+  const absl::Status unknown = ParseTruthForMap("poses").status();
+  EXPECT_EQ(unknown.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_TRUE(absl::StartsWith(unknown.message(), "reconstruct_from_truth:")) << unknown;
 }
 
 // The sweep over session counts: one run per count, the GPS bound falling with more

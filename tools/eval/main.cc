@@ -32,9 +32,10 @@ ABSL_FLAG(uint64_t, seed, 1, "seed of the world and the drives");
 ABSL_FLAG(double, km_per_session, 2.0, "route length per drive, km");
 ABSL_FLAG(double, gps_sigma, 1.5, "per-axis sigma of the simulated GPS bias, m");
 ABSL_FLAG(bool, inproc, false, "run the core libraries in this process, without network and database");
-ABSL_FLAG(bool, reconstruct_from_truth, false,
-          "with --inproc: reconstruct the map from the true keyframe poses, to tell the merge's share of the map's "
-          "error from the reconstruction's");
+ABSL_FLAG(std::string, reconstruct_from_truth, "",
+          "with --inproc, a diagnostic: reconstruct the map from the true keyframe poses ('pose'), or from their true "
+          "positions ('position') or rotations ('rotation') beside the merged rest, to tell the merge's share of the "
+          "map's error from the reconstruction's");
 ABSL_FLAG(std::string, db_url, "", "use this database instead of a throwaway PostGIS (attached mode: the stack's)");
 ABSL_FLAG(std::string, ingest_target, "",
           "HOST:PORT of a running semedge-ingest: attached mode, measuring a stack that runs already (with "
@@ -90,8 +91,14 @@ int Main(const char* argv0) {
   options.record.gps.sigma_bias_m = absl::GetFlag(FLAGS_gps_sigma);
   options.record.threads = absl::GetFlag(FLAGS_threads);
   options.inproc = absl::GetFlag(FLAGS_inproc);
-  options.reconstruct_from_truth = absl::GetFlag(FLAGS_reconstruct_from_truth);
-  if (options.reconstruct_from_truth && !options.inproc) {
+  absl::StatusOr<TruthForMap> truth_for_map =
+      ParseTruthForMap(absl::GetFlag(FLAGS_reconstruct_from_truth));
+  if (!truth_for_map.ok()) {
+    std::cerr << "semedge-eval: " << truth_for_map.status().message() << "\n";
+    return 2;
+  }
+  options.reconstruct_from_truth = *truth_for_map;
+  if (options.reconstruct_from_truth != TruthForMap::kNone && !options.inproc) {
     std::cerr << "semedge-eval: --reconstruct_from_truth goes with --inproc\n";
     return 2;
   }

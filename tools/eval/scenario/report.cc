@@ -254,7 +254,7 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
   // report.json
   nlohmann::json& j = report.json;
   j["mode"] = result.mode;
-  j["map_from"] = result.map_from_truth ? "true poses" : "merged poses";
+  j["map_from"] = MapPosesName(result.map_from);
   nlohmann::json bbox;
   if (options.world.kind == "osm") {
     bbox = {options.world.min_longitude_deg, options.world.min_latitude_deg, options.world.max_longitude_deg,
@@ -413,8 +413,9 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
   absl::StrAppendFormat(&t, "semedge-eval (%s mode): %s world, %d sessions, seed %d, GPS sigma %.2f m\n", result.mode,
                         options.world.kind, options.record.sessions, options.record.seed, sigma_bias_m);
   absl::StrAppendFormat(&t, "  %-34s %s\n", "stages run", absl::StrJoin(result.stages_run, ", "));
-  if (result.map_from_truth) {
-    absl::StrAppendFormat(&t, "  %-34s %s\n", "map from", "the TRUE keyframe poses (diagnostic; pose figures: the merge)");
+  if (result.map_from != TruthForMap::kNone) {
+    absl::StrAppendFormat(&t, "  %-34s %s (diagnostic; the pose figures measure the merge)\n", "map from",
+                          MapPosesName(result.map_from));
   }
   for (const auto& [stage, why] : result.stages_missing) absl::StrAppendFormat(&t, "  %-34s %s\n", "not yet: " + stage, why);
   absl::StrAppendFormat(&t, "  %-34s %.2f km, %d keyframes, %d submaps stored\n", "driven", result.record.km,

@@ -365,10 +365,12 @@ absl::StatusOr<TilePoses> MergeInProcess(const ScenarioOptions& options,
   return poses;
 }
 
-// The tiles' keyframes as `tiles` holds them, each at its true pose.
+// The tiles' keyframes as `tiles` holds them, each with the part of its true pose that
+// `which` names (the rest merged).
 absl::StatusOr<TilePoses> TruePoses(const TilePoses& tiles,
                                     const std::map<std::pair<std::string, int>, KeyframePose>& truth,
-                                    const vehicle_sim::World& world) {
+                                    const vehicle_sim::World& world,
+                                    TruthForMap which) {
   TilePoses true_poses;
   for (const auto& [tile, poses] : tiles) {
     auto& out = true_poses[tile];
@@ -377,12 +379,16 @@ absl::StatusOr<TilePoses> TruePoses(const TilePoses& tiles,
       if (true_pose == truth.end()) {
         return absl::DataLossError(absl::StrCat("no truth for ", id.submap_id, " keyframe ", id.keyframe_index));
       }
-      merge::GlobalPose global;
-      const vehicle_sim::GeodeticPoint p = world.frame().ToGeodetic(true_pose->second.position);
-      global.position = {p.latitude_deg, p.longitude_deg, p.altitude_m};
-      // As the evaluation reads merged poses back: the ENU frames at the keyframe and at the
-      // world's origin differ by microradians here.
-      global.enu_from_vehicle = true_pose->second.rotation;
+      merge::GlobalPose global = pose;
+      if (which == TruthForMap::kPose || which == TruthForMap::kPosition) {
+        const vehicle_sim::GeodeticPoint p = world.frame().ToGeodetic(true_pose->second.position);
+        global.position = {p.latitude_deg, p.longitude_deg, p.altitude_m};
+      }
+      if (which == TruthForMap::kPose || which == TruthForMap::kRotation) {
+        // As the evaluation reads merged poses back: the ENU frames at the keyframe and at the
+        // world's origin differ by microradians here.
+        global.enu_from_vehicle = true_pose->second.rotation;
+      }
       out.emplace(id, global);
     }
   }
@@ -410,9 +416,32 @@ std::map<std::pair<std::string, int>, merge::GlobalPose> PickKeyframePoses(const
 
 }  // namespace
 
+std::string MapPosesName(TruthForMap truth) {
+  switch (truth) {
+    case TruthForMap::kNone:
+      return "merged poses";
+    case TruthForMap::kPose:
+      return "true poses";
+    case TruthForMap::kPosition:
+      return "true positions, merged rotations";
+    case TruthForMap::kRotation:
+      return "merged positions, true rotations";
+  }
+  return "merged poses";
+}
+
+absl::StatusOr<TruthForMap> ParseTruthForMap(absl::string_view name) {
+  if (name.empty()) return TruthForMap::kNone;
+  if (name == "pose") return TruthForMap::kPose;
+  if (name == "position") return TruthForMap::kPosition;
+  if (name == "rotation") return TruthForMap::kRotation;
+  return absl::InvalidArgumentError(
+      absl::StrCat("reconstruct_from_truth: '", name, "' is none of pose, position, rotation"));
+}
+
 absl::StatusOr<ScenarioResult> RunScenario(const ScenarioOptions& options, const vehicle_sim::World& world) {
   if (options.out_dir.empty()) return absl::InvalidArgumentError("out_dir: empty");
-  if (options.reconstruct_from_truth && !options.inproc) {
+  if (options.reconstruct_from_truth != TruthForMap::kNone && !options.inproc) {
     return absl::InvalidArgumentError("reconstruct_from_truth: a diagnostic of the inproc mode");
   }
   if (options.attached()) {
@@ -432,7 +461,7 @@ absl::StatusOr<ScenarioResult> RunScenario(const ScenarioOptions& options, const
   }
   ScenarioResult result;
   result.mode = options.inproc ? "inproc" : options.attached() ? "attached" : "services";
-  result.map_from_truth = options.reconstruct_from_truth;
+  result.map_from = options.reconstruct_from_truth;
   const Clock::time_point start = Clock::now();
   StageTimer timer(&result);
   const fs::path out(options.out_dir);
@@ -611,13 +640,14 @@ absl::StatusOr<ScenarioResult> RunScenario(const ScenarioOptions& options, const
     if (!poses.ok()) return poses.status();
     tile_poses = std::move(*poses);
     timer.Done("merge");
+    const bool from_truth = options.reconstruct_from_truth != TruthForMap::kNone;
     absl::StatusOr<TilePoses> true_poses;
-    if (options.reconstruct_from_truth) {
-      true_poses = TruePoses(tile_poses, *truth, world);
+    if (from_truth) {
+      true_poses = TruePoses(tile_poses, *truth, world, options.reconstruct_from_truth);
       if (!true_poses.ok()) return true_poses.status();
     }
     absl::StatusOr<std::vector<ScenarioResult::MapEdge>> edges =
-        ReconstructInProcess(options, submaps, options.reconstruct_from_truth ? *true_poses : tile_poses, world);
+        ReconstructInProcess(options, submaps, from_truth ? *true_poses : tile_poses, world);
     if (!edges.ok()) return edges.status();
     result.edges = std::move(*edges);
     timer.Done("reconstruct");

@@ -28,6 +28,7 @@
 #include <Eigen/Geometry>
 
 #include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
 #include "clients/vehicle_sim/app/recorder.h"
 #include "clients/vehicle_sim/app/replay.h"
 #include "clients/vehicle_sim/app/world_spec.h"
@@ -37,14 +38,23 @@
 
 namespace semedge::eval {
 
+// What of the true keyframe poses a diagnostic run reconstructs the map from.
+enum class TruthForMap { kNone, kPose, kPosition, kRotation };
+
+// "merged poses", "true poses", "true positions, merged rotations", "merged positions, true rotations".
+std::string MapPosesName(TruthForMap truth);
+// From "pose", "position" or "rotation" (and "" for kNone); INVALID_ARGUMENT naming the flag otherwise.
+absl::StatusOr<TruthForMap> ParseTruthForMap(absl::string_view name);
+
 struct ScenarioOptions {
   vehicle_sim::WorldSpec world;
   vehicle_sim::Recorder::Options record;
   bool inproc = false;
-  // A diagnostic (inproc only): reconstruct from the true keyframe poses instead of the merged
-  // ones, so that the map's error splits into what the merge and what the reconstruction leave.
-  // The pose figures still measure the merge.
-  bool reconstruct_from_truth = false;
+  // A diagnostic (inproc only): reconstruct from the true keyframe poses, or from their true
+  // positions or rotations beside the merged rest, instead of the merged poses, so that the
+  // map's error splits into what the merge (and which part of its poses) and what the
+  // reconstruction leave. The pose figures still measure the merge.
+  TruthForMap reconstruct_from_truth = TruthForMap::kNone;
   // An existing database; empty: a throwaway PostGIS cluster.
   std::string db_url;
   // Attached mode: the running stack's ingest service and tile server (gRPC, HOST:PORT) and
@@ -99,8 +109,8 @@ struct KeyframePose {
 
 struct ScenarioResult {
   std::string mode;
-  // The map was reconstructed from the true keyframe poses (ScenarioOptions::reconstruct_from_truth).
-  bool map_from_truth = false;
+  // The poses the map was reconstructed from (ScenarioOptions::reconstruct_from_truth).
+  TruthForMap map_from = TruthForMap::kNone;
   vehicle_sim::RecordSummary record;
   std::optional<vehicle_sim::ReplaySummary> replay;
   // Stages that ran, and those the backend does not have yet (with the reason).
