@@ -133,6 +133,15 @@ TEST_F(EvalScenarioTest, ServicesAndInprocReportTheSameData) {
   EXPECT_EQ(merged["inter_session_frontend"], inproc["trajectory"]["inter_session_frontend"]);
   EXPECT_LT(merged["inter_session_merged"]["mean_m"].get<double>(),
             0.5 * merged["inter_session_frontend"]["mean_m"].get<double>());
+  // Orientations against the truth, every keyframe: off by a degree or so on these two short
+  // drives over hills (about 20 mrad rms before and after the merge), not by the tens of degrees
+  // that a frame mixed up would give.
+  EXPECT_EQ(merged["rotation_merged"], inproc["trajectory"]["rotation_merged"]);
+  for (const char* poses : {"rotation_frontend", "rotation_merged"}) {
+    EXPECT_EQ(merged[poses]["keyframes"], services["scenario"]["keyframes"]) << poses;
+    EXPECT_GT(merged[poses]["rms_angle_mrad"].get<double>(), 0.0) << poses;
+    EXPECT_LT(merged[poses]["rms_angle_mrad"].get<double>(), 60.0) << poses;
+  }
   EXPECT_GT(services["peak_rss_mib"]["merge-0"].get<double>(), 1.0);
   EXPECT_GT(services["peak_rss_mib"]["reconstruct-0"].get<double>(), 1.0);
   EXPECT_GT(services["peak_rss_mib"]["tiles"].get<double>(), 1.0);

@@ -140,6 +140,16 @@ TEST_F(RecorderTest, FrontendIsLocallyAccurate) {
   EXPECT_LT(summary.mean_error_100m_m, 0.6);
   EXPECT_LT(summary.p95_error_100m_m, 1.0);
   EXPECT_LT(summary.max_odometry_scale_error, 0.01);
+  // The error by axis: each component of an error is at most its length and the length at
+  // most the sum of the components, so the means are bound alike.
+  const double forward = summary.mean_forward_error_100m_m;
+  const double lateral = summary.mean_lateral_error_100m_m;
+  const double vertical = summary.mean_vertical_error_100m_m;
+  for (double component : {forward, lateral, vertical}) {
+    EXPECT_GT(component, 0.0);
+    EXPECT_LE(component, summary.mean_error_100m_m + 1e-12);
+  }
+  EXPECT_LE(summary.mean_error_100m_m, forward + lateral + vertical + 1e-12);
 }
 
 // The odometer's scale from the markings' ground motion between keyframes, on every drive.

@@ -211,6 +211,8 @@ int Main() {
               r.max_local_error_m);
   std::printf("  error over 100 m: mean %.3f m, p95 %.3f m (%d pairs)   target <= 0.05 m\n", r.mean_error_100m_m,
               r.p95_error_100m_m, r.num_100m_pairs);
+  std::printf("    by axis of the aligned keyframe (mean absolute): forward %.3f m, lateral %.3f m, vertical %.3f m\n",
+              r.mean_forward_error_100m_m, r.mean_lateral_error_100m_m, r.mean_vertical_error_100m_m);
   std::printf("  drift without GPS: mean %.2f %%, max %.2f %% of the submap length   target < 1 %%\n",
               100 * r.mean_drift_without_gps, 100 * r.max_drift_without_gps);
   std::printf("  odometer scale error per drive: mean %.3f %%, max %.3f %% (from the ground in %d of %d drives, %d keyframe "
@@ -255,6 +257,9 @@ int Main() {
   json.Add("local_error_max_m", r.max_local_error_m);
   json.Add("error_100m_mean_m", r.mean_error_100m_m);
   json.Add("error_100m_p95_m", r.p95_error_100m_m);
+  json.Add("error_100m_forward_mean_m", r.mean_forward_error_100m_m);
+  json.Add("error_100m_lateral_mean_m", r.mean_lateral_error_100m_m);
+  json.Add("error_100m_vertical_mean_m", r.mean_vertical_error_100m_m);
   json.Add("drift_without_gps_mean", r.mean_drift_without_gps);
   json.Add("drift_without_gps_max", r.max_drift_without_gps);
   json.Add("odometry_scale_error_mean", r.mean_odometry_scale_error);

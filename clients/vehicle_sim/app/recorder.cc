@@ -51,7 +51,9 @@ struct SessionResult {
   RecordSummary parts;  // bytes, stage times and the largest errors of this session
   double error_sum_m = 0.0;
   int error_count = 0;
-  std::vector<double> errors_100m_m;
+  // Over 100 m: the end point's error in the vehicle frame of the aligned start (forward,
+  // left, up).
+  std::vector<Eigen::Vector3d> errors_100m_m;
   std::vector<double> drifts;
   // Odometry calibration: estimated and true (true distance = scale * measured).
   double odometry_scale = 1.0;
@@ -65,14 +67,12 @@ struct SessionResult {
 using Clock = std::chrono::steady_clock;
 double SecondsSince(Clock::time_point start) { return std::chrono::duration<double>(Clock::now() - start).count(); }
 
-// Largest position error after aligning the first pose, over the whole trajectory.
-double EndPointErrorAfterAligningFirst(const std::vector<geo::Rigid3d>& estimated,
-                                       const std::vector<geo::Rigid3d>& truth) {
+// Position error of the last pose after aligning the first, in the first vehicle frame.
+Eigen::Vector3d EndPointErrorAfterAligningFirst(const std::vector<geo::Rigid3d>& estimated,
+                                                const std::vector<geo::Rigid3d>& truth) {
   const geo::Rigid3d first_estimated_inverse = estimated.front().Inverse();
   const geo::Rigid3d first_truth_inverse = truth.front().Inverse();
-  return ((first_estimated_inverse * estimated.back()).translation -
-          (first_truth_inverse * truth.back()).translation)
-      .norm();
+  return (first_estimated_inverse * estimated.back()).translation - (first_truth_inverse * truth.back()).translation;
 }
 
 // Bitwise majority of the noisy descriptors of one landmark: what a tracker keeps as the
@@ -581,7 +581,7 @@ class SessionRecorder {
       absl::StatusOr<SubmapEstimate> drifting =
           SubmapEstimator::Estimate(options_.calibration, without_gps, SubmapOptions());
       if (drifting.ok() && drifting->summary.success && distance_m.back() > 0) {
-        result->drifts.push_back(EndPointErrorAfterAligningFirst(drifting->enu_from_vehicle, truth_poses) /
+        result->drifts.push_back(EndPointErrorAfterAligningFirst(drifting->enu_from_vehicle, truth_poses).norm() /
                                  distance_m.back());
       }
     }
@@ -627,7 +627,7 @@ std::string RecordSummary::BriefReport() const {
       "  %.1f KB/km: poses %.1f, gps+odometry %.1f, contours %.1f, observations %.1f, landmarks %.1f\n"
       "  per keyframe: %.1f contours of %.1f points, %.1f observations; %.1f landmarks per submap\n"
       "  frontend position error after aligning the anchor: mean %.3f m, max %.3f m; over 100 m: mean %.3f m, "
-      "p95 %.3f m (%d pairs)",
+      "p95 %.3f m (%d pairs; forward %.3f, lateral %.3f, vertical %.3f m)",
       sessions, submaps, keyframes, tracked_frames, km, seconds, keyframes_per_core_second(), drive_seconds * per_keyframe_ms,
       render_seconds * per_keyframe_ms, contour_seconds * per_keyframe_ms, landmark_seconds * per_keyframe_ms,
       frontend_seconds * per_keyframe_ms, encode_seconds * per_keyframe_ms, bytes_per_km() / 1e3,
@@ -635,7 +635,7 @@ std::string RecordSummary::BriefReport() const {
       per_km(bytes_landmarks), num_contours / std::max(1.0, 1.0 * keyframes),
       num_contour_points / std::max(1.0, 1.0 * num_contours), num_observations / std::max(1.0, 1.0 * keyframes),
       num_landmarks / std::max(1.0, 1.0 * submaps), mean_local_error_m, max_local_error_m, mean_error_100m_m, p95_error_100m_m,
-      num_100m_pairs);
+      num_100m_pairs, mean_forward_error_100m_m, mean_lateral_error_100m_m, mean_vertical_error_100m_m);
   if (max_odometry_scale_error > 0) {
     absl::StrAppendFormat(&report,
                           "\n  odometry calibration error per drive: scale %.3f %% (mean %.3f %%), yaw-rate bias %.5f "
@@ -731,6 +731,7 @@ absl::StatusOr<RecordSummary> Recorder::Record(const WorldSpec& spec, const Worl
   double error_sum = 0.0;
   int error_count = 0;
   std::vector<double> errors_100m;
+  Eigen::Vector3d abs_error_sum_100m = Eigen::Vector3d::Zero();
   std::vector<double> drifts;
   for (auto& result : results) {
     if (!result.ok()) return result.status();
@@ -776,7 +777,10 @@ absl::StatusOr<RecordSummary> Recorder::Record(const WorldSpec& spec, const Worl
       summary.ground_scale_pairs += result->ground_scale_pairs;
       summary.ground_scaled_sessions += result->ground_scale_pairs > 0 ? 1 : 0;
     }
-    errors_100m.insert(errors_100m.end(), result->errors_100m_m.begin(), result->errors_100m_m.end());
+    for (const Eigen::Vector3d& error : result->errors_100m_m) {
+      errors_100m.push_back(error.norm());
+      abs_error_sum_100m += error.cwiseAbs();
+    }
     drifts.insert(drifts.end(), result->drifts.begin(), result->drifts.end());
   }
   summary.mean_local_error_m = error_count > 0 ? error_sum / error_count : 0.0;
@@ -786,6 +790,10 @@ absl::StatusOr<RecordSummary> Recorder::Record(const WorldSpec& spec, const Worl
     summary.mean_error_100m_m =
         std::accumulate(errors_100m.begin(), errors_100m.end(), 0.0) / static_cast<double>(errors_100m.size());
     summary.p95_error_100m_m = errors_100m[static_cast<size_t>(0.95 * (errors_100m.size() - 1))];
+    const Eigen::Vector3d mean_abs = abs_error_sum_100m / static_cast<double>(errors_100m.size());
+    summary.mean_forward_error_100m_m = mean_abs.x();
+    summary.mean_lateral_error_100m_m = mean_abs.y();
+    summary.mean_vertical_error_100m_m = mean_abs.z();
   }
   if (!drifts.empty()) {
     summary.mean_drift_without_gps =

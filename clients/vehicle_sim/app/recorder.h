@@ -68,6 +68,11 @@ struct RecordSummary {
   int num_100m_pairs = 0;
   double mean_error_100m_m = 0.0;
   double p95_error_100m_m = 0.0;
+  // ... and the mean absolute error by axis of the aligned start's vehicle frame: along the
+  // drive (the odometer's scale), sideways (heading) and up (pitch), metres.
+  double mean_forward_error_100m_m = 0.0;
+  double mean_lateral_error_100m_m = 0.0;
+  double mean_vertical_error_100m_m = 0.0;
   // With Options::measure_drift: the frontend run again without GPS; the end-point error
   // after aligning the anchor, as a fraction of the submap's length (mean over submaps).
   double mean_drift_without_gps = 0.0;

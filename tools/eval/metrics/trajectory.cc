@@ -102,6 +102,28 @@ absl::Status CheckFinite(const Trajectory& trajectory, absl::string_view name) {
 
 }  // namespace
 
+absl::StatusOr<RotationErrorStats> ComputeRotationErrors(const std::vector<Eigen::Quaterniond>& reference,
+                                                         const std::vector<Eigen::Quaterniond>& estimate) {
+  if (reference.size() != estimate.size()) {
+    return absl::InvalidArgumentError(absl::StrFormat("estimate: %d rotations against %d of the reference",
+                                                      estimate.size(), reference.size()));
+  }
+  RotationErrorStats stats;
+  stats.count = static_cast<int64_t>(reference.size());
+  if (reference.empty()) return stats;
+  double sum_squared_rad = 0.0;
+  for (size_t i = 0; i < reference.size(); ++i) {
+    const Eigen::AngleAxisd error(reference[i].normalized().conjugate() * estimate[i].normalized());
+    // AngleAxis gives an angle in [0, pi]: the rotation vector is unique.
+    const Eigen::Vector3d rotation_vector = error.angle() * error.axis();
+    stats.mean_abs_rad += rotation_vector.cwiseAbs();
+    sum_squared_rad += error.angle() * error.angle();
+  }
+  stats.mean_abs_rad /= static_cast<double>(reference.size());
+  stats.rms_angle_rad = std::sqrt(sum_squared_rad / static_cast<double>(reference.size()));
+  return stats;
+}
+
 ErrorStats ComputeErrorStats(const std::vector<double>& errors_m) {
   ErrorStats stats;
   stats.count = static_cast<int64_t>(errors_m.size());

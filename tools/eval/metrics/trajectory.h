@@ -96,6 +96,24 @@ absl::StatusOr<AteResult> ComputeAte(const Trajectory& reference,
                                      const Trajectory& estimate,
                                      const AteOptions& options);
 
+// Orientation error of each pose against the reference pose of the same index: the rotation
+// vector of reference^-1 * estimate, in the body frame, so that its components are the error
+// about the body's x (roll for a vehicle), y (pitch) and z (yaw) axes.
+//
+//   absl::StatusOr<RotationErrorStats> errors = ComputeRotationErrors(truth, merged);
+//   if (errors.ok()) std::cout << errors->mean_abs_rad.y() << " rad of pitch\n";
+struct RotationErrorStats {
+  int64_t count = 0;
+  // Mean absolute value of each component, rad.
+  Eigen::Vector3d mean_abs_rad = Eigen::Vector3d::Zero();
+  // Root mean square of the whole angle, rad.
+  double rms_angle_rad = 0.0;
+};
+
+// INVALID_ARGUMENT when the two differ in size.
+absl::StatusOr<RotationErrorStats> ComputeRotationErrors(const std::vector<Eigen::Quaterniond>& reference,
+                                                         const std::vector<Eigen::Quaterniond>& estimate);
+
 // Least-squares rigid transform (no scale) y = R x + t, Umeyama 1991 eqs. 34-43 (as evo's
 // geometry.umeyama_alignment with with_scale = False). FAILED_PRECONDITION when the
 // covariance has rank < 2; INVALID_ARGUMENT for empty or differently sized inputs.

@@ -4,6 +4,7 @@
 #include <cstdio>
 #include <string>
 #include <utility>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -94,6 +95,38 @@ TEST(MatchByStamp, NearestWithinMaxDiffFromTheShorterTrajectory) {
   EXPECT_EQ(unsorted[0].reference, 3u);
   EXPECT_EQ(unsorted[1].reference, 1u);
   EXPECT_EQ(unsorted[2].reference, 0u);
+}
+
+TEST(RotationErrors, SplitsTheErrorByBodyAxis) {
+  std::vector<Eigen::Quaterniond> reference;
+  std::vector<Eigen::Quaterniond> estimate;
+  for (const StampedPose& pose : Curve(10)) {
+    reference.push_back(pose.world_from_body);
+    // Pitched up by 2 mrad in the body frame: whatever the heading, the error is pitch.
+    estimate.push_back(pose.world_from_body * Eigen::AngleAxisd(0.002, Eigen::Vector3d::UnitY()));
+  }
+  // One pose rolled the other way instead, by 4 mrad.
+  estimate[3] = reference[3] * Eigen::AngleAxisd(-0.004, Eigen::Vector3d::UnitX());
+  const absl::StatusOr<RotationErrorStats> errors = ComputeRotationErrors(reference, estimate);
+  ASSERT_TRUE(errors.ok()) << errors.status();
+  EXPECT_EQ(errors->count, 10);
+  EXPECT_NEAR(errors->mean_abs_rad.x(), 0.0004, 1e-9);
+  EXPECT_NEAR(errors->mean_abs_rad.y(), 0.0018, 1e-9);
+  EXPECT_NEAR(errors->mean_abs_rad.z(), 0.0, 1e-9);
+  EXPECT_NEAR(errors->rms_angle_rad, std::sqrt((9 * 0.002 * 0.002 + 0.004 * 0.004) / 10), 1e-9);
+
+  // The quaternions' signs do not matter.
+  for (Eigen::Quaterniond& rotation : estimate) rotation.coeffs() *= -1.0;
+  const absl::StatusOr<RotationErrorStats> flipped = ComputeRotationErrors(reference, estimate);
+  ASSERT_TRUE(flipped.ok());
+  EXPECT_NEAR(flipped->mean_abs_rad.y(), 0.0018, 1e-9);
+}
+
+TEST(RotationErrors, RefusesDifferentSizes) {
+  const absl::StatusOr<RotationErrorStats> errors =
+      ComputeRotationErrors({Eigen::Quaterniond::Identity()}, {});
+  EXPECT_EQ(errors.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(errors.status().message().find("estimate"), std::string::npos);
 }
 
 TEST(Ate, KnownOffsetIsRemovedByAlignment) {

@@ -186,6 +186,29 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
     return positions;
   };
 
+  // Keyframe orientations against the truth (no alignment: the frames share gravity and
+  // north), by vehicle axis.
+  const auto rotation_errors = [&](const std::vector<KeyframePose>& poses) -> absl::StatusOr<nlohmann::json> {
+    if (poses.empty()) return nlohmann::json();
+    std::vector<Eigen::Quaterniond> reference;
+    std::vector<Eigen::Quaterniond> estimate;
+    for (size_t i = 0; i < poses.size(); ++i) {
+      reference.push_back(result.truth[i].rotation);
+      estimate.push_back(poses[i].rotation);
+    }
+    absl::StatusOr<RotationErrorStats> stats = ComputeRotationErrors(reference, estimate);
+    if (!stats.ok()) return stats.status();
+    return nlohmann::json{{"roll_mean_abs_mrad", 1e3 * stats->mean_abs_rad.x()},
+                          {"pitch_mean_abs_mrad", 1e3 * stats->mean_abs_rad.y()},
+                          {"yaw_mean_abs_mrad", 1e3 * stats->mean_abs_rad.z()},
+                          {"rms_angle_mrad", 1e3 * stats->rms_angle_rad},
+                          {"keyframes", stats->count}};
+  };
+  absl::StatusOr<nlohmann::json> frontend_rotation = rotation_errors(result.frontend);
+  if (!frontend_rotation.ok()) return frontend_rotation.status();
+  absl::StatusOr<nlohmann::json> merged_rotation = rotation_errors(result.merged);
+  if (!merged_rotation.ok()) return merged_rotation.status();
+
   // Keyframe positions within each processing tile, rigidly aligned per tile: the shape
   // error the poses bring into the map (before and after merge).
   const auto tile_relative = [&](const std::vector<KeyframePose>& poses) -> absl::StatusOr<nlohmann::json> {
@@ -289,6 +312,8 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
                      {"relative_merged", *merged_relative},
                      {"inter_session_frontend", *frontend_agreement},
                      {"inter_session_merged", *merged_agreement},
+                     {"rotation_frontend", *frontend_rotation},
+                     {"rotation_merged", *merged_rotation},
                      {"registration_success", merged_ate ? nlohmann::json(result.registration_success())
                                                          : nlohmann::json()},
                      {"tiles_merged", result.tiles_merged},
@@ -449,6 +474,13 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
                           name, (*stats)["mean_m"].get<double>(), (*stats)["median_m"].get<double>(),
                           (*stats)["max_m"].get<double>(), (*stats)["pairs"].get<int64_t>(),
                           (*stats)["radius_m"].get<double>());
+  }
+  for (const auto& [name, stats] : {std::pair{"keyframe rotation error, frontend", &*frontend_rotation},
+                                     std::pair{"keyframe rotation error, merged", &*merged_rotation}}) {
+    if (!stats->is_object()) continue;
+    absl::StrAppendFormat(&t, "  %-34s roll %.2f, pitch %.2f, yaw %.2f mrad (mean absolute), rms %.2f mrad\n", name,
+                          (*stats)["roll_mean_abs_mrad"].get<double>(), (*stats)["pitch_mean_abs_mrad"].get<double>(),
+                          (*stats)["yaw_mean_abs_mrad"].get<double>(), (*stats)["rms_angle_mrad"].get<double>());
   }
   if (merged_ate) {
     absl::StrAppendFormat(&t, "  %-34s %.2f m (aligned %.2f m), %d tiles\n", "keyframe ATE, merged",
