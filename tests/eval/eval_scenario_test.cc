@@ -188,7 +188,7 @@ TEST_F(EvalScenarioTest, ServicesAndInprocReportTheSameData) {
 
   for (const char* file : {"report.md", "map.png", "keyframe_error_histogram.png", "merged_keyframe_error_histogram.png",
                            "trajectories/truth.tum", "trajectories/frontend.tum", "trajectories/merged.tum", "map_edges.png",
-                           "edge_error_histogram.png", "f1_threshold.png"}) {
+                           "edge_error_histogram.png", "f1_threshold.png", "rotation_error.png"}) {
     EXPECT_TRUE(fs::exists(*root_ / "services" / file)) << file;
     EXPECT_GT(fs::file_size(*root_ / "services" / file), 100u) << file;
   }

@@ -116,6 +116,7 @@ absl::StatusOr<RotationErrorStats> ComputeRotationErrors(const std::vector<Eigen
     const Eigen::AngleAxisd error(reference[i].normalized().conjugate() * estimate[i].normalized());
     // AngleAxis gives an angle in [0, pi]: the rotation vector is unique.
     const Eigen::Vector3d rotation_vector = error.angle() * error.axis();
+    stats.errors_rad.push_back(rotation_vector);
     stats.mean_abs_rad += rotation_vector.cwiseAbs();
     sum_squared_rad += error.angle() * error.angle();
   }

@@ -108,6 +108,8 @@ struct RotationErrorStats {
   Eigen::Vector3d mean_abs_rad = Eigen::Vector3d::Zero();
   // Root mean square of the whole angle, rad.
   double rms_angle_rad = 0.0;
+  // Per pose, the rotation vector of its error, rad.
+  std::vector<Eigen::Vector3d> errors_rad;
 };
 
 // INVALID_ARGUMENT when the two differ in size.

@@ -114,6 +114,9 @@ TEST(RotationErrors, SplitsTheErrorByBodyAxis) {
   EXPECT_NEAR(errors->mean_abs_rad.y(), 0.0018, 1e-9);
   EXPECT_NEAR(errors->mean_abs_rad.z(), 0.0, 1e-9);
   EXPECT_NEAR(errors->rms_angle_rad, std::sqrt((9 * 0.002 * 0.002 + 0.004 * 0.004) / 10), 1e-9);
+  ASSERT_EQ(errors->errors_rad.size(), 10u);
+  EXPECT_LT((errors->errors_rad[3] - Eigen::Vector3d(-0.004, 0, 0)).norm(), 1e-12);
+  EXPECT_LT((errors->errors_rad[4] - Eigen::Vector3d(0, 0.002, 0)).norm(), 1e-12);
 
   // The quaternions' signs do not matter.
   for (Eigen::Quaterniond& rotation : estimate) rotation.coeffs() *= -1.0;

@@ -88,6 +88,55 @@ Trajectory ToTrajectory(const std::vector<KeyframePose>& poses) {
   return trajectory;
 }
 
+// The distribution of the keyframes' orientation error about each vehicle axis, before and
+// after the merge: the share of keyframes within x mrad, up to the 98th percentile of all
+// errors (the rest would squeeze the curves). Nothing is drawn without keyframes.
+absl::Status SaveRotationErrorPicture(const RotationErrorStats& frontend,
+                                      const RotationErrorStats& merged,
+                                      const std::string& path,
+                                      Report* report) {
+  std::vector<double> all_mrad;
+  for (const RotationErrorStats* stats : {&frontend, &merged}) {
+    for (const Eigen::Vector3d& error : stats->errors_rad) {
+      for (int axis = 0; axis < 3; ++axis) all_mrad.push_back(1e3 * std::abs(error[axis]));
+    }
+  }
+  if (all_mrad.empty()) return absl::OkStatus();
+  std::sort(all_mrad.begin(), all_mrad.end());
+  const double x_max_mrad = all_mrad[static_cast<size_t>(0.98 * (all_mrad.size() - 1))];
+  if (!(x_max_mrad > 0.0)) return absl::OkStatus();
+  constexpr int kSteps = 40;
+  const char* const kAxes[] = {"roll", "pitch", "yaw"};
+  const cv::Scalar kColours[] = {cv::Scalar(40, 40, 200), cv::Scalar(30, 140, 30), cv::Scalar(200, 80, 30)};
+  std::vector<Curve> curves;
+  for (const auto& [name, stats] : {std::pair{"frontend", &frontend}, std::pair{"merged", &merged}}) {
+    if (stats->errors_rad.empty()) continue;
+    for (int axis = 0; axis < 3; ++axis) {
+      std::vector<double> errors_mrad;
+      for (const Eigen::Vector3d& error : stats->errors_rad) errors_mrad.push_back(1e3 * std::abs(error[axis]));
+      std::sort(errors_mrad.begin(), errors_mrad.end());
+      Curve curve;
+      curve.label = absl::StrCat(name, ", ", kAxes[axis]);
+      // The merged curves in full colour, the frontend's paler.
+      curve.colour = stats == &merged ? kColours[axis] : 0.45 * kColours[axis] + 0.55 * cv::Scalar(255, 255, 255);
+      for (int step = 0; step <= kSteps; ++step) {
+        const double x = x_max_mrad * step / kSteps;
+        const auto within = std::upper_bound(errors_mrad.begin(), errors_mrad.end(), x) - errors_mrad.begin();
+        curve.x.push_back(x);
+        curve.y.push_back(static_cast<double>(within) / static_cast<double>(errors_mrad.size()));
+      }
+      curves.push_back(std::move(curve));
+    }
+  }
+  if (absl::Status s = SaveCurves(curves, 1.0, "keyframes within an orientation error, by vehicle axis",
+                                  "absolute error, mrad", "share", path);
+      !s.ok()) {
+    return s;
+  }
+  report->pictures.push_back(path);
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const ScenarioResult& result,
@@ -188,26 +237,29 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
 
   // Keyframe orientations against the truth (no alignment: the frames share gravity and
   // north), by vehicle axis.
-  const auto rotation_errors = [&](const std::vector<KeyframePose>& poses) -> absl::StatusOr<nlohmann::json> {
-    if (poses.empty()) return nlohmann::json();
+  const auto rotation_errors = [&](const std::vector<KeyframePose>& poses) -> absl::StatusOr<RotationErrorStats> {
     std::vector<Eigen::Quaterniond> reference;
     std::vector<Eigen::Quaterniond> estimate;
     for (size_t i = 0; i < poses.size(); ++i) {
       reference.push_back(result.truth[i].rotation);
       estimate.push_back(poses[i].rotation);
     }
-    absl::StatusOr<RotationErrorStats> stats = ComputeRotationErrors(reference, estimate);
-    if (!stats.ok()) return stats.status();
-    return nlohmann::json{{"roll_mean_abs_mrad", 1e3 * stats->mean_abs_rad.x()},
-                          {"pitch_mean_abs_mrad", 1e3 * stats->mean_abs_rad.y()},
-                          {"yaw_mean_abs_mrad", 1e3 * stats->mean_abs_rad.z()},
-                          {"rms_angle_mrad", 1e3 * stats->rms_angle_rad},
-                          {"keyframes", stats->count}};
+    return ComputeRotationErrors(reference, estimate);
   };
-  absl::StatusOr<nlohmann::json> frontend_rotation = rotation_errors(result.frontend);
-  if (!frontend_rotation.ok()) return frontend_rotation.status();
-  absl::StatusOr<nlohmann::json> merged_rotation = rotation_errors(result.merged);
-  if (!merged_rotation.ok()) return merged_rotation.status();
+  const auto rotation_json = [](const RotationErrorStats& stats) {
+    if (stats.count == 0) return nlohmann::json();
+    return nlohmann::json{{"roll_mean_abs_mrad", 1e3 * stats.mean_abs_rad.x()},
+                          {"pitch_mean_abs_mrad", 1e3 * stats.mean_abs_rad.y()},
+                          {"yaw_mean_abs_mrad", 1e3 * stats.mean_abs_rad.z()},
+                          {"rms_angle_mrad", 1e3 * stats.rms_angle_rad},
+                          {"keyframes", stats.count}};
+  };
+  absl::StatusOr<RotationErrorStats> frontend_rotation_stats = rotation_errors(result.frontend);
+  if (!frontend_rotation_stats.ok()) return frontend_rotation_stats.status();
+  absl::StatusOr<RotationErrorStats> merged_rotation_stats = rotation_errors(result.merged);
+  if (!merged_rotation_stats.ok()) return merged_rotation_stats.status();
+  const nlohmann::json frontend_rotation = rotation_json(*frontend_rotation_stats);
+  const nlohmann::json merged_rotation = rotation_json(*merged_rotation_stats);
 
   // Keyframe positions within each processing tile, rigidly aligned per tile: the shape
   // error the poses bring into the map (before and after merge).
@@ -312,8 +364,8 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
                      {"relative_merged", *merged_relative},
                      {"inter_session_frontend", *frontend_agreement},
                      {"inter_session_merged", *merged_agreement},
-                     {"rotation_frontend", *frontend_rotation},
-                     {"rotation_merged", *merged_rotation},
+                     {"rotation_frontend", frontend_rotation},
+                     {"rotation_merged", merged_rotation},
                      {"registration_success", merged_ate ? nlohmann::json(result.registration_success())
                                                          : nlohmann::json()},
                      {"tiles_merged", result.tiles_merged},
@@ -432,6 +484,11 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
     }
     report.pictures.push_back(f1_png);
   }
+  if (absl::Status s = SaveRotationErrorPicture(*frontend_rotation_stats, *merged_rotation_stats,
+                                                (out / "rotation_error.png").string(), &report);
+      !s.ok()) {
+    return s;
+  }
 
   // Summary table and report.md.
   std::string& t = report.summary_table;
@@ -475,8 +532,8 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
                           (*stats)["max_m"].get<double>(), (*stats)["pairs"].get<int64_t>(),
                           (*stats)["radius_m"].get<double>());
   }
-  for (const auto& [name, stats] : {std::pair{"keyframe rotation error, frontend", &*frontend_rotation},
-                                     std::pair{"keyframe rotation error, merged", &*merged_rotation}}) {
+  for (const auto& [name, stats] : {std::pair{"keyframe rotation error, frontend", &frontend_rotation},
+                                     std::pair{"keyframe rotation error, merged", &merged_rotation}}) {
     if (!stats->is_object()) continue;
     absl::StrAppendFormat(&t, "  %-34s roll %.2f, pitch %.2f, yaw %.2f mrad (mean absolute), rms %.2f mrad\n", name,
                           (*stats)["roll_mean_abs_mrad"].get<double>(), (*stats)["pitch_mean_abs_mrad"].get<double>(),
@@ -530,6 +587,7 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
   md << "# semedge evaluation\n\n```\n" << t << "```\n\n";
   md << "![map](map.png)\n\n![keyframe errors](keyframe_error_histogram.png)\n\n";
   if (merged_ate) md << "![merged keyframe errors](merged_keyframe_error_histogram.png)\n\n";
+  if (fs::exists(out / "rotation_error.png")) md << "![keyframe orientation errors](rotation_error.png)\n\n";
   if (absolute) {
     md << "![map edges](map_edges.png)\n\n![edge errors](edge_error_histogram.png)\n\n"
        << "![F1 against threshold](f1_threshold.png)\n\n";
