@@ -1462,7 +1462,7 @@ std::string MergeSummary::BriefReport() const {
       "accepted "
       "(after the pose graph: rms %.3f m, %.4f rad)\n"
       "  pose graph: %d submap links (%d left out), %d rounds, %d iterations, cost %.1f -> %.1f; "
-      "keyframes in %d groups joined by GPS alone (the largest %d)\n"
+      "keyframes in %d groups joined by GPS alone (the largest %d; nearest %.1f m apart)\n"
       "  bundle: %d landmarks (%d merged, %d merges refused), %d observations (%d across sessions, "
       "%d removed), "
       "%d iterations, cost %.1f -> %.1f, rms %.3f px\n"
@@ -1491,6 +1491,7 @@ std::string MergeSummary::BriefReport() const {
       pose_graph_final_cost,
       num_joined_groups,
       largest_group_keyframes,
+      nearest_group_gap_m,
       num_landmarks,
       num_landmarks_merged,
       num_landmark_merges_refused,
@@ -1564,6 +1565,9 @@ absl::StatusOr<LoopClosureSet> MergeCore::FindLoopClosures(const MergeRequest& r
 struct JoinedGroups {
   int count = 0;
   int largest_keyframes = 0;
+  // Per node, its group (a submap index standing for it), and the largest group.
+  std::vector<int> group_of_node;
+  int largest = -1;
 };
 
 JoinedGroups CountJoinedGroups(const Prepared& prepared, const std::vector<Closure>& closures) {
@@ -1585,9 +1589,31 @@ JoinedGroups CountJoinedGroups(const Prepared& prepared, const std::vector<Closu
   JoinedGroups groups;
   groups.count = static_cast<int>(keyframes_of_group.size());
   for (const auto& [group, keyframes] : keyframes_of_group) {
+    if (keyframes > groups.largest_keyframes) groups.largest = group;
     groups.largest_keyframes = std::max(groups.largest_keyframes, keyframes);
   }
+  for (const Node& node : prepared.nodes) groups.group_of_node.push_back(root(node.submap));
   return groups;
+}
+
+// The horizontal distance between the nearest two keyframes of different groups at
+// `variables`, m; 0 with one group.
+double NearestGroupGapM(const JoinedGroups& groups, const Variables& variables) {
+  if (groups.count < 2) return 0.0;
+  // Every pair of groups has a member outside the largest group: from those keyframes to
+  // every keyframe of another group.
+  double nearest_squared_m2 = std::numeric_limits<double>::infinity();
+  for (size_t a = 0; a < groups.group_of_node.size(); ++a) {
+    if (groups.group_of_node[a] == groups.largest) continue;
+    const std::array<double, 3>& position_a = variables.poses[a].translation_m;
+    for (size_t b = 0; b < groups.group_of_node.size(); ++b) {
+      if (groups.group_of_node[b] == groups.group_of_node[a]) continue;
+      const std::array<double, 3>& position_b = variables.poses[b].translation_m;
+      nearest_squared_m2 = std::min(nearest_squared_m2, std::pow(position_b[0] - position_a[0], 2) +
+                                                            std::pow(position_b[1] - position_a[1], 2));
+    }
+  }
+  return std::sqrt(nearest_squared_m2);
 }
 
 absl::StatusOr<MergeResult> MergeCore::Optimize(const MergeRequest& request,
@@ -1685,6 +1711,7 @@ absl::StatusOr<MergeResult> MergeCore::Optimize(const MergeRequest& request,
     summary.bundle_seconds = SecondsSince(stage_start);
   }
   summary.success = relaxed && bundled;
+  summary.nearest_group_gap_m = NearestGroupGapM(groups, variables);
 
   for (size_t n = 0; n < prepared.nodes.size(); ++n) {
     AlignedKeyframe keyframe;

@@ -166,6 +166,10 @@ struct MergeSummary {
   int num_joined_groups = 0;
   // Keyframes of the largest group.
   int largest_group_keyframes = 0;
+  // With several groups: the horizontal distance between the nearest two keyframes of
+  // different groups, m (0 with one group). Metres: sessions on one road that no closure
+  // joined; tens or hundreds: roads of the tile that meet only beyond its margin.
+  double nearest_group_gap_m = 0.0;
   // Of the accepted closures after the pose graph: root mean square translation error, m,
   // and rotation error, rad.
   double closure_rms_translation_m = 0.0;

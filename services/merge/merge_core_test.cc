@@ -9,6 +9,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <limits>
 #include <random>
 #include <set>
 
@@ -356,6 +357,7 @@ TEST_F(MergeCoreSimTest, CountsTheGroupsThatOnlyGpsPlaces) {
   ASSERT_TRUE(joined.ok()) << joined.status();
   EXPECT_EQ(joined->summary.num_joined_groups, 1);
   EXPECT_EQ(joined->summary.largest_group_keyframes, joined->summary.num_keyframes);
+  EXPECT_EQ(joined->summary.nearest_group_gap_m, 0.0);
   ASSERT_EQ(joined->summary.num_submap_links, 2) << "each session's two submaps are joined by odometry";
 
   // Without the closures between the sessions, each session is a group of its own.
@@ -380,6 +382,19 @@ TEST_F(MergeCoreSimTest, CountsTheGroupsThatOnlyGpsPlaces) {
     largest = std::max(largest, keyframes);
   }
   EXPECT_EQ(apart->summary.largest_group_keyframes, largest);
+  // The two sessions drive one road: their groups lie metres apart, not the tens of metres
+  // of roads that meet beyond the margin. Each keyframe of the smaller group is at least
+  // as far from the other group as the nearest pair.
+  EXPECT_GT(apart->summary.nearest_group_gap_m, 0.0);
+  EXPECT_LT(apart->summary.nearest_group_gap_m, 8.0);
+  double nearest_m = std::numeric_limits<double>::infinity();
+  for (const AlignedKeyframe& a : apart->keyframes) {
+    for (const AlignedKeyframe& b : apart->keyframes) {
+      if (a.session_id == b.session_id) continue;
+      nearest_m = std::min(nearest_m, (a.tile_from_vehicle.translation - b.tile_from_vehicle.translation).head<2>().norm());
+    }
+  }
+  EXPECT_NEAR(apart->summary.nearest_group_gap_m, nearest_m, 1e-9);
 }
 
 TEST_F(MergeCoreSimTest, RejectsInjectedWrongClosures) {

@@ -54,6 +54,7 @@ std::string TileMerger::Outcome::StatsJson() const {
       {"closures_accepted", summary.num_closures_accepted},
       {"joined_groups", summary.num_joined_groups},
       {"largest_group_keyframes", summary.largest_group_keyframes},
+      {"nearest_group_gap_m", summary.nearest_group_gap_m},
       {"inter_session_pairs_tried", inter_tried},
       {"inter_session_closures_accepted", inter_accepted},
       {"landmarks_merged", summary.num_landmarks_merged},

@@ -281,6 +281,8 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
           {"tile", key.ToString()}, {"keyframes", tile.num_points}, {"mean_m", tile.mean_m}, {"max_m", tile.max_m}};
       const auto groups = result.joined_groups.find(key.ToString());
       if (groups != result.joined_groups.end()) entry["joined_groups"] = groups->second;
+      const auto gap = result.nearest_group_gap_m.find(key.ToString());
+      if (gap != result.nearest_group_gap_m.end()) entry["nearest_group_gap_m"] = gap->second;
       per_tile.push_back(std::move(entry));
     }
     return nlohmann::json{{"mean_m", stats.mean_m}, {"median_m", stats.median_m}, {"rmse_m", stats.rmse_m},
@@ -518,6 +520,9 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
       std::string groups;
       if (tile.contains("joined_groups") && tile["joined_groups"].get<int>() > 1) {
         groups = absl::StrFormat("; merged in %d groups joined by GPS alone", tile["joined_groups"].get<int>());
+        if (tile.contains("nearest_group_gap_m")) {
+          absl::StrAppendFormat(&groups, ", %.0f m apart at the nearest", tile["nearest_group_gap_m"].get<double>());
+        }
       }
       worst.push_back(absl::StrFormat("%s %.3f m (%d keyframes%s)", tile["tile"].get<std::string>(),
                                       tile["mean_m"].get<double>(), tile["keyframes"].get<int64_t>(), groups));

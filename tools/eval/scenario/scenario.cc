@@ -143,6 +143,9 @@ absl::Status AddMergeStats(const geo::TileKey& tile, const std::string& stats_js
   if (!stats.is_object()) return absl::DataLossError(absl::StrCat("tiles.merge_stats: not a JSON object: ", stats_json));
   ++result->tiles_merged;
   if (stats.contains("joined_groups")) result->joined_groups[tile.ToString()] = stats.value("joined_groups", 0);
+  if (stats.value("joined_groups", 0) > 1 && stats.contains("nearest_group_gap_m")) {
+    result->nearest_group_gap_m[tile.ToString()] = stats.value("nearest_group_gap_m", 0.0);
+  }
   result->inter_session_pairs_tried += stats.value("inter_session_pairs_tried", int64_t{0});
   result->inter_session_closures_accepted += stats.value("inter_session_closures_accepted", int64_t{0});
   return absl::OkStatus();

@@ -138,6 +138,9 @@ struct ScenarioResult {
   // Per merged tile ("z/x/y"), the groups of its keyframes that only GPS places relative to
   // each other (MergeSummary::num_joined_groups).
   std::map<std::string, int> joined_groups;
+  // ... and, where there are several, how far apart their nearest keyframes are, m
+  // (MergeSummary::nearest_group_gap_m).
+  std::map<std::string, double> nearest_group_gap_m;
   // Accepted closures between sessions per keyframe pair tried (DESIGN.md, Evaluation).
   double registration_success() const {
     return inter_session_pairs_tried > 0
