@@ -8,8 +8,17 @@ namespace semedge::merge {
 
 namespace {
 
-// The distance of two descriptors, word by word; inlined into each variant of FillDistances
-// below, so that __builtin_popcountll becomes the instruction where the variant may use it.
+#if defined(__x86_64__)
+// The compiler builds the function twice, with the POPCNT instruction (every x86-64 processor
+// since 2008-2011) and without (where __builtin_popcountll is a library call, several times
+// slower), and the loader picks the one the processor runs.
+#define SEMEDGE_POPCNT_CLONES __attribute__((target_clones("popcnt", "default")))
+#else
+#define SEMEDGE_POPCNT_CLONES
+#endif
+
+// The distance of two descriptors, word by word; inlined into each build of FillDistances
+// below, so that __builtin_popcountll becomes the instruction where that build may use it.
 __attribute__((always_inline)) inline int DistanceOfWords(const submap::Descriptor& a, const submap::Descriptor& b) {
   int distance = 0;
   for (int word = 0; word < submap::kDescriptorBytes / 8; ++word) {
@@ -23,37 +32,12 @@ __attribute__((always_inline)) inline int DistanceOfWords(const submap::Descript
 }
 
 // The distance matrix, row q holding query q's distances to every reference descriptor.
-void FillDistancesPortable(const std::vector<const submap::Descriptor*>& query,
-                           const std::vector<const submap::Descriptor*>& reference,
-                           int* distances) {
+SEMEDGE_POPCNT_CLONES void FillDistances(const std::vector<const submap::Descriptor*>& query,
+                                         const std::vector<const submap::Descriptor*>& reference,
+                                         int* distances) {
   for (const submap::Descriptor* q : query) {
     for (const submap::Descriptor* r : reference) *distances++ = DistanceOfWords(*q, *r);
   }
-}
-
-#if defined(__x86_64__)
-// The same with the POPCNT instruction (every x86-64 processor since 2008-2011; the portable
-// build's __builtin_popcountll is a library call, several times slower).
-__attribute__((target("popcnt"))) void FillDistancesPopcnt(const std::vector<const submap::Descriptor*>& query,
-                                                            const std::vector<const submap::Descriptor*>& reference,
-                                                            int* distances) {
-  for (const submap::Descriptor* q : query) {
-    for (const submap::Descriptor* r : reference) *distances++ = DistanceOfWords(*q, *r);
-  }
-}
-#endif
-
-void FillDistances(const std::vector<const submap::Descriptor*>& query,
-                   const std::vector<const submap::Descriptor*>& reference,
-                   int* distances) {
-#if defined(__x86_64__)
-  static const bool has_popcnt = __builtin_cpu_supports("popcnt");
-  if (has_popcnt) {
-    FillDistancesPopcnt(query, reference, distances);
-    return;
-  }
-#endif
-  FillDistancesPortable(query, reference, distances);
 }
 
 }  // namespace
