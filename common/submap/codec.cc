@@ -459,6 +459,9 @@ absl::StatusOr<v1::Submap> ToProto(const Submap& submap) {
   out.set_vehicle_id(submap.vehicle_id);
   out.set_session_id(submap.session_id);
   out.set_sequence(submap.sequence);
+  SEMEDGE_RETURN_IF_ERROR(CheckDescriptorBits(submap.descriptor_bits));
+  if (submap.descriptor_bits != kDescriptorBits) out.set_descriptor_bits(static_cast<uint32_t>(submap.descriptor_bits));
+  const size_t descriptor_bytes = static_cast<size_t>(submap.descriptor_bits / 8);
   SEMEDGE_RETURN_IF_ERROR(EncodeCalibration(submap.calibration, out.mutable_calibration()));
 
   v1::AnchorPose* anchor = out.mutable_anchor();
@@ -494,7 +497,11 @@ absl::StatusOr<v1::Submap> ToProto(const Submap& submap) {
     std::copy(q, q + 3, previous);
     landmarks.emplace_back(static_cast<double>(q[0]) / kMm, static_cast<double>(q[1]) / kMm,
                            static_cast<double>(q[2]) / kMm);
-    lm_out->set_orb_descriptor(lm.descriptor.data(), lm.descriptor.size());
+    if (std::any_of(lm.descriptor.begin() + descriptor_bytes, lm.descriptor.end(), [](uint8_t b) { return b != 0; })) {
+      return absl::InvalidArgumentError(absl::StrCat("landmarks[", i, "].descriptor: bits set beyond descriptor_bits (",
+                                                     submap.descriptor_bits, ")"));
+    }
+    lm_out->set_orb_descriptor(lm.descriptor.data(), descriptor_bytes);
   }
   SEMEDGE_RETURN_IF_ERROR(EncodeKeyframes(submap, landmarks, &out));
   if (submap.format_version >= kFirstStreamVersion) SEMEDGE_RETURN_IF_ERROR(PackStreams(&out));
@@ -530,6 +537,8 @@ absl::StatusOr<Submap> FromProto(const v1::Submap& message, const CodecOptions& 
   out.vehicle_id = in.vehicle_id();
   out.session_id = in.session_id();
   out.sequence = in.sequence();
+  SEMEDGE_ASSIGN_OR_RETURN(out.descriptor_bits, DescriptorBitsOf(in));
+  const size_t descriptor_bytes = static_cast<size_t>(out.descriptor_bits / 8);
   out.calibration = DecodeCalibration(in.calibration());
   const v1::AnchorPose& anchor = in.anchor();
   out.anchor.latitude_deg = anchor.latitude_deg();
@@ -556,9 +565,9 @@ absl::StatusOr<Submap> FromProto(const v1::Submap& message, const CodecOptions& 
       SEMEDGE_ASSIGN_OR_RETURN(int64_t value, position[axis].Add(delta[axis], p.Field("position_delta_mm")));
       out.landmarks[i].position_in_anchor[axis] = static_cast<double>(value) / kMm;
     }
-    if (lm.orb_descriptor().size() != kDescriptorBytes) {
+    if (lm.orb_descriptor().size() != descriptor_bytes) {
       return absl::InvalidArgumentError(absl::StrCat(p.Field("orb_descriptor").ToString(), ": ", lm.orb_descriptor().size(),
-                                                     " bytes, need ", kDescriptorBytes));
+                                                     " bytes, need ", descriptor_bytes));
     }
     std::copy(lm.orb_descriptor().begin(), lm.orb_descriptor().end(), out.landmarks[i].descriptor.begin());
   }

@@ -119,6 +119,62 @@ TEST(Codec, CompressesRealisticSubmapsToTensOfKilobytes) {
   EXPECT_LT(blob->size(), 400'000u);
 }
 
+// A submap that sends 128 descriptor bits sends 16 bytes per landmark fewer, in every format
+// version, and decodes to the same descriptors with the rest zero.
+TEST(Codec, SendsOnlyTheDescriptorBitsOfTheSubmap) {
+  for (int version = kOldestFormatVersion; version <= kFormatVersion; ++version) {
+    SCOPED_TRACE(version);
+    Submap full = RandomSubmap(RandomSubmapOptions());
+    full.format_version = version;
+    Submap half = full;
+    KeepDescriptorBits(128, &half);
+    ASSERT_TRUE(Validate(half).ok()) << Validate(half);
+    const absl::StatusOr<v1::Submap> full_message = ToProto(full);
+    const absl::StatusOr<v1::Submap> half_message = ToProto(half);
+    ASSERT_TRUE(full_message.ok() && half_message.ok());
+    EXPECT_EQ(full_message->descriptor_bits(), 0u);
+    EXPECT_EQ(half_message->descriptor_bits(), 128u);
+    // Less the field itself and the framing of the shorter bytes.
+    const size_t saved = full_message->ByteSizeLong() - half_message->ByteSizeLong();
+    EXPECT_LE(saved, 16 * full.landmarks.size());
+    EXPECT_GE(saved, 16 * full.landmarks.size() - 8);
+    const absl::StatusOr<Submap> decoded = FromProto(*half_message);
+    ASSERT_TRUE(decoded.ok()) << decoded.status();
+    EXPECT_EQ(decoded->descriptor_bits, 128);
+    ExpectNear(half, *decoded);
+    // Descriptors are incompressible bits: the compressed blob is about as much smaller.
+    const size_t full_blob = EncodeCompressed(full)->size();
+    const size_t half_blob = EncodeCompressed(half)->size();
+    EXPECT_GT(full_blob - half_blob, 15 * full.landmarks.size());
+  }
+}
+
+TEST(Codec, NamesDescriptorLengthErrors) {
+  Submap submap = RandomSubmap(RandomSubmapOptions());
+  submap.descriptor_bits = 128;  // the tails still hold their bits
+  EXPECT_EQ(ToProto(submap).status().message(), "landmarks[0].descriptor: bits set beyond descriptor_bits (128)");
+  submap.descriptor_bits = 96;
+  EXPECT_EQ(ToProto(submap).status().message(), "descriptor_bits: 96 is not a multiple of 64 from 64 to 256");
+
+  KeepDescriptorBits(64, &submap);
+  v1::Submap message = *ToProto(submap);
+  message.set_descriptor_bits(320);
+  EXPECT_EQ(FromProto(message).status().message(), "descriptor_bits: 320 is not a multiple of 64 from 64 to 256");
+  // Version 3: the descriptors' bytes must be a whole number of descriptors of the length
+  // the submap says.
+  const size_t bytes = 8 * submap.landmarks.size();
+  ASSERT_NE(bytes % 24, 0u);
+  message = *ToProto(submap);
+  message.set_descriptor_bits(192);
+  EXPECT_EQ(FromProto(message).status().message(),
+            absl::StrCat("landmark_descriptors: ", bytes, " bytes, not a multiple of 24"));
+  // Version 2: each descriptor as long as the submap says.
+  submap.format_version = 2;
+  message = *ToProto(submap);
+  message.set_descriptor_bits(128);
+  EXPECT_EQ(FromProto(message).status().message(), "landmarks[0].orb_descriptor: 8 bytes, need 16");
+}
+
 // Format version 2 codes a keypoint against its landmark's projection: where keypoints lie
 // within a pixel of it, as bundle adjustment leaves them, the observations take far fewer
 // bytes, and both versions decode to the same keypoints.

@@ -9,6 +9,7 @@
 #include "absl/strings/str_cat.h"
 #include "common/submap/field_path.h"
 #include "common/submap/range_coder.h"
+#include "common/submap/validate.h"
 #include "common/util/status_macros.h"
 
 namespace semedge::submap {
@@ -341,6 +342,13 @@ absl::Status UnpackKeyframes(const CodecOptions& options, v1::Submap* message) {
 
 }  // namespace
 
+absl::StatusOr<int> DescriptorBitsOf(const v1::Submap& message) {
+  if (message.descriptor_bits() == 0) return kDescriptorBits;
+  const int bits = static_cast<int>(std::min<uint32_t>(message.descriptor_bits(), std::numeric_limits<int>::max()));
+  SEMEDGE_RETURN_IF_ERROR(CheckDescriptorBits(bits));
+  return bits;
+}
+
 absl::Status PackStreams(v1::Submap* message) {
   std::string keyframe_stream;
   std::string contour_stream;
@@ -348,14 +356,16 @@ absl::Status PackStreams(v1::Submap* message) {
 
   RangeEncoder landmark_encoder;
   LandmarkModels lm;
+  SEMEDGE_ASSIGN_OR_RETURN(const int bits, DescriptorBitsOf(*message));
+  const size_t descriptor_bytes = static_cast<size_t>(bits / 8);
   std::string descriptors;
-  descriptors.reserve(static_cast<size_t>(message->landmarks_size()) * kDescriptorBytes);
+  descriptors.reserve(static_cast<size_t>(message->landmarks_size()) * descriptor_bytes);
   for (int i = 0; i < message->landmarks_size(); ++i) {
     const v1::Landmark& landmark = message->landmarks(i);
-    if (landmark.orb_descriptor().size() != kDescriptorBytes) {
+    if (landmark.orb_descriptor().size() != descriptor_bytes) {
       return absl::InvalidArgumentError(absl::StrCat("landmarks[", i, "].orb_descriptor: ",
                                                      landmark.orb_descriptor().size(), " bytes, need ",
-                                                     kDescriptorBytes));
+                                                     descriptor_bytes));
     }
     lm.position_delta[0].Encode(landmark.position_delta_x_mm(), &landmark_encoder);
     lm.position_delta[1].Encode(landmark.position_delta_y_mm(), &landmark_encoder);
@@ -378,12 +388,14 @@ absl::Status UnpackStreams(const CodecOptions& options, v1::Submap* message) {
                                                    message->format_version(), " sends them in ",
                                                    keyframes ? "keyframe_stream" : "landmark_stream"));
   }
+  SEMEDGE_ASSIGN_OR_RETURN(const int bits, DescriptorBitsOf(*message));
+  const size_t descriptor_bytes = static_cast<size_t>(bits / 8);
   const std::string& descriptors = message->landmark_descriptors();
-  if (descriptors.size() % kDescriptorBytes != 0) {
+  if (descriptors.size() % descriptor_bytes != 0) {
     return absl::InvalidArgumentError(absl::StrCat("landmark_descriptors: ", descriptors.size(),
-                                                   " bytes, not a multiple of ", kDescriptorBytes));
+                                                   " bytes, not a multiple of ", descriptor_bytes));
   }
-  const size_t num_landmarks = descriptors.size() / kDescriptorBytes;
+  const size_t num_landmarks = descriptors.size() / descriptor_bytes;
   if (num_landmarks > options.max_landmarks) {
     return absl::InvalidArgumentError(absl::StrCat("landmark_descriptors: ", num_landmarks,
                                                    " landmarks, more than max_landmarks (", options.max_landmarks, ")"));
@@ -403,7 +415,7 @@ absl::Status UnpackStreams(const CodecOptions& options, v1::Submap* message) {
     landmark->set_position_delta_x_mm(static_cast<int32_t>(delta[0]));
     landmark->set_position_delta_y_mm(static_cast<int32_t>(delta[1]));
     landmark->set_position_delta_z_mm(static_cast<int32_t>(delta[2]));
-    landmark->set_orb_descriptor(descriptors.substr(i * kDescriptorBytes, kDescriptorBytes));
+    landmark->set_orb_descriptor(descriptors.substr(i * descriptor_bytes, descriptor_bytes));
   }
   SEMEDGE_RETURN_IF_ERROR(landmarks_in.Finish(absl::StrCat("the positions of ", num_landmarks, " landmarks")));
   SEMEDGE_RETURN_IF_ERROR(UnpackKeyframes(options, message));

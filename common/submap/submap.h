@@ -1,5 +1,6 @@
 #pragma once
 
+#include <algorithm>
 #include <array>
 #include <cstdint>
 #include <optional>
@@ -20,7 +21,13 @@ namespace semedge::submap {
 inline constexpr int kFormatVersion = 3;
 inline constexpr int kOldestFormatVersion = 1;
 inline constexpr int kDescriptorBytes = 32;
+// A submap may send only the first bits of each descriptor (Submap::descriptor_bits): a
+// multiple of kDescriptorBitStep up to 8 * kDescriptorBytes.
+inline constexpr int kDescriptorBits = 8 * kDescriptorBytes;
+inline constexpr int kDescriptorBitStep = 64;
 
+// A descriptor as 32 bytes whatever a submap sends of it: the bits beyond its submap's
+// descriptor_bits are zero.
 using Descriptor = std::array<uint8_t, kDescriptorBytes>;
 using SemanticClass = v1::SemanticClass;
 
@@ -95,6 +102,23 @@ struct Submap {
   AnchorPose anchor;
   std::vector<Keyframe> keyframes;
   std::vector<Landmark> landmarks;
+  // Bits of each landmark's descriptor that the submap sends: the first ones, the others
+  // zero (a smaller upload; matching then compares fewer bits).
+  int descriptor_bits = kDescriptorBits;
 };
+
+// Whether `bits` is a descriptor length a submap may send.
+inline bool IsDescriptorBits(int bits) {
+  return bits >= kDescriptorBitStep && bits <= kDescriptorBits && bits % kDescriptorBitStep == 0;
+}
+
+// Keeps the first `bits` of every landmark descriptor (IsDescriptorBits) and clears the
+// others; Submap::descriptor_bits becomes `bits`.
+inline void KeepDescriptorBits(int bits, Submap* submap) {
+  submap->descriptor_bits = bits;
+  for (Landmark& landmark : submap->landmarks) {
+    std::fill(landmark.descriptor.begin() + bits / 8, landmark.descriptor.end(), uint8_t{0});
+  }
+}
 
 }  // namespace semedge::submap

@@ -205,8 +205,17 @@ absl::Status CheckFormatVersion(int version) {
   return absl::OkStatus();
 }
 
+absl::Status CheckDescriptorBits(int bits) {
+  if (!IsDescriptorBits(bits)) {
+    return Invalid(FieldPath("descriptor_bits"), absl::StrCat(bits, " is not a multiple of ", kDescriptorBitStep,
+                                                              " from ", kDescriptorBitStep, " to ", kDescriptorBits));
+  }
+  return absl::OkStatus();
+}
+
 absl::Status Validate(const Submap& submap, const ValidationLimits& limits) {
   SEMEDGE_RETURN_IF_ERROR(CheckFormatVersion(submap.format_version));
+  SEMEDGE_RETURN_IF_ERROR(CheckDescriptorBits(submap.descriptor_bits));
   SEMEDGE_RETURN_IF_ERROR(CheckId(FieldPath("submap_id"), submap.submap_id, limits.max_id_length));
   SEMEDGE_RETURN_IF_ERROR(CheckId(FieldPath("vehicle_id"), submap.vehicle_id, limits.max_id_length));
   SEMEDGE_RETURN_IF_ERROR(CheckId(FieldPath("session_id"), submap.session_id, limits.max_id_length));
@@ -238,6 +247,11 @@ absl::Status Validate(const Submap& submap, const ValidationLimits& limits) {
       const FieldPath landmark = landmarks.Index(i);
       return Invalid(landmark.Field("position_in_anchor"),
                      absl::StrCat(position.norm(), " m from the anchor, at most ", limits.max_distance_from_anchor_m));
+    }
+    const Descriptor& descriptor = submap.landmarks[i].descriptor;
+    if (std::any_of(descriptor.begin() + submap.descriptor_bits / 8, descriptor.end(), [](uint8_t b) { return b != 0; })) {
+      return Invalid(landmarks.Index(i).Field("descriptor"),
+                     absl::StrCat("bits set beyond descriptor_bits (", submap.descriptor_bits, ")"));
     }
   }
   for (size_t i = 0; i < submap.keyframes.size(); ++i) {

@@ -48,6 +48,10 @@ absl::Status Validate(const Submap& submap, const ValidationLimits& limits = Val
 // kFormatVersion), else INVALID_ARGUMENT naming format_version; the codec checks it first.
 absl::Status CheckFormatVersion(int version);
 
+// OK for a descriptor length a submap may send (IsDescriptorBits), else INVALID_ARGUMENT
+// naming descriptor_bits.
+absl::Status CheckDescriptorBits(int bits);
+
 // `codec` with the counts that its decode admits (CodecOptions::max_keyframes, ...) set to
 // those that `limits` admits, so that a decode refuses early only what Validate would refuse.
 CodecOptions WithCountLimits(CodecOptions codec, const ValidationLimits& limits);

@@ -17,7 +17,10 @@
 
 namespace semedge::merge {
 
-int HammingDistance(const submap::Descriptor& a, const submap::Descriptor& b);
+// The distance of the first `bits` of two descriptors (a multiple of 64: the bits that both
+// submaps send, submap::Submap::descriptor_bits).
+int HammingDistance(const submap::Descriptor& a, const submap::Descriptor& b,
+                    int bits = submap::kDescriptorBits);
 
 struct DescriptorMatch {
   int query_index = 0;
@@ -30,6 +33,7 @@ class DescriptorMatcher {
  public:
   struct Options {
     // Largest accepted distance, bits (of 256; unrelated descriptors differ by about 128).
+    // Descriptors compared on fewer bits take it in proportion (MaxDistanceBits).
     int max_distance_bits = 64;
     // The best distance must be below this fraction of the second best (Lowe's ratio test).
     double max_ratio = 0.8;
@@ -37,13 +41,16 @@ class DescriptorMatcher {
     bool mutual_check = true;
 
     absl::Status Validate() const;
+    // max_distance_bits for descriptors compared on their first `bits`.
+    int MaxDistanceBits(int bits) const;
   };
 
   // Matches in increasing query index; ties in distance go to the lower index, so the
-  // result depends only on the inputs.
+  // result depends only on the inputs. Descriptors are compared on their first `bits` (a
+  // multiple of 64: the fewer that the two submaps send).
   static std::vector<DescriptorMatch> Match(const std::vector<const submap::Descriptor*>& query,
                                             const std::vector<const submap::Descriptor*>& reference,
-                                            const Options& options);
+                                            const Options& options, int bits = submap::kDescriptorBits);
 };
 
 }  // namespace semedge::merge

@@ -1,5 +1,6 @@
 #include "services/merge/descriptor_matcher.h"
 
+#include <algorithm>
 #include <random>
 
 #include <gtest/gtest.h>
@@ -27,6 +28,46 @@ TEST(HammingDistance, CountsDifferingBits) {
   submap::Descriptor b = a;
   for (uint8_t& byte : b) byte = static_cast<uint8_t>(~byte);
   EXPECT_EQ(HammingDistance(a, b), 256);
+}
+
+// Descriptors of a submap that sends 128 bits end in zeros: compared on the first 128 bits,
+// a full descriptor's other bits do not count.
+TEST(HammingDistance, ComparesTheFirstBits) {
+  std::mt19937 random(5);
+  const submap::Descriptor a = RandomDescriptor(&random);
+  submap::Descriptor cut = Flipped(a, 3);  // bytes 0, 7, 14
+  std::fill(cut.begin() + 16, cut.end(), uint8_t{0});
+  EXPECT_EQ(HammingDistance(a, cut, 128), 3);
+  EXPECT_EQ(HammingDistance(a, cut, 64), 2);
+  EXPECT_GT(HammingDistance(a, cut), 3 + 40);  // a's other 128 bits against zeros
+}
+
+TEST(DescriptorMatcher, MatchesOnTheFirstBitsWithTheLimitInProportion) {
+  std::mt19937 random(6);
+  std::vector<submap::Descriptor> reference(50);
+  for (submap::Descriptor& d : reference) d = RandomDescriptor(&random);
+  // 20 and 40 bits flipped in the first 128 (Flipped spreads bit k over bytes 7k mod 32;
+  // pick flips in the first half only), the rest cleared as a 128-bit submap sends it.
+  auto cut_copy = [&](const submap::Descriptor& d, int flips) {
+    submap::Descriptor copy = d;
+    for (int k = 0; k < flips; ++k) copy[k % 16] ^= static_cast<uint8_t>(1 << ((k / 16) % 8));
+    std::fill(copy.begin() + 16, copy.end(), uint8_t{0});
+    return copy;
+  };
+  const std::vector<submap::Descriptor> query = {cut_copy(reference[3], 20), cut_copy(reference[9], 40)};
+  std::vector<const submap::Descriptor*> query_pointers;
+  std::vector<const submap::Descriptor*> reference_pointers;
+  for (const submap::Descriptor& d : query) query_pointers.push_back(&d);
+  for (const submap::Descriptor& d : reference) reference_pointers.push_back(&d);
+  const DescriptorMatcher::Options options;  // 64 of 256 bits: 32 of 128
+  EXPECT_EQ(options.MaxDistanceBits(128), 32);
+  const std::vector<DescriptorMatch> matches = DescriptorMatcher::Match(query_pointers, reference_pointers, options, 128);
+  ASSERT_EQ(matches.size(), 1u);  // 40 of 128 bits is beyond the limit
+  EXPECT_EQ(matches[0].query_index, 0);
+  EXPECT_EQ(matches[0].reference_index, 3);
+  EXPECT_EQ(matches[0].distance_bits, 20);
+  // On all 256 bits the cleared half puts every pair far apart.
+  EXPECT_TRUE(DescriptorMatcher::Match(query_pointers, reference_pointers, options).empty());
 }
 
 TEST(DescriptorMatcher, MatchesNoisyCopies) {

@@ -65,6 +65,11 @@ struct SubmapData {
   bool has_gps = false;
 };
 
+// The descriptor bits that two submaps both send: their descriptors are compared on these.
+int CommonDescriptorBits(const SubmapData& a, const SubmapData& b) {
+  return std::min(a.submap->descriptor_bits, b.submap->descriptor_bits);
+}
+
 // A keyframe taking part in the merge.
 struct Node {
   int submap = 0;
@@ -287,8 +292,7 @@ ClosureOutcome TryClosure(const Prepared& prepared,
 
   std::vector<const submap::Descriptor*> query_descriptors;
   for (const submap::Observation& observation : query.observations) {
-    query_descriptors.push_back(
-        &query_data.submap->landmarks[observation.landmark_index].descriptor);
+    query_descriptors.push_back(&query_data.submap->landmarks[observation.landmark_index].descriptor);
   }
   const std::vector<uint32_t> reference_landmarks =
       ReferenceLandmarks(reference_data, prepared.nodes[reference_node].keyframe, options);
@@ -297,7 +301,8 @@ ClosureOutcome TryClosure(const Prepared& prepared,
     reference_descriptors.push_back(&reference_data.submap->landmarks[index].descriptor);
   }
   const std::vector<DescriptorMatch> matches =
-      DescriptorMatcher::Match(query_descriptors, reference_descriptors, options.matching);
+      DescriptorMatcher::Match(query_descriptors, reference_descriptors, options.matching,
+                               CommonDescriptorBits(query_data, reference_data));
   closure->num_matches = static_cast<int>(matches.size());
   if (static_cast<int>(matches.size()) < std::max(options.min_pnp_inliers, 4))
     return ClosureOutcome::kTooFewMatches;
@@ -1085,9 +1090,11 @@ int MergeDuplicates(const Prepared& prepared,
             const int submap_b = submap_of[b];
             if (submap_b <= submap_a || linked.count({submap_a, submap_b}) == 0) continue;
             if ((position[a] - position[b]).norm() > radius_m) continue;
-            const int distance = HammingDistance(
-                prepared.submaps[submap_a].submap->landmarks[a - base[submap_a]].descriptor,
-                prepared.submaps[submap_b].submap->landmarks[b - base[submap_b]].descriptor);
+            const SubmapData& data_a = prepared.submaps[submap_a];
+            const SubmapData& data_b = prepared.submaps[submap_b];
+            const int distance = HammingDistance(data_a.submap->landmarks[a - base[submap_a]].descriptor,
+                                                 data_b.submap->landmarks[b - base[submap_b]].descriptor,
+                                                 CommonDescriptorBits(data_a, data_b));
             auto [entry, inserted] = best.emplace(
                 submap_b, std::make_tuple(distance, std::numeric_limits<int>::max(), b));
             if (inserted) continue;
@@ -1105,7 +1112,8 @@ int MergeDuplicates(const Prepared& prepared,
     }
     for (const auto& [submap_b, entry] : best) {
       const auto& [first, second, b] = entry;
-      if (first > options.matching.max_distance_bits) continue;
+      const int bits = CommonDescriptorBits(prepared.submaps[submap_a], prepared.submaps[submap_b]);
+      if (first > options.matching.MaxDistanceBits(bits)) continue;
       if (second != std::numeric_limits<int>::max() &&
           !(first < options.matching.max_ratio * second))
         continue;

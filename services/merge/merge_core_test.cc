@@ -221,6 +221,32 @@ TEST_F(MergeCoreSimTest, PullsTwoSessionsWithAKnownOffsetTogether) {
   EXPECT_GT(summary.num_inter_session_observations, 1000);
 }
 
+// Session B uploads the first 128 bits of each descriptor and A all 256: the merge compares
+// the 128 that both send. (Were A's other 128 bits compared with B's zeros, every distance
+// would grow by about 64 bits, beyond the limit, and no closure would be found.)
+TEST_F(MergeCoreSimTest, MatchesSessionsThatSendFewerDescriptorBits) {
+  std::vector<submap::Submap> cut = Shifted(kSessionB, Eigen::Vector3d(2.0, -1.5, 0.0));
+  for (submap::Submap& submap : cut) submap::KeepDescriptorBits(128, &submap);
+  std::vector<const submap::Submap*> submaps = testing::SubmapsOf(*recording_, {kSessionA});
+  for (const submap::Submap& submap : cut) submaps.push_back(&submap);
+  absl::StatusOr<MergeResult> result = MergeCore(MergeCore::Options{}).Merge(Request(submaps));
+  ASSERT_TRUE(result.ok()) << result.status();
+  ASSERT_TRUE(result->summary.success) << result->summary.reason;
+  const testing::ErrorStats after =
+      Relative(*result, testing::AlignedPoses(*result), kSessionA, kSessionB, false);
+  std::printf("%s\nrelative error B vs A, horizontal: %s\n", result->summary.BriefReport().c_str(),
+              after.ToString().c_str());
+  ASSERT_GE(after.count, 60);
+  // As PullsTwoSessionsWithAKnownOffsetTogether's bounds.
+  EXPECT_LT(after.median_m, 0.03);
+  EXPECT_LT(after.mean_m, 0.04);
+  int accepted = 0;
+  for (const SessionPairSummary& pair : result->summary.session_pairs) {
+    if (pair.session_a == kSessionA && pair.session_b == kSessionB) accepted = pair.num_accepted;
+  }
+  EXPECT_GT(accepted, 30);
+}
+
 // Pairs of keyframes of different sessions driving a road the opposite ways (truth: within
 // 6 m, headings over 150 deg apart): the error of their estimated horizontal offset.
 testing::ErrorStats OppositeDirectionError(const testing::PoseMap& estimated,

@@ -181,6 +181,46 @@ TEST_F(RecorderTest, SameSeedGivesTheSameBytes) {
   EXPECT_EQ(ReadFile(*root_ / "a" / "manifest.json"), ReadFile(*root_ / "b" / "manifest.json"));
 }
 
+// descriptor_bits = 128: the same drives, each descriptor cut to its first 16 bytes, 16
+// bytes a landmark fewer; anything else is refused by the option's name.
+TEST_F(RecorderTest, UploadsTheFirstDescriptorBits) {
+  ASSERT_TRUE(summary_->ok());
+  Recorder::Options options = Options();
+  options.descriptor_bits = 128;
+  absl::StatusOr<RecordSummary> cut = Recorder(options).Record(*spec_, *world_, (*root_ / "c").string());
+  ASSERT_TRUE(cut.ok()) << cut.status();
+  const std::vector<fs::path> a = SubmapFiles(*root_ / "a");
+  const std::vector<fs::path> c = SubmapFiles(*root_ / "c");
+  ASSERT_EQ(a.size(), c.size());
+  size_t landmarks = 0;
+  size_t bytes_a = 0;
+  size_t bytes_c = 0;
+  for (size_t i = 0; i < a.size(); ++i) {
+    const std::string blob_a = ReadFile(a[i]);
+    const std::string blob_c = ReadFile(c[i]);
+    bytes_a += blob_a.size();
+    bytes_c += blob_c.size();
+    absl::StatusOr<submap::Submap> full = submap::DecodeCompressed(blob_a);
+    absl::StatusOr<submap::Submap> half = submap::DecodeCompressed(blob_c);
+    ASSERT_TRUE(full.ok() && half.ok()) << c[i];
+    EXPECT_EQ(full->descriptor_bits, 256);
+    EXPECT_EQ(half->descriptor_bits, 128);
+    ASSERT_EQ(full->landmarks.size(), half->landmarks.size()) << c[i];
+    for (size_t j = 0; j < full->landmarks.size(); ++j) {
+      submap::Descriptor expected = full->landmarks[j].descriptor;
+      std::fill(expected.begin() + 16, expected.end(), uint8_t{0});
+      EXPECT_EQ(half->landmarks[j].descriptor, expected) << c[i] << " landmark " << j;
+    }
+    landmarks += full->landmarks.size();
+  }
+  ASSERT_GT(landmarks, 100u);
+  EXPECT_GT(bytes_a - bytes_c, 15 * landmarks);
+  EXPECT_LE(bytes_a - bytes_c, 17 * landmarks);
+
+  options.descriptor_bits = 100;
+  EXPECT_EQ(options.Validate().message(), "descriptor_bits: 100 is not a multiple of 64 from 64 to 256");
+}
+
 TEST_F(RecorderTest, ReplayStoresEverySubmap) {
   ASSERT_TRUE(summary_->ok());
   using db::testing::TestDatabase;

@@ -113,6 +113,9 @@ std::vector<Knob> Knobs() {
       {"landmarks_10_obs", "min_landmark_observations = 10: under 50 KB/km, but ~5 landmarks a keyframe starve cross-session matching",
        [](Recorder::Options* o) { o->min_landmark_observations = 10; }},
       {"landmarks_30m", "landmarks.max_range_m = 30", [](Recorder::Options* o) { o->landmarks.max_range_m = 30.0; }},
+      {"descriptors_128", "descriptor_bits = 128: the first half of each descriptor",
+       [](Recorder::Options* o) { o->descriptor_bits = 128; }},
+      {"descriptors_64", "descriptor_bits = 64", [](Recorder::Options* o) { o->descriptor_bits = 64; }},
       {"low", "landmarks of 10+ observations within 30 m, segments >= 300 px, 2 px tolerance", Low},
       {"lowest", "as low, keyframes every 12 m",
        [](Recorder::Options* o) {

@@ -46,6 +46,7 @@ ABSL_FLAG(double, jobs_timeout_s, 3600, "attached mode: give up when the stack's
 ABSL_FLAG(std::string, bin_dir, "", "where the service programs are (default: beside this program)");
 ABSL_FLAG(int, vehicles, 4, "vehicles uploading at once");
 ABSL_FLAG(int, threads, 2, "drives recorded in parallel");
+ABSL_FLAG(int, descriptor_bits, 256, "bits of each landmark descriptor the vehicles upload (64, 128, 192 or 256)");
 ABSL_FLAG(int, merge_workers, 2, "semedge-merge processes (services mode; attached mode starts none)");
 ABSL_FLAG(int, reconstruct_workers, 2, "semedge-reconstruct processes (services mode; attached mode starts none)");
 ABSL_FLAG(double, merge_margin_m, 40.0,
@@ -90,6 +91,7 @@ int Main(const char* argv0) {
   options.record.km_per_session = absl::GetFlag(FLAGS_km_per_session);
   options.record.gps.sigma_bias_m = absl::GetFlag(FLAGS_gps_sigma);
   options.record.threads = absl::GetFlag(FLAGS_threads);
+  options.record.descriptor_bits = absl::GetFlag(FLAGS_descriptor_bits);
   options.inproc = absl::GetFlag(FLAGS_inproc);
   absl::StatusOr<TruthForMap> truth_for_map =
       ParseTruthForMap(absl::GetFlag(FLAGS_reconstruct_from_truth));

@@ -33,6 +33,7 @@ ABSL_FLAG(double, keyframe_spacing_m, -1, "record: a keyframe every this many me
 ABSL_FLAG(double, contour_range_m, -1, "record: contours of ground up to this far ahead, m (0: all; default: the recorder's)");
 ABSL_FLAG(double, contour_epsilon_px, -1, "record: Douglas-Peucker tolerance of contours, px (default: the recorder's)");
 ABSL_FLAG(int, min_landmark_observations, -1, "record: landmarks with fewer inlier observations are not uploaded (default: the recorder's)");
+ABSL_FLAG(int, descriptor_bits, -1, "record: bits of each landmark descriptor uploaded, 64, 128, 192 or 256 (default: the recorder's)");
 ABSL_FLAG(bool, ground_scale, true,
           "record: the odometer's scale from the markings' ground motion between keyframes (else from GPS alone)");
 ABSL_FLAG(int, threads, 2, "record: drives recorded in parallel");
@@ -90,6 +91,7 @@ int Record() {
   if (absl::GetFlag(FLAGS_min_landmark_observations) >= 0) {
     options.min_landmark_observations = absl::GetFlag(FLAGS_min_landmark_observations);
   }
+  if (absl::GetFlag(FLAGS_descriptor_bits) >= 0) options.descriptor_bits = absl::GetFlag(FLAGS_descriptor_bits);
   if (absl::GetFlag(FLAGS_contour_epsilon_px) >= 0) {
     options.contours.simplify_epsilon_px = absl::GetFlag(FLAGS_contour_epsilon_px);
   }

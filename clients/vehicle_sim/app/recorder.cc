@@ -586,6 +586,7 @@ class SessionRecorder {
       }
     }
 
+    submap::KeepDescriptorBits(options_.descriptor_bits, &submap);
     stage_start = Clock::now();
     if (absl::Status valid = submap::Validate(submap); !valid.ok()) {
       return absl::InternalError(absl::StrCat("recorded submap ", submap.submap_id, " is invalid: ", valid.message()));
@@ -689,6 +690,11 @@ absl::Status Recorder::Options::Validate() const {
   if (!(keyframe_spacing_m > 0.1)) return absl::InvalidArgumentError("keyframe_spacing_m: need more than 0.1");
   if (!(tracking_spacing_m > 0.1)) return absl::InvalidArgumentError("tracking_spacing_m: need more than 0.1");
   if (threads < 1) return absl::InvalidArgumentError("threads: need at least 1");
+  if (!submap::IsDescriptorBits(descriptor_bits)) {
+    return absl::InvalidArgumentError(absl::StrCat("descriptor_bits: ", descriptor_bits, " is not a multiple of ",
+                                                   submap::kDescriptorBitStep, " from ", submap::kDescriptorBitStep,
+                                                   " to ", submap::kDescriptorBits));
+  }
   if (absl::Status s = drive.Validate(); !s.ok()) return s;
   if (absl::Status s = gps.Validate(); !s.ok()) return s;
   if (absl::Status s = ground_motion.Validate(); !s.ok()) return s;

@@ -117,6 +117,11 @@ class Recorder {
     // brings a drive under 50 KB/km but leaves about 5 landmarks a keyframe, too few for
     // registering sessions with each other.
     int min_landmark_observations = 5;
+    // Bits of each landmark descriptor uploaded: the first ones (submap::Submap::descriptor_bits;
+    // a multiple of 64 up to 256). 128 saves 16 bytes a landmark, about 9 KB/km; the
+    // simulator's descriptor bits are independent, so matching loses nothing here, whereas
+    // the bits of real ORB descriptors are correlated and each carries less.
+    int descriptor_bits = submap::kDescriptorBits;
     // Contours are extracted below the image row where flat ground this far ahead appears, m
     // (0: the whole image).
     double contour_range_m = 20.0;
