@@ -1,6 +1,7 @@
 #include "services/merge/merge_core.h"
 
 #include <algorithm>
+#include <cstdlib>
 #include <array>
 #include <chrono>
 #include <cmath>
@@ -449,6 +450,8 @@ LoopClosureSet FindClosures(const Prepared& prepared, const MergeCore::Options& 
     return candidates;
   };
   std::set<std::pair<int, int>> tried;
+  // Per submap pair (lower index first), where its verified closures' query keyframes lie.
+  std::map<std::pair<int, int>, std::vector<Eigen::Vector2d>> verified_at;
   for (int q = 0; q < static_cast<int>(prepared.nodes.size()); ++q) {
     const Node& query = prepared.nodes[q];
     std::vector<std::pair<double, int>> candidates = nearest_per_submap(
@@ -475,6 +478,15 @@ LoopClosureSet FindClosures(const Prepared& prepared, const MergeCore::Options& 
           prepared.KeyframeOf(query_node).observations.size()) {
         std::swap(query_node, reference_node);
       }
+      const std::pair<int, int> submap_pair = std::minmax(prepared.nodes[q].submap, prepared.nodes[best.second].submap);
+      const Eigen::Vector2d at = prepared.nodes[q].rough.translation.head<2>();
+      const std::vector<Eigen::Vector2d>& verified = verified_at[submap_pair];
+      if (std::any_of(verified.begin(), verified.end(), [&](const Eigen::Vector2d& p) {
+            return (p - at).norm() < options.min_closure_spacing_m;
+          })) {
+        ++result.num_covered[SessionPair(prepared, query_node, reference_node)];
+        continue;
+      }
       ++result.num_tried[SessionPair(prepared, query_node, reference_node)];
       LoopClosure closure;
       const ClosureOutcome outcome =
@@ -482,6 +494,7 @@ LoopClosureSet FindClosures(const Prepared& prepared, const MergeCore::Options& 
       switch (outcome) {
         case ClosureOutcome::kVerified:
           result.closures.push_back(std::move(closure));
+          verified_at[submap_pair].push_back(at);
           break;
         case ClosureOutcome::kTooFewMatches:
           ++result.num_too_few_matches;
@@ -1355,6 +1368,9 @@ absl::Status MergeCore::Options::Validate() const {
     return absl::InvalidArgumentError(
         "link_max_distance_disagreement_m: must be finite and not negative");
   }
+  if (!(min_closure_spacing_m >= 0.0 && std::isfinite(min_closure_spacing_m))) {
+    return absl::InvalidArgumentError("min_closure_spacing_m: must be finite and not negative");
+  }
   if (max_opposite_candidates_per_keyframe < 0) {
     return absl::InvalidArgumentError(
         "max_opposite_candidates_per_keyframe: must not be negative");
@@ -1517,10 +1533,11 @@ std::string MergeSummary::BriefReport() const {
       reason);
   for (const SessionPairSummary& pair : session_pairs) {
     absl::StrAppendFormat(&report,
-                          "\n  %s ~ %s: %d tried, %d verified, %d accepted (%.0f %%)",
+                          "\n  %s ~ %s: %d tried (%d more beside a closure), %d verified, %d accepted (%.0f %%)",
                           pair.session_a,
                           pair.session_b,
                           pair.num_tried,
+                          pair.num_covered,
                           pair.num_verified,
                           pair.num_accepted,
                           100.0 * pair.success_rate());
@@ -1646,6 +1663,7 @@ absl::StatusOr<MergeResult> MergeCore::Optimize(const MergeRequest& request,
   summary.num_keyframes_warm_started = prepared.num_warm_started;
   summary.matching_seconds = closure_set.seconds;
   for (const auto& [pair, count] : closure_set.num_tried) summary.num_pairs_tried += count;
+  for (const auto& [pair, count] : closure_set.num_covered) summary.num_pairs_covered += count;
 
   std::vector<Closure> closures;
   result.closure_status.assign(closure_set.closures.size(), ClosureStatus::kUnknownKeyframe);
@@ -1685,6 +1703,12 @@ absl::StatusOr<MergeResult> MergeCore::Optimize(const MergeRequest& request,
     entry.session_a = pair.first;
     entry.session_b = pair.second;
     entry.num_tried = count;
+  }
+  for (const auto& [pair, count] : closure_set.num_covered) {
+    SessionPairSummary& entry = pairs[pair];
+    entry.session_a = pair.first;
+    entry.session_b = pair.second;
+    entry.num_covered = count;
   }
   for (const Closure& closure : closures) {
     const std::pair<std::string, std::string> pair =

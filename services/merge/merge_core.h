@@ -98,8 +98,11 @@ struct LoopClosure {
 struct SessionPairSummary {
   std::string session_a;
   std::string session_b;
-  // Keyframe pairs for which matching was tried.
+  // Keyframe pairs for which matching was tried ...
   int num_tried = 0;
+  // ... and candidates left untried beside a verified closure of the same two submaps
+  // (MergeCore::Options::min_closure_spacing_m).
+  int num_covered = 0;
   // Closures that passed PnP verification.
   int num_verified = 0;
   // Closures that survived the consensus vote and the pose-graph gating.
@@ -115,8 +118,10 @@ struct SessionPairSummary {
 // between the two to probe the outlier rejection).
 struct LoopClosureSet {
   std::vector<LoopClosure> closures;
-  // Keyframe pairs tried, per session pair (sorted session ids).
+  // Keyframe pairs tried, per session pair (sorted session ids) ...
   std::map<std::pair<std::string, std::string>, int> num_tried;
+  // ... and candidate pairs left untried beside a verified closure of the same two submaps.
+  std::map<std::pair<std::string, std::string>, int> num_covered;
   // Why tried pairs failed.
   int num_too_few_matches = 0;
   int num_pnp_failed = 0;
@@ -140,6 +145,8 @@ struct MergeSummary {
 
   // Loop closures.
   int num_pairs_tried = 0;
+  // Candidate pairs left untried beside a verified closure (Options::min_closure_spacing_m).
+  int num_pairs_covered = 0;
   int num_closures_verified = 0;
   // Closures naming keyframes not in the merge, or two keyframes of one submap (only with
   // altered closure sets).
@@ -271,6 +278,15 @@ class MergeCore {
     // and heading gates (against the reversed heading). The two views overlap best about
     // twice the mid range of the landmarks apart.
     int max_opposite_candidates_per_keyframe = 1;
+    // A candidate pair is not tried where a verified closure between the same two submaps
+    // already has its query keyframe within this distance of the candidate's query (rough
+    // positions), m (0: every candidate is tried). A few closures along each overlap place
+    // the submaps for the pose graph and join their landmarks (merge_duplicates finds the
+    // rest); one per keyframe costs matching and pose-graph time and adds nothing. On the
+    // standard scenario (semedge-eval) 20 m leaves the map and the merged poses as they are to
+    // the last digit (40 m too) with a fifth of the closures; scripts/bench.sh merge at 44
+    // sessions: matching 1.71 against 0.43 s, the whole merge 6.6 against 5.2 s.
+    double min_closure_spacing_m = 20.0;
     double opposite_candidate_ahead_m = 35.0;
     // Also close loops between submaps of one session (consecutive submaps share no
     // landmarks, only the odometry of link_consecutive_submaps; where a submap's last

@@ -177,7 +177,11 @@ TEST_F(MergeCoreSimTest, PullsTwoSessionsWithAKnownOffsetTogether) {
   const std::vector<submap::Submap> shifted = Shifted(kSessionB, Eigen::Vector3d(2.0, -1.5, 0.0));
   std::vector<const submap::Submap*> submaps = testing::SubmapsOf(*recording_, {kSessionA});
   for (const submap::Submap& submap : shifted) submaps.push_back(&submap);
-  absl::StatusOr<MergeResult> result = MergeCore(MergeCore::Options{}).Merge(Request(submaps));
+  // Every candidate pair tried, so that the registration figures below count them all
+  // (SpacesClosuresAlongEachOverlap checks the default spacing against this).
+  MergeCore::Options options;
+  options.min_closure_spacing_m = 0.0;
+  absl::StatusOr<MergeResult> result = MergeCore(options).Merge(Request(submaps));
   ASSERT_TRUE(result.ok()) << result.status();
   const MergeSummary& summary = result->summary;
   std::printf("%s\n", summary.BriefReport().c_str());
@@ -221,6 +225,36 @@ TEST_F(MergeCoreSimTest, PullsTwoSessionsWithAKnownOffsetTogether) {
   EXPECT_GT(summary.num_inter_session_observations, 1000);
 }
 
+// Candidates beside a verified closure of the same two submaps are left untried: far fewer
+// closures, the same agreement between the sessions.
+TEST_F(MergeCoreSimTest, SpacesClosuresAlongEachOverlap) {
+  const std::vector<submap::Submap> shifted = Shifted(kSessionB, Eigen::Vector3d(2.0, -1.5, 0.0));
+  std::vector<const submap::Submap*> submaps = testing::SubmapsOf(*recording_, {kSessionA});
+  for (const submap::Submap& submap : shifted) submaps.push_back(&submap);
+  MergeCore::Options every;
+  every.min_closure_spacing_m = 0.0;
+  absl::StatusOr<MergeResult> dense = MergeCore(every).Merge(Request(submaps));
+  absl::StatusOr<MergeResult> spaced = MergeCore(MergeCore::Options{}).Merge(Request(submaps));
+  ASSERT_TRUE(dense.ok() && spaced.ok());
+  ASSERT_TRUE(dense->summary.success && spaced->summary.success);
+  EXPECT_EQ(dense->summary.num_pairs_covered, 0);
+  EXPECT_GT(spaced->summary.num_pairs_covered, 0);
+  // Every candidate is either tried or covered, and the covered ones are most of them.
+  EXPECT_EQ(spaced->summary.num_pairs_tried + spaced->summary.num_pairs_covered, dense->summary.num_pairs_tried);
+  EXPECT_LT(spaced->summary.num_closures_verified, dense->summary.num_closures_verified / 2);
+  const testing::ErrorStats dense_error =
+      Relative(*dense, testing::AlignedPoses(*dense), kSessionA, kSessionB, false);
+  const testing::ErrorStats spaced_error =
+      Relative(*spaced, testing::AlignedPoses(*spaced), kSessionA, kSessionB, false);
+  std::printf("closures verified: %d of %d pairs tried (%d covered) against %d of %d\n  spaced %s\n  every  %s\n",
+              spaced->summary.num_closures_verified, spaced->summary.num_pairs_tried,
+              spaced->summary.num_pairs_covered, dense->summary.num_closures_verified, dense->summary.num_pairs_tried,
+              spaced_error.ToString().c_str(), dense_error.ToString().c_str());
+  EXPECT_LT(spaced_error.median_m, 0.03);
+  EXPECT_LT(spaced_error.mean_m, 0.04);
+  EXPECT_LT(spaced_error.mean_m, dense_error.mean_m + 0.005);
+}
+
 // Session B uploads the first 128 bits of each descriptor and A all 256: the merge compares
 // the 128 that both send. (Were A's other 128 bits compared with B's zeros, every distance
 // would grow by about 64 bits, beyond the limit, and no closure would be found.)
@@ -229,7 +263,9 @@ TEST_F(MergeCoreSimTest, MatchesSessionsThatSendFewerDescriptorBits) {
   for (submap::Submap& submap : cut) submap::KeepDescriptorBits(128, &submap);
   std::vector<const submap::Submap*> submaps = testing::SubmapsOf(*recording_, {kSessionA});
   for (const submap::Submap& submap : cut) submaps.push_back(&submap);
-  absl::StatusOr<MergeResult> result = MergeCore(MergeCore::Options{}).Merge(Request(submaps));
+  MergeCore::Options options;  // every candidate tried, as PullsTwoSessionsWithAKnownOffsetTogether
+  options.min_closure_spacing_m = 0.0;
+  absl::StatusOr<MergeResult> result = MergeCore(options).Merge(Request(submaps));
   ASSERT_TRUE(result.ok()) << result.status();
   ASSERT_TRUE(result->summary.success) << result->summary.reason;
   const testing::ErrorStats after =
@@ -285,7 +321,10 @@ TEST_F(MergeCoreSimTest, RegistersSessionsDrivingTheOtherWay) {
   }
   const std::map<KeyframeId, geo::Rigid3d> truth = testing::TruthInTile(recording, *world_, *frame_);
   const MergeRequest request = Request(testing::SubmapsOf(recording, {"s318-1", "s352-1"}));
-  const MergeCore core(MergeCore::Options{});
+  // Every candidate tried, so that the opposite-way closures below are all there are.
+  MergeCore::Options options;
+  options.min_closure_spacing_m = 0.0;
+  const MergeCore core(options);
   absl::StatusOr<LoopClosureSet> closures = core.FindLoopClosures(request);
   ASSERT_TRUE(closures.ok()) << closures.status();
   // Verified closures between keyframes that truly face opposite ways are right.
@@ -423,97 +462,104 @@ TEST_F(MergeCoreSimTest, CountsTheGroupsThatOnlyGpsPlaces) {
   EXPECT_NEAR(apart->summary.nearest_group_gap_m, nearest_m, 1e-9);
 }
 
+// With every candidate tried (many closures per submap pair) and at the default spacing (a
+// dozen along the shared road).
 TEST_F(MergeCoreSimTest, RejectsInjectedWrongClosures) {
-  const MergeRequest request = SessionsRequest({kSessionA, kSessionB});
-  const MergeCore core(MergeCore::Options{});
-  absl::StatusOr<LoopClosureSet> clean = core.FindLoopClosures(request);
-  ASSERT_TRUE(clean.ok()) << clean.status();
-  ASSERT_GE(clean->closures.size(), 40u);
+  for (const double spacing_m : {0.0, MergeCore::Options().min_closure_spacing_m}) {
+    SCOPED_TRACE(absl::StrCat("min_closure_spacing_m ", spacing_m));
+    const MergeRequest request = SessionsRequest({kSessionA, kSessionB});
+    MergeCore::Options options;
+    options.min_closure_spacing_m = spacing_m;
+    const MergeCore core(options);
+    absl::StatusOr<LoopClosureSet> clean = core.FindLoopClosures(request);
+    ASSERT_TRUE(clean.ok()) << clean.status();
+    ASSERT_GE(clean->closures.size(), spacing_m == 0.0 ? 40u : 10u);
 
-  // Every fifth closure (20 %) made wrong: half at a random pose (up to 10 m away, any
-  // heading), half aliased (moved 1.5-4 m along the road); their landmark pairs scrambled.
-  LoopClosureSet corrupted = *clean;
-  std::mt19937 random(7);
-  std::uniform_real_distribution<double> unit(0.0, 1.0);
-  std::set<size_t> wrong;
-  std::map<std::string, const submap::Submap*> by_id;
-  for (const submap::Submap* submap : request.submaps) by_id[submap->submap_id] = submap;
-  for (size_t c = 0; c < corrupted.closures.size(); c += 5) {
-    LoopClosure& closure = corrupted.closures[c];
-    wrong.insert(c);
-    if ((c / 5) % 2 == 0) {
-      const double yaw = M_PI * (2.0 * unit(random) - 1.0);
-      closure.reference_from_query = geo::Rigid3d(
-          Eigen::Quaterniond(Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ())),
-          Eigen::Vector3d(
-              20.0 * unit(random) - 10.0, 20.0 * unit(random) - 10.0, 2.0 * unit(random) - 1.0));
-    } else {
-      const double shift_m = (1.5 + 2.5 * unit(random)) * (unit(random) < 0.5 ? -1.0 : 1.0);
-      closure.reference_from_query =
-          closure.reference_from_query *
-          geo::Rigid3d(Eigen::Quaterniond::Identity(), Eigen::Vector3d(shift_m, 0, 0));
+    // Every fifth closure (20 %) made wrong: half at a random pose (up to 10 m away, any
+    // heading), half aliased (moved 1.5-4 m along the road); their landmark pairs scrambled.
+    LoopClosureSet corrupted = *clean;
+    std::mt19937 random(7);
+    std::uniform_real_distribution<double> unit(0.0, 1.0);
+    std::set<size_t> wrong;
+    std::map<std::string, const submap::Submap*> by_id;
+    for (const submap::Submap* submap : request.submaps) by_id[submap->submap_id] = submap;
+    for (size_t c = 0; c < corrupted.closures.size(); c += 5) {
+      LoopClosure& closure = corrupted.closures[c];
+      wrong.insert(c);
+      if ((c / 5) % 2 == 0) {
+        const double yaw = M_PI * (2.0 * unit(random) - 1.0);
+        closure.reference_from_query = geo::Rigid3d(
+            Eigen::Quaterniond(Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ())),
+            Eigen::Vector3d(
+                20.0 * unit(random) - 10.0, 20.0 * unit(random) - 10.0, 2.0 * unit(random) - 1.0));
+      } else {
+        const double shift_m = (1.5 + 2.5 * unit(random)) * (unit(random) < 0.5 ? -1.0 : 1.0);
+        closure.reference_from_query =
+            closure.reference_from_query *
+            geo::Rigid3d(Eigen::Quaterniond::Identity(), Eigen::Vector3d(shift_m, 0, 0));
+      }
+      const size_t num_query = by_id.at(closure.query.submap_id)->landmarks.size();
+      const size_t num_reference = by_id.at(closure.reference.submap_id)->landmarks.size();
+      for (auto& [query_landmark, reference_landmark] : closure.landmark_pairs) {
+        query_landmark = static_cast<uint32_t>(random() % num_query);
+        reference_landmark = static_cast<uint32_t>(random() % num_reference);
+      }
     }
-    const size_t num_query = by_id.at(closure.query.submap_id)->landmarks.size();
-    const size_t num_reference = by_id.at(closure.reference.submap_id)->landmarks.size();
-    for (auto& [query_landmark, reference_landmark] : closure.landmark_pairs) {
-      query_landmark = static_cast<uint32_t>(random() % num_query);
-      reference_landmark = static_cast<uint32_t>(random() % num_reference);
+
+    absl::StatusOr<MergeResult> reference_result = core.Optimize(request, *clean);
+    absl::StatusOr<MergeResult> result = core.Optimize(request, corrupted);
+    ASSERT_TRUE(reference_result.ok()) << reference_result.status();
+    ASSERT_TRUE(result.ok()) << result.status();
+    std::printf("%s\n", result->summary.BriefReport().c_str());
+    ASSERT_TRUE(result->summary.success) << result->summary.reason;
+
+    int wrong_accepted = 0;
+    int right_accepted = 0;
+    int right_accepted_clean = 0;
+    for (size_t c = 0; c < corrupted.closures.size(); ++c) {
+      const bool accepted = result->closure_status[c] == ClosureStatus::kAccepted;
+      if (wrong.count(c) != 0) {
+        wrong_accepted += accepted ? 1 : 0;
+      } else {
+        right_accepted += accepted ? 1 : 0;
+        right_accepted_clean +=
+            reference_result->closure_status[c] == ClosureStatus::kAccepted ? 1 : 0;
+      }
     }
-  }
+    std::printf(
+        "wrong closures: %zu injected, %d accepted; right closures accepted: %d (clean run: %d)\n",
+        wrong.size(),
+        wrong_accepted,
+        right_accepted,
+        right_accepted_clean);
+    EXPECT_EQ(wrong_accepted, 0);
+    EXPECT_GE(right_accepted, 0.9 * right_accepted_clean);
 
-  absl::StatusOr<MergeResult> reference_result = core.Optimize(request, *clean);
-  absl::StatusOr<MergeResult> result = core.Optimize(request, corrupted);
-  ASSERT_TRUE(reference_result.ok()) << reference_result.status();
-  ASSERT_TRUE(result.ok()) << result.status();
-  std::printf("%s\n", result->summary.BriefReport().c_str());
-  ASSERT_TRUE(result->summary.success) << result->summary.reason;
-
-  int wrong_accepted = 0;
-  int right_accepted = 0;
-  int right_accepted_clean = 0;
-  for (size_t c = 0; c < corrupted.closures.size(); ++c) {
-    const bool accepted = result->closure_status[c] == ClosureStatus::kAccepted;
-    if (wrong.count(c) != 0) {
-      wrong_accepted += accepted ? 1 : 0;
-    } else {
-      right_accepted += accepted ? 1 : 0;
-      right_accepted_clean +=
-          reference_result->closure_status[c] == ClosureStatus::kAccepted ? 1 : 0;
+    // The map holds: the same accuracy as without the wrong closures.
+    const testing::ErrorStats clean_error = Relative(
+        *reference_result, testing::AlignedPoses(*reference_result), kSessionA, kSessionB, false);
+    const testing::ErrorStats error =
+        Relative(*result, testing::AlignedPoses(*result), kSessionA, kSessionB, false);
+    const testing::ErrorStats well_observed =
+        Relative(*result, testing::AlignedPoses(*result), kSessionA, kSessionB, true);
+    std::printf("relative error: clean %s\n  with wrong closures %s\n  well observed %s\n",
+                clean_error.ToString().c_str(),
+                error.ToString().c_str(),
+                well_observed.ToString().c_str());
+    EXPECT_LT(well_observed.mean_m, 0.025);
+    EXPECT_LT(error.mean_m, clean_error.mean_m + 0.005);
+    double largest_move_m = 0.0;
+    for (const AlignedKeyframe& keyframe : result->keyframes) {
+      const AlignedKeyframe* clean_keyframe = reference_result->Find(keyframe.id);
+      ASSERT_NE(clean_keyframe, nullptr);
+      largest_move_m = std::max(
+          largest_move_m,
+          (keyframe.tile_from_vehicle.translation - clean_keyframe->tile_from_vehicle.translation)
+              .norm());
     }
+    std::printf("largest keyframe move against the clean run: %.4f m\n", largest_move_m);
+    EXPECT_LT(largest_move_m, 0.05);
   }
-  std::printf(
-      "wrong closures: %zu injected, %d accepted; right closures accepted: %d (clean run: %d)\n",
-      wrong.size(),
-      wrong_accepted,
-      right_accepted,
-      right_accepted_clean);
-  EXPECT_EQ(wrong_accepted, 0);
-  EXPECT_GE(right_accepted, 0.9 * right_accepted_clean);
-
-  // The map holds: the same accuracy as without the wrong closures.
-  const testing::ErrorStats clean_error = Relative(
-      *reference_result, testing::AlignedPoses(*reference_result), kSessionA, kSessionB, false);
-  const testing::ErrorStats error =
-      Relative(*result, testing::AlignedPoses(*result), kSessionA, kSessionB, false);
-  const testing::ErrorStats well_observed =
-      Relative(*result, testing::AlignedPoses(*result), kSessionA, kSessionB, true);
-  std::printf("relative error: clean %s\n  with wrong closures %s\n  well observed %s\n",
-              clean_error.ToString().c_str(),
-              error.ToString().c_str(),
-              well_observed.ToString().c_str());
-  EXPECT_LT(well_observed.mean_m, 0.025);
-  EXPECT_LT(error.mean_m, clean_error.mean_m + 0.005);
-  double largest_move_m = 0.0;
-  for (const AlignedKeyframe& keyframe : result->keyframes) {
-    const AlignedKeyframe* clean_keyframe = reference_result->Find(keyframe.id);
-    ASSERT_NE(clean_keyframe, nullptr);
-    largest_move_m = std::max(
-        largest_move_m,
-        (keyframe.tile_from_vehicle.translation - clean_keyframe->tile_from_vehicle.translation)
-            .norm());
-  }
-  std::printf("largest keyframe move against the clean run: %.4f m\n", largest_move_m);
-  EXPECT_LT(largest_move_m, 0.05);
 }
 
 TEST_F(MergeCoreSimTest, AbsoluteErrorIsNoWorseThanGpsAveraging) {

@@ -38,10 +38,12 @@ absl::StatusOr<MergeResult> MergeTileInputs(const MergeCore& core,
 
 std::string TileMerger::Outcome::StatsJson() const {
   int inter_tried = 0;
+  int inter_covered = 0;
   int inter_accepted = 0;
   for (const SessionPairSummary& pair : summary.session_pairs) {
     if (pair.session_a == pair.session_b) continue;
     inter_tried += pair.num_tried;
+    inter_covered += pair.num_covered;
     inter_accepted += pair.num_accepted;
   }
   nlohmann::json stats = {
@@ -50,12 +52,14 @@ std::string TileMerger::Outcome::StatsJson() const {
       {"keyframes", summary.num_keyframes},
       {"keyframes_warm_started", summary.num_keyframes_warm_started},
       {"pairs_tried", summary.num_pairs_tried},
+      {"pairs_covered", summary.num_pairs_covered},
       {"closures_verified", summary.num_closures_verified},
       {"closures_accepted", summary.num_closures_accepted},
       {"joined_groups", summary.num_joined_groups},
       {"largest_group_keyframes", summary.largest_group_keyframes},
       {"nearest_group_gap_m", summary.nearest_group_gap_m},
       {"inter_session_pairs_tried", inter_tried},
+      {"inter_session_pairs_covered", inter_covered},
       {"inter_session_closures_accepted", inter_accepted},
       {"landmarks_merged", summary.num_landmarks_merged},
       {"rms_reprojection_error_px", summary.rms_reprojection_error_px},

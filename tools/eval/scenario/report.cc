@@ -372,6 +372,7 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
                                                          : nlohmann::json()},
                      {"tiles_merged", result.tiles_merged},
                      {"inter_session_pairs_tried", result.inter_session_pairs_tried},
+                     {"inter_session_pairs_covered", result.inter_session_pairs_covered},
                      {"inter_session_closures_accepted", result.inter_session_closures_accepted}};
   const double km = std::max(result.record.km, 1e-9);
   j["bandwidth"] = {{"bytes_per_km", result.bytes_stored / km},
@@ -548,9 +549,12 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
     absl::StrAppendFormat(&t, "  %-34s %.2f m (aligned %.2f m), %d tiles\n", "keyframe ATE, merged",
                           merged_ate->unaligned.rmse_m, merged_ate->has_alignment ? merged_ate->aligned.rmse_m : NAN,
                           result.tiles_merged);
-    absl::StrAppendFormat(&t, "  %-34s %.3f (%d of %d keyframe pairs between sessions)\n", "registration success",
-                          result.registration_success(), result.inter_session_closures_accepted,
-                          result.inter_session_pairs_tried);
+    absl::StrAppendFormat(&t,
+                          "  %-34s %.3f (%d of %d keyframe pairs between sessions tried; %d more left untried beside "
+                          "a closure)\n",
+                          "registration success", result.registration_success(),
+                          result.inter_session_closures_accepted, result.inter_session_pairs_tried,
+                          result.inter_session_pairs_covered);
   }
   absl::StrAppendFormat(&t, "  %-34s %.3f m\n", "GPS-averaging bound", gps_bound.ok() ? *gps_bound : NAN);
   absl::StrAppendFormat(&t, "  %-34s %.1f KB/km (contours %.1f, landmarks %.1f, observations %.1f)\n", "bandwidth",

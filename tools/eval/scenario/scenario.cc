@@ -147,6 +147,7 @@ absl::Status AddMergeStats(const geo::TileKey& tile, const std::string& stats_js
     result->nearest_group_gap_m[tile.ToString()] = stats.value("nearest_group_gap_m", 0.0);
   }
   result->inter_session_pairs_tried += stats.value("inter_session_pairs_tried", int64_t{0});
+  result->inter_session_pairs_covered += stats.value("inter_session_pairs_covered", int64_t{0});
   result->inter_session_closures_accepted += stats.value("inter_session_closures_accepted", int64_t{0});
   return absl::OkStatus();
 }

@@ -134,6 +134,9 @@ struct ScenarioResult {
   // Merge figures summed over the tiles.
   int tiles_merged = 0;
   int64_t inter_session_pairs_tried = 0;
+  // Candidate pairs left untried beside a verified closure of the same two submaps
+  // (MergeCore::Options::min_closure_spacing_m): the tried ones are those farther from one.
+  int64_t inter_session_pairs_covered = 0;
   int64_t inter_session_closures_accepted = 0;
   // Per merged tile ("z/x/y"), the groups of its keyframes that only GPS places relative to
   // each other (MergeSummary::num_joined_groups).
