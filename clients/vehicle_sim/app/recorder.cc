@@ -690,11 +690,7 @@ absl::Status Recorder::Options::Validate() const {
   if (!(keyframe_spacing_m > 0.1)) return absl::InvalidArgumentError("keyframe_spacing_m: need more than 0.1");
   if (!(tracking_spacing_m > 0.1)) return absl::InvalidArgumentError("tracking_spacing_m: need more than 0.1");
   if (threads < 1) return absl::InvalidArgumentError("threads: need at least 1");
-  if (!submap::IsDescriptorBits(descriptor_bits)) {
-    return absl::InvalidArgumentError(absl::StrCat("descriptor_bits: ", descriptor_bits, " is not a multiple of ",
-                                                   submap::kDescriptorBitStep, " from ", submap::kDescriptorBitStep,
-                                                   " to ", submap::kDescriptorBits));
-  }
+  if (absl::Status s = submap::CheckDescriptorBits(descriptor_bits); !s.ok()) return s;
   if (absl::Status s = drive.Validate(); !s.ok()) return s;
   if (absl::Status s = gps.Validate(); !s.ok()) return s;
   if (absl::Status s = ground_motion.Validate(); !s.ok()) return s;
