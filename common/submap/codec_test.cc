@@ -143,9 +143,10 @@ TEST(Codec, SendsOnlyTheDescriptorBitsOfTheSubmap) {
     EXPECT_EQ(decoded->descriptor_bits, 128);
     ExpectNear(half, *decoded);
     // Descriptors are incompressible bits: the compressed blob is about as much smaller.
-    const size_t full_blob = EncodeCompressed(full)->size();
-    const size_t half_blob = EncodeCompressed(half)->size();
-    EXPECT_GT(full_blob - half_blob, 15 * full.landmarks.size());
+    const absl::StatusOr<std::string> full_blob = EncodeCompressed(full);
+    const absl::StatusOr<std::string> half_blob = EncodeCompressed(half);
+    ASSERT_TRUE(full_blob.ok() && half_blob.ok());
+    EXPECT_GT(full_blob->size(), half_blob->size() + 15 * full.landmarks.size());
   }
 }
 
@@ -154,12 +155,12 @@ TEST(Codec, NamesDescriptorLengthErrors) {
   submap.descriptor_bits = 128;  // the tails still hold their bits
   EXPECT_EQ(ToProto(submap).status().message(), "landmarks[0].descriptor: bits set beyond descriptor_bits (128)");
   submap.descriptor_bits = 96;
-  EXPECT_EQ(ToProto(submap).status().message(), "descriptor_bits: 96 is not a multiple of 64 from 64 to 256");
+  EXPECT_EQ(ToProto(submap).status().message(), "descriptor_bits: 96, need a multiple of 64 from 64 to 256");
 
   KeepDescriptorBits(64, &submap);
   v1::Submap message = *ToProto(submap);
   message.set_descriptor_bits(320);
-  EXPECT_EQ(FromProto(message).status().message(), "descriptor_bits: 320 is not a multiple of 64 from 64 to 256");
+  EXPECT_EQ(FromProto(message).status().message(), "descriptor_bits: 320, need a multiple of 64 from 64 to 256");
   // Version 3: the descriptors' bytes must be a whole number of descriptors of the length
   // the submap says.
   const size_t bytes = 8 * submap.landmarks.size();

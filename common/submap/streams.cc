@@ -342,13 +342,6 @@ absl::Status UnpackKeyframes(const CodecOptions& options, v1::Submap* message) {
 
 }  // namespace
 
-absl::StatusOr<int> DescriptorBitsOf(const v1::Submap& message) {
-  if (message.descriptor_bits() == 0) return kDescriptorBits;
-  const int bits = static_cast<int>(std::min<uint32_t>(message.descriptor_bits(), std::numeric_limits<int>::max()));
-  SEMEDGE_RETURN_IF_ERROR(CheckDescriptorBits(bits));
-  return bits;
-}
-
 absl::Status PackStreams(v1::Submap* message) {
   std::string keyframe_stream;
   std::string contour_stream;

@@ -1,7 +1,6 @@
 #pragma once
 
 #include "absl/status/status.h"
-#include "absl/status/statusor.h"
 #include "common/submap/codec.h"
 #include "semedge/v1/submap.pb.h"
 
@@ -27,10 +26,6 @@ namespace semedge::submap {
 // change from one keyframe to the next is beyond what the integer code takes (2^32 - 1: only a
 // stamp step of over an hour can be).
 absl::Status PackStreams(v1::Submap* message);
-
-// The descriptor bits that `message` sends (descriptor_bits, 0 for all of them), or
-// INVALID_ARGUMENT naming descriptor_bits for a length no submap may send.
-absl::StatusOr<int> DescriptorBitsOf(const v1::Submap& message);
 
 // The inverse: fills keyframes[] and landmarks[] from the streams and clears these. Exact for
 // what ToProto writes; of the messages inside a keyframe, odometry is always present after it

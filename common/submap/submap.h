@@ -116,8 +116,9 @@ inline bool IsDescriptorBits(int bits) {
 // others; Submap::descriptor_bits becomes `bits`.
 inline void KeepDescriptorBits(int bits, Submap* submap) {
   submap->descriptor_bits = bits;
+  const int kept_bytes = std::clamp(bits, 0, kDescriptorBits) / 8;
   for (Landmark& landmark : submap->landmarks) {
-    std::fill(landmark.descriptor.begin() + bits / 8, landmark.descriptor.end(), uint8_t{0});
+    std::fill(landmark.descriptor.begin() + kept_bytes, landmark.descriptor.end(), uint8_t{0});
   }
 }
 

@@ -1,6 +1,9 @@
 #include "common/submap/validate.h"
 
+#include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <limits>
 #include <string>
 
 #include "absl/strings/str_cat.h"
@@ -207,10 +210,18 @@ absl::Status CheckFormatVersion(int version) {
 
 absl::Status CheckDescriptorBits(int bits) {
   if (!IsDescriptorBits(bits)) {
-    return Invalid(FieldPath("descriptor_bits"), absl::StrCat(bits, " is not a multiple of ", kDescriptorBitStep,
+    return Invalid(FieldPath("descriptor_bits"), absl::StrCat(bits, ", need a multiple of ", kDescriptorBitStep,
                                                               " from ", kDescriptorBitStep, " to ", kDescriptorBits));
   }
   return absl::OkStatus();
+}
+
+absl::StatusOr<int> DescriptorBitsOf(const v1::Submap& message) {
+  if (message.descriptor_bits() == 0) return kDescriptorBits;
+  const int bits =
+      static_cast<int>(std::min<uint32_t>(message.descriptor_bits(), std::numeric_limits<int>::max()));
+  SEMEDGE_RETURN_IF_ERROR(CheckDescriptorBits(bits));
+  return bits;
 }
 
 absl::Status Validate(const Submap& submap, const ValidationLimits& limits) {

@@ -3,6 +3,7 @@
 #include <cstddef>
 
 #include "absl/status/status.h"
+#include "absl/status/statusor.h"
 #include "common/submap/codec.h"
 #include "common/submap/submap.h"
 
@@ -51,6 +52,10 @@ absl::Status CheckFormatVersion(int version);
 // OK for a descriptor length a submap may send (IsDescriptorBits), else INVALID_ARGUMENT
 // naming descriptor_bits.
 absl::Status CheckDescriptorBits(int bits);
+
+// The descriptor bits that a wire message sends (its descriptor_bits, 0 for all of them), or
+// CheckDescriptorBits' error.
+absl::StatusOr<int> DescriptorBitsOf(const v1::Submap& message);
 
 // `codec` with the counts that its decode admits (CodecOptions::max_keyframes, ...) set to
 // those that `limits` admits, so that a decode refuses early only what Validate would refuse.

@@ -76,7 +76,7 @@ std::vector<Rule> Rules() {
       {"landmark_far", [](Submap& s) { s.landmarks[3].position_in_anchor.z() = 1e7; }, "landmarks[3].position_in_anchor: "},
       {"landmark_inf", [](Submap& s) { s.landmarks[3].position_in_anchor.z() = -kInf; }, "landmarks[3].position_in_anchor: "},
       {"too_many_landmarks", [](Submap& s) { s.landmarks.resize(200001); }, "landmarks: 200001 landmarks, at most 200000"},
-      {"descriptor_bits", [](Submap& s) { s.descriptor_bits = 100; }, "descriptor_bits: 100 is not a multiple of 64 from 64 to 256"},
+      {"descriptor_bits", [](Submap& s) { s.descriptor_bits = 100; }, "descriptor_bits: 100, need a multiple of 64 from 64 to 256"},
       {"descriptor_beyond_bits", [](Submap& s) { KeepDescriptorBits(128, &s); s.landmarks[2].descriptor[16] = 1; }, "landmarks[2].descriptor: bits set beyond descriptor_bits (128)"},
   };
 }

@@ -1,7 +1,6 @@
 #include "services/merge/merge_core.h"
 
 #include <algorithm>
-#include <cstdlib>
 #include <array>
 #include <chrono>
 #include <cmath>
@@ -293,7 +292,8 @@ ClosureOutcome TryClosure(const Prepared& prepared,
 
   std::vector<const submap::Descriptor*> query_descriptors;
   for (const submap::Observation& observation : query.observations) {
-    query_descriptors.push_back(&query_data.submap->landmarks[observation.landmark_index].descriptor);
+    query_descriptors.push_back(
+        &query_data.submap->landmarks[observation.landmark_index].descriptor);
   }
   const std::vector<uint32_t> reference_landmarks =
       ReferenceLandmarks(reference_data, prepared.nodes[reference_node].keyframe, options);
@@ -450,7 +450,11 @@ LoopClosureSet FindClosures(const Prepared& prepared, const MergeCore::Options& 
     return candidates;
   };
   std::set<std::pair<int, int>> tried;
-  // Per submap pair (lower index first), where its verified closures' query keyframes lie.
+  // Per submap pair (lower index first), where the keyframes lie whose candidates gave its
+  // verified closures (q below). A candidate is left untried only beside several of them,
+  // so that a wrong verified closure cannot keep the right ones away: the consensus vote
+  // needs two that agree to outvote it.
+  constexpr long kClosuresPerSpacing = 3;
   std::map<std::pair<int, int>, std::vector<Eigen::Vector2d>> verified_at;
   for (int q = 0; q < static_cast<int>(prepared.nodes.size()); ++q) {
     const Node& query = prepared.nodes[q];
@@ -478,12 +482,15 @@ LoopClosureSet FindClosures(const Prepared& prepared, const MergeCore::Options& 
           prepared.KeyframeOf(query_node).observations.size()) {
         std::swap(query_node, reference_node);
       }
-      const std::pair<int, int> submap_pair = std::minmax(prepared.nodes[q].submap, prepared.nodes[best.second].submap);
+      const std::pair<int, int> submap_pair =
+          std::minmax(prepared.nodes[q].submap, prepared.nodes[best.second].submap);
       const Eigen::Vector2d at = prepared.nodes[q].rough.translation.head<2>();
       const std::vector<Eigen::Vector2d>& verified = verified_at[submap_pair];
-      if (std::any_of(verified.begin(), verified.end(), [&](const Eigen::Vector2d& p) {
+      const auto near =
+          std::count_if(verified.begin(), verified.end(), [&](const Eigen::Vector2d& p) {
             return (p - at).norm() < options.min_closure_spacing_m;
-          })) {
+          });
+      if (near >= kClosuresPerSpacing) {
         ++result.num_covered[SessionPair(prepared, query_node, reference_node)];
         continue;
       }
@@ -1105,9 +1112,10 @@ int MergeDuplicates(const Prepared& prepared,
             if ((position[a] - position[b]).norm() > radius_m) continue;
             const SubmapData& data_a = prepared.submaps[submap_a];
             const SubmapData& data_b = prepared.submaps[submap_b];
-            const int distance = HammingDistance(data_a.submap->landmarks[a - base[submap_a]].descriptor,
-                                                 data_b.submap->landmarks[b - base[submap_b]].descriptor,
-                                                 CommonDescriptorBits(data_a, data_b));
+            const int distance =
+                HammingDistance(data_a.submap->landmarks[a - base[submap_a]].descriptor,
+                                data_b.submap->landmarks[b - base[submap_b]].descriptor,
+                                CommonDescriptorBits(data_a, data_b));
             auto [entry, inserted] = best.emplace(
                 submap_b, std::make_tuple(distance, std::numeric_limits<int>::max(), b));
             if (inserted) continue;
@@ -1533,7 +1541,8 @@ std::string MergeSummary::BriefReport() const {
       reason);
   for (const SessionPairSummary& pair : session_pairs) {
     absl::StrAppendFormat(&report,
-                          "\n  %s ~ %s: %d tried (%d more beside a closure), %d verified, %d accepted (%.0f %%)",
+                          "\n  %s ~ %s: %d tried (%d more beside closures), %d verified, %d "
+                          "accepted (%.0f %%)",
                           pair.session_a,
                           pair.session_b,
                           pair.num_tried,

@@ -100,7 +100,7 @@ struct SessionPairSummary {
   std::string session_b;
   // Keyframe pairs for which matching was tried ...
   int num_tried = 0;
-  // ... and candidates left untried beside a verified closure of the same two submaps
+  // ... and candidates left untried beside verified closures of the same two submaps
   // (MergeCore::Options::min_closure_spacing_m).
   int num_covered = 0;
   // Closures that passed PnP verification.
@@ -120,7 +120,7 @@ struct LoopClosureSet {
   std::vector<LoopClosure> closures;
   // Keyframe pairs tried, per session pair (sorted session ids) ...
   std::map<std::pair<std::string, std::string>, int> num_tried;
-  // ... and candidate pairs left untried beside a verified closure of the same two submaps.
+  // ... and candidate pairs left untried beside verified closures of the same two submaps.
   std::map<std::pair<std::string, std::string>, int> num_covered;
   // Why tried pairs failed.
   int num_too_few_matches = 0;
@@ -145,7 +145,7 @@ struct MergeSummary {
 
   // Loop closures.
   int num_pairs_tried = 0;
-  // Candidate pairs left untried beside a verified closure (Options::min_closure_spacing_m).
+  // Candidate pairs left untried beside verified closures (Options::min_closure_spacing_m).
   int num_pairs_covered = 0;
   int num_closures_verified = 0;
   // Closures naming keyframes not in the merge, or two keyframes of one submap (only with
@@ -278,14 +278,13 @@ class MergeCore {
     // and heading gates (against the reversed heading). The two views overlap best about
     // twice the mid range of the landmarks apart.
     int max_opposite_candidates_per_keyframe = 1;
-    // A candidate pair is not tried where a verified closure between the same two submaps
-    // already has its query keyframe within this distance of the candidate's query (rough
-    // positions), m (0: every candidate is tried). A few closures along each overlap place
-    // the submaps for the pose graph and join their landmarks (merge_duplicates finds the
-    // rest); one per keyframe costs matching and pose-graph time and adds nothing. On the
-    // standard scenario (semedge-eval) 20 m leaves the map and the merged poses as they are to
-    // the last digit (40 m too) with a fifth of the closures; scripts/bench.sh merge at 44
-    // sessions: matching 1.71 against 0.43 s, the whole merge 6.6 against 5.2 s.
+    // A candidate pair is not tried where three verified closures between the same two
+    // submaps came from keyframes within this distance of the one whose candidates are being
+    // tried (rough positions), m (0: every candidate is tried). A few closures along each
+    // overlap place the submaps for the pose graph and join their landmarks
+    // (merge_duplicates finds the rest); one per keyframe costs matching and pose-graph time
+    // and adds nothing. Three, so that two right ones outvote a wrong one in the consensus
+    // vote. README ("Merge, reconstruct, serving") has the figures.
     double min_closure_spacing_m = 20.0;
     double opposite_candidate_ahead_m = 35.0;
     // Also close loops between submaps of one session (consecutive submaps share no

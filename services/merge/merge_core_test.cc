@@ -225,8 +225,8 @@ TEST_F(MergeCoreSimTest, PullsTwoSessionsWithAKnownOffsetTogether) {
   EXPECT_GT(summary.num_inter_session_observations, 1000);
 }
 
-// Candidates beside a verified closure of the same two submaps are left untried: far fewer
-// closures, the same agreement between the sessions.
+// Candidates beside three verified closures of the same two submaps are left untried: about
+// half the closures, the same agreement between the sessions.
 TEST_F(MergeCoreSimTest, SpacesClosuresAlongEachOverlap) {
   const std::vector<submap::Submap> shifted = Shifted(kSessionB, Eigen::Vector3d(2.0, -1.5, 0.0));
   std::vector<const submap::Submap*> submaps = testing::SubmapsOf(*recording_, {kSessionA});
@@ -241,7 +241,7 @@ TEST_F(MergeCoreSimTest, SpacesClosuresAlongEachOverlap) {
   EXPECT_GT(spaced->summary.num_pairs_covered, 0);
   // Every candidate is either tried or covered, and the covered ones are most of them.
   EXPECT_EQ(spaced->summary.num_pairs_tried + spaced->summary.num_pairs_covered, dense->summary.num_pairs_tried);
-  EXPECT_LT(spaced->summary.num_closures_verified, dense->summary.num_closures_verified / 2);
+  EXPECT_LT(spaced->summary.num_closures_verified, 0.6 * dense->summary.num_closures_verified);
   const testing::ErrorStats dense_error =
       Relative(*dense, testing::AlignedPoses(*dense), kSessionA, kSessionB, false);
   const testing::ErrorStats spaced_error =
@@ -321,10 +321,7 @@ TEST_F(MergeCoreSimTest, RegistersSessionsDrivingTheOtherWay) {
   }
   const std::map<KeyframeId, geo::Rigid3d> truth = testing::TruthInTile(recording, *world_, *frame_);
   const MergeRequest request = Request(testing::SubmapsOf(recording, {"s318-1", "s352-1"}));
-  // Every candidate tried, so that the opposite-way closures below are all there are.
-  MergeCore::Options options;
-  options.min_closure_spacing_m = 0.0;
-  const MergeCore core(options);
+  const MergeCore core(MergeCore::Options{});
   absl::StatusOr<LoopClosureSet> closures = core.FindLoopClosures(request);
   ASSERT_TRUE(closures.ok()) << closures.status();
   // Verified closures between keyframes that truly face opposite ways are right.

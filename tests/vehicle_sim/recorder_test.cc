@@ -214,11 +214,11 @@ TEST_F(RecorderTest, UploadsTheFirstDescriptorBits) {
     landmarks += full->landmarks.size();
   }
   ASSERT_GT(landmarks, 100u);
-  EXPECT_GT(bytes_a - bytes_c, 15 * landmarks);
-  EXPECT_LE(bytes_a - bytes_c, 17 * landmarks);
+  EXPECT_GT(bytes_a, bytes_c + 15 * landmarks);
+  EXPECT_LE(bytes_a, bytes_c + 17 * landmarks);
 
   options.descriptor_bits = 100;
-  EXPECT_EQ(options.Validate().message(), "descriptor_bits: 100 is not a multiple of 64 from 64 to 256");
+  EXPECT_EQ(options.Validate().message(), "descriptor_bits: 100, need a multiple of 64 from 64 to 256");
 }
 
 TEST_F(RecorderTest, ReplayStoresEverySubmap) {

@@ -43,6 +43,8 @@ ABSL_FLAG(double, margin_m, 40.0, "tile margin, as semedge-merge --margin_m");
 ABSL_FLAG(std::string, out, "build/bench/merge.json", "JSON figures");
 ABSL_FLAG(bool, compare_ordering, true,
           "merge the most sessions once more with Ceres's default ordering, as a baseline");
+ABSL_FLAG(bool, compare_spacing, true,
+          "merge the most sessions once more trying every candidate pair (min_closure_spacing_m 0), as a baseline");
 ABSL_FLAG(bool, compare_trust_region, true,
           "merge the most sessions once more by Levenberg-Marquardt instead of dogleg, as a baseline");
 
@@ -184,6 +186,13 @@ int Main() {
     options.nested_dissection = false;
     minimum_degree = merge_largest(options, "with the default ordering");
   }
+  // Every candidate pair tried, against the closures' spacing (MergeCore::Options::min_closure_spacing_m).
+  Run every_pair;
+  if (absl::GetFlag(FLAGS_compare_spacing)) {
+    MergeCore::Options options;
+    options.min_closure_spacing_m = 0.0;
+    every_pair = merge_largest(options, "trying every candidate pair");
+  }
   // Levenberg-Marquardt, against dogleg (MergeCore::Options::dogleg).
   Run levenberg_marquardt;
   if (absl::GetFlag(FLAGS_compare_trust_region)) {
@@ -243,6 +252,17 @@ int Main() {
     report.Add("default_ordering_bundle_s", minimum_degree.bundle_s);
     report.Add("default_ordering_peak_rss_mib", minimum_degree.peak_mib);
     report.Add("nested_dissection_vs_default", last.seconds / minimum_degree.seconds);
+  }
+  if (absl::GetFlag(FLAGS_compare_spacing)) {
+    std::printf("  closure spacing at %d sessions: %.0f m %.3f s (matching %.3f s, pose graph %.3f s, %d closures), "
+                "every candidate pair %.3f s (matching %.3f s, pose graph %.3f s, %d): %.2fx the time%s\n",
+                last.sessions, MergeCore::Options().min_closure_spacing_m, last.seconds, last.matching_s,
+                last.pose_graph_s, last.closures, every_pair.seconds, every_pair.matching_s, every_pair.pose_graph_s,
+                every_pair.closures, last.seconds / every_pair.seconds, every_pair.success ? "" : "  (baseline FAILED)");
+    report.Add("every_pair_seconds", every_pair.seconds);
+    report.Add("every_pair_matching_s", every_pair.matching_s);
+    report.Add("every_pair_pose_graph_s", every_pair.pose_graph_s);
+    report.Add("spacing_vs_every_pair", last.seconds / every_pair.seconds);
   }
   if (absl::GetFlag(FLAGS_compare_trust_region)) {
     std::printf("  trust region at %d sessions: dogleg %.3f s (pose graph %.3f s, bundle %.3f s, %d bundle "

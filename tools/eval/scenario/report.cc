@@ -551,7 +551,7 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
                           result.tiles_merged);
     absl::StrAppendFormat(&t,
                           "  %-34s %.3f (%d of %d keyframe pairs between sessions tried; %d more left untried beside "
-                          "a closure)\n",
+                          "closures)\n",
                           "registration success", result.registration_success(),
                           result.inter_session_closures_accepted, result.inter_session_pairs_tried,
                           result.inter_session_pairs_covered);
