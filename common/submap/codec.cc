@@ -497,10 +497,7 @@ absl::StatusOr<v1::Submap> ToProto(const Submap& submap) {
     std::copy(q, q + 3, previous);
     landmarks.emplace_back(static_cast<double>(q[0]) / kMm, static_cast<double>(q[1]) / kMm,
                            static_cast<double>(q[2]) / kMm);
-    if (std::any_of(lm.descriptor.begin() + descriptor_bytes, lm.descriptor.end(), [](uint8_t b) { return b != 0; })) {
-      return absl::InvalidArgumentError(absl::StrCat("landmarks[", i, "].descriptor: bits set beyond descriptor_bits (",
-                                                     submap.descriptor_bits, ")"));
-    }
+    SEMEDGE_RETURN_IF_ERROR(CheckDescriptorTail(submap, i));
     lm_out->set_orb_descriptor(lm.descriptor.data(), descriptor_bytes);
   }
   SEMEDGE_RETURN_IF_ERROR(EncodeKeyframes(submap, landmarks, &out));

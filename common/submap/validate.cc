@@ -216,6 +216,15 @@ absl::Status CheckDescriptorBits(int bits) {
   return absl::OkStatus();
 }
 
+absl::Status CheckDescriptorTail(const Submap& submap, size_t index) {
+  const Descriptor& descriptor = submap.landmarks[index].descriptor;
+  if (std::any_of(descriptor.begin() + submap.descriptor_bits / 8, descriptor.end(), [](uint8_t b) { return b != 0; })) {
+    return Invalid(FieldPath("landmarks").Index(index).Field("descriptor"),
+                   absl::StrCat("bits set beyond descriptor_bits (", submap.descriptor_bits, ")"));
+  }
+  return absl::OkStatus();
+}
+
 absl::StatusOr<int> DescriptorBitsOf(const v1::Submap& message) {
   if (message.descriptor_bits() == 0) return kDescriptorBits;
   const int bits =
@@ -259,11 +268,7 @@ absl::Status Validate(const Submap& submap, const ValidationLimits& limits) {
       return Invalid(landmark.Field("position_in_anchor"),
                      absl::StrCat(position.norm(), " m from the anchor, at most ", limits.max_distance_from_anchor_m));
     }
-    const Descriptor& descriptor = submap.landmarks[i].descriptor;
-    if (std::any_of(descriptor.begin() + submap.descriptor_bits / 8, descriptor.end(), [](uint8_t b) { return b != 0; })) {
-      return Invalid(landmarks.Index(i).Field("descriptor"),
-                     absl::StrCat("bits set beyond descriptor_bits (", submap.descriptor_bits, ")"));
-    }
+    SEMEDGE_RETURN_IF_ERROR(CheckDescriptorTail(submap, i));
   }
   for (size_t i = 0; i < submap.keyframes.size(); ++i) {
     SEMEDGE_RETURN_IF_ERROR(ValidateKeyframe(keyframes.Index(i), submap, i, limits));

@@ -53,6 +53,11 @@ absl::Status CheckFormatVersion(int version);
 // naming descriptor_bits.
 absl::Status CheckDescriptorBits(int bits);
 
+// OK where landmark `index` of `submap` has no descriptor bit set beyond
+// submap.descriptor_bits (which CheckDescriptorBits must accept), else INVALID_ARGUMENT naming
+// landmarks[index].descriptor.
+absl::Status CheckDescriptorTail(const Submap& submap, size_t index);
+
 // The descriptor bits that a wire message sends (its descriptor_bits, 0 for all of them), or
 // CheckDescriptorBits' error.
 absl::StatusOr<int> DescriptorBitsOf(const v1::Submap& message);

@@ -482,9 +482,8 @@ LoopClosureSet FindClosures(const Prepared& prepared, const MergeCore::Options& 
           prepared.KeyframeOf(query_node).observations.size()) {
         std::swap(query_node, reference_node);
       }
-      const std::pair<int, int> submap_pair =
-          std::minmax(prepared.nodes[q].submap, prepared.nodes[best.second].submap);
-      const Eigen::Vector2d at = prepared.nodes[q].rough.translation.head<2>();
+      const std::pair<int, int> submap_pair = std::minmax(query.submap, prepared.nodes[best.second].submap);
+      const Eigen::Vector2d at = query.rough.translation.head<2>();
       const std::vector<Eigen::Vector2d>& verified = verified_at[submap_pair];
       const auto near =
           std::count_if(verified.begin(), verified.end(), [&](const Eigen::Vector2d& p) {
@@ -1707,24 +1706,16 @@ absl::StatusOr<MergeResult> MergeCore::Optimize(const MergeRequest& request,
   double sum_squared_m = 0.0;
   double sum_squared_rad = 0.0;
   std::map<std::pair<std::string, std::string>, SessionPairSummary> pairs;
-  for (const auto& [pair, count] : closure_set.num_tried) {
+  auto entry_of = [&pairs](const std::pair<std::string, std::string>& pair) -> SessionPairSummary& {
     SessionPairSummary& entry = pairs[pair];
     entry.session_a = pair.first;
     entry.session_b = pair.second;
-    entry.num_tried = count;
-  }
-  for (const auto& [pair, count] : closure_set.num_covered) {
-    SessionPairSummary& entry = pairs[pair];
-    entry.session_a = pair.first;
-    entry.session_b = pair.second;
-    entry.num_covered = count;
-  }
+    return entry;
+  };
+  for (const auto& [pair, count] : closure_set.num_tried) entry_of(pair).num_tried = count;
+  for (const auto& [pair, count] : closure_set.num_covered) entry_of(pair).num_covered = count;
   for (const Closure& closure : closures) {
-    const std::pair<std::string, std::string> pair =
-        SessionPair(prepared, closure.query, closure.reference);
-    SessionPairSummary& entry = pairs[pair];
-    entry.session_a = pair.first;
-    entry.session_b = pair.second;
+    SessionPairSummary& entry = entry_of(SessionPair(prepared, closure.query, closure.reference));
     ++entry.num_verified;
     if (!closure.accepted) continue;
     ++entry.num_accepted;
