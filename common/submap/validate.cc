@@ -218,7 +218,8 @@ absl::Status CheckDescriptorBits(int bits) {
 
 absl::Status CheckDescriptorTail(const Submap& submap, size_t index) {
   const Descriptor& descriptor = submap.landmarks[index].descriptor;
-  if (std::any_of(descriptor.begin() + submap.descriptor_bits / 8, descriptor.end(), [](uint8_t b) { return b != 0; })) {
+  const auto is_set = [](uint8_t byte) { return byte != 0; };
+  if (std::any_of(descriptor.begin() + submap.descriptor_bits / 8, descriptor.end(), is_set)) {
     return Invalid(FieldPath("landmarks").Index(index).Field("descriptor"),
                    absl::StrCat("bits set beyond descriptor_bits (", submap.descriptor_bits, ")"));
   }
