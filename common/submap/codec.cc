@@ -169,6 +169,15 @@ constexpr int kFirstResidualKeypointVersion = 2;
 // From format version 3 on, version 2's keyframes and landmarks are range-coded (streams.h).
 constexpr int kFirstStreamVersion = 3;
 
+// A contour coordinate in quarter pixels, from format version 4 on rounded to the nearest half
+// pixel (where the extractor's outlines lie: pixel centres and the midpoints between them).
+absl::StatusOr<int32_t> QuantizeContourCoordinate(double px, int format_version, const std::string& path) {
+  if (format_version < kFirstHalfPixelContourVersion) return QuantizeS32(px, kQuarterPx, path);
+  constexpr int64_t kLimit = std::numeric_limits<int32_t>::max() / 2;
+  SEMEDGE_ASSIGN_OR_RETURN(const int64_t half_px, Quantize(px, kQuarterPx / 2, -kLimit, kLimit, path));
+  return static_cast<int32_t>(2 * half_px);
+}
+
 // The keypoint that the landmark's position predicts in the keyframe, in 1/8 px
 // (proto/semedge/v1/submap.proto, Observations). From decoded values only, so that the encoder
 // and the decoder compute the same; vehicle_from_anchor is the inverse of the decoded
@@ -309,8 +318,8 @@ absl::Status EncodeKeyframes(const Submap& in,
       int64_t previous_v = 0;
       for (size_t k = 0; k < c.points_px.size(); ++k) {
         const Eigen::Vector2d& point = c.points_px[k];
-        SEMEDGE_ASSIGN_OR_RETURN(int32_t u, QuantizeS32(point.x(), kQuarterPx, cp));
-        SEMEDGE_ASSIGN_OR_RETURN(int32_t v, QuantizeS32(point.y(), kQuarterPx, cp));
+        SEMEDGE_ASSIGN_OR_RETURN(int32_t u, QuantizeContourCoordinate(point.x(), in.format_version, cp));
+        SEMEDGE_ASSIGN_OR_RETURN(int32_t v, QuantizeContourCoordinate(point.y(), in.format_version, cp));
         // Points closer than the quantization step collapse into one.
         if (k > 0 && u == previous_u && v == previous_v) continue;
         SEMEDGE_ASSIGN_OR_RETURN(int32_t du, Delta(u, previous_u, cp));

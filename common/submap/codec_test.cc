@@ -1,5 +1,6 @@
 #include "common/submap/codec.h"
 
+#include <algorithm>
 #include <random>
 #include <tuple>
 
@@ -17,6 +18,8 @@ double AngleBetween(const Eigen::Quaterniond& a, const Eigen::Quaterniond& b) {
 }
 
 void ExpectNear(const Submap& a, const Submap& b) {
+  // Contour points go in quarter pixels, from format version 4 on in half pixels.
+  const double contour_step_px = std::max(a.format_version, b.format_version) >= 4 ? 0.5 : 0.25;
   EXPECT_EQ(a.submap_id, b.submap_id);
   EXPECT_EQ(a.vehicle_id, b.vehicle_id);
   EXPECT_EQ(a.session_id, b.session_id);
@@ -65,7 +68,7 @@ void ExpectNear(const Submap& a, const Submap& b) {
       EXPECT_EQ(ca.end_cut, cb.end_cut);
       ASSERT_EQ(ca.points_px.size(), cb.points_px.size());
       for (size_t k = 0; k < ca.points_px.size(); ++k) {
-        EXPECT_LE((ca.points_px[k] - cb.points_px[k]).cwiseAbs().maxCoeff(), 1.0 / 8 + 1e-12);
+        EXPECT_LE((ca.points_px[k] - cb.points_px[k]).cwiseAbs().maxCoeff(), contour_step_px / 2 + 1e-12);
       }
     }
   }
@@ -282,11 +285,11 @@ TEST(Codec, RejectsKeypointsOfTheOtherVersion) {
 
   // Neither encodes nor decodes a version it does not know.
   Submap future = submap;
-  future.format_version = 4;
-  EXPECT_EQ(ToProto(future).status().message(), "format_version: 4 is not supported (supported: 1 to 3)");
+  future.format_version = 5;
+  EXPECT_EQ(ToProto(future).status().message(), "format_version: 5 is not supported (supported: 1 to 4)");
   message = *ToProto(submap);
-  message.set_format_version(static_cast<v1::FormatVersion>(4));
-  EXPECT_EQ(FromProto(message).status().message(), "format_version: 4 is not supported (supported: 1 to 3)");
+  message.set_format_version(static_cast<v1::FormatVersion>(5));
+  EXPECT_EQ(FromProto(message).status().message(), "format_version: 5 is not supported (supported: 1 to 4)");
 }
 
 TEST(Codec, RejectsGarbageAndTruncation) {

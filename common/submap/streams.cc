@@ -2,9 +2,11 @@
 
 #include <algorithm>
 #include <array>
+#include <cstdlib>
 #include <cstdint>
 #include <limits>
 #include <string>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "common/submap/field_path.h"
@@ -117,6 +119,100 @@ struct ContourModels {
   IntegerModel delta_v;
 };
 
+// Format version 4's contours. A contour's points are coded in half pixels as positions, not
+// as version 2's steps: a cut end (start_cut, end_cut) says where it lies, on the image's left,
+// right or bottom edge or on the row where the extractor starts its contours, so that only its
+// other coordinate is sent; a first point elsewhere goes as its change from the previous
+// contour's last point, the outlines of one marking cut apart starting where the other ended;
+// each further step as its larger component (its sign against the previous step's along the
+// same axis), then the smaller one as its difference from the value the previous step's
+// direction gives it.
+constexpr int64_t kQuarterPxPerUnit = 2;
+// Coordinates beyond this many units (2^27 half pixels) are no image's; the bound keeps every
+// sum, product and step of the code within 64 bits and a step within an int32 of quarter pixels.
+constexpr int64_t kMaxContourUnits = int64_t{1} << 27;
+
+enum CutEdge : int64_t { kElsewhere = 0, kLeftEdge = 1, kRightEdge = 2, kBottomEdge = 3, kFirstRow = 4 };
+
+// The image's edges in units (the outermost pixel centres, where the extractor cuts), and the
+// row where the contours begin: the row most of the cut ends that lay on no edge shared so
+// far (a majority vote that the decoder repeats).
+class ContourEdges {
+ public:
+  explicit ContourEdges(const v1::CameraCalibration& calibration)
+      : right_u_((4 * static_cast<int64_t>(calibration.width_px()) - 2) / kQuarterPxPerUnit),
+        bottom_v_((4 * static_cast<int64_t>(calibration.height_px()) - 2) / kQuarterPxPerUnit) {}
+
+  CutEdge EdgeOf(int64_t u, int64_t v) const {
+    if (u == kLeftU) return kLeftEdge;
+    if (u == right_u_) return kRightEdge;
+    if (v == bottom_v_) return kBottomEdge;
+    if (votes_ > 0 && v == first_row_v_) return kFirstRow;
+    return kElsewhere;
+  }
+
+  // The coordinate an edge fixes (u for left and right, v for the others).
+  int64_t FixedCoordinate(CutEdge edge) const {
+    switch (edge) {
+      case kLeftEdge: return kLeftU;
+      case kRightEdge: return right_u_;
+      case kBottomEdge: return bottom_v_;
+      default: return first_row_v_;
+    }
+  }
+
+  // Counts a cut end that lay on no image edge.
+  void Vote(CutEdge edge, int64_t v) {
+    if (edge != kElsewhere && edge != kFirstRow) return;
+    if (votes_ == 0) first_row_v_ = v;
+    votes_ += v == first_row_v_ ? 1 : -1;
+  }
+
+ private:
+  static constexpr int64_t kLeftU = 2 / kQuarterPxPerUnit;
+  int64_t right_u_;
+  int64_t bottom_v_;
+  int64_t first_row_v_ = 0;
+  int64_t votes_ = 0;
+};
+
+bool FixesU(CutEdge edge) { return edge == kLeftEdge || edge == kRightEdge; }
+
+// The smaller component of a step whose larger one is `major`, as the previous step's
+// direction (its components along the same axes) gives it: rounded, and no larger than
+// `major` in magnitude, as the smaller component is.
+int64_t PredictedMinor(int64_t major, int64_t previous_major, int64_t previous_minor) {
+  if (previous_major == 0) return 0;
+  // |major| < 2^28 and |previous_minor| < 2^28: the product fits.
+  const int64_t numerator = major * previous_minor;
+  const int64_t denominator = previous_major < 0 ? -previous_major : previous_major;
+  const int64_t signed_numerator = previous_major < 0 ? -numerator : numerator;
+  const int64_t half = denominator / 2;
+  const int64_t rounded = signed_numerator >= 0 ? (signed_numerator + half) / denominator
+                                                : -((-signed_numerator + half) / denominator);
+  const int64_t limit = major < 0 ? -major : major;
+  return std::clamp(rounded, -limit, limit);
+}
+
+struct ContourModelsV4 {
+  IntegerModel contours;
+  IntegerModel semantic_class;
+  BitModel closed;
+  BitModel start_cut;
+  BitModel end_cut;
+  IntegerModel points;
+  // Per end (start, end): the CutEdge of a cut end, and its coordinate along the edge.
+  std::array<IntegerModel, 2> edge;
+  std::array<IntegerModel, 2> along_edge;
+  IntegerModel first_u;
+  IntegerModel first_v;
+  IntegerModel first_step_u;
+  IntegerModel first_step_v;
+  BitModel same_axis;
+  IntegerModel major;
+  IntegerModel minor;
+};
+
 struct LandmarkModels {
   std::array<IntegerModel, 3> position_delta;
 };
@@ -174,6 +270,7 @@ std::string KeyframePath(int i) { return absl::StrCat("keyframes[", i, "]"); }
 
 const FieldPath kKeyframes("keyframes");
 
+// The keyframe stream, and format version 3's contour stream where `contour_stream` is set.
 absl::Status PackKeyframes(const v1::Submap& message, std::string* keyframe_stream, std::string* contour_stream) {
   RangeEncoder keyframe_encoder;
   RangeEncoder contour_encoder;
@@ -212,6 +309,7 @@ absl::Status PackKeyframes(const v1::Submap& message, std::string* keyframe_stre
       km.v_residual.Encode(obs.v_residual_eighth_px(j), &keyframe_encoder);
     }
 
+    if (contour_stream == nullptr) continue;
     cm.contours.Encode(kf.contours_size(), &contour_encoder);
     for (int j = 0; j < kf.contours_size(); ++j) {
       const v1::Contour& c = kf.contours(j);
@@ -231,7 +329,91 @@ absl::Status PackKeyframes(const v1::Submap& message, std::string* keyframe_stre
     }
   }
   *keyframe_stream = keyframe_encoder.Finish();
-  *contour_stream = contour_encoder.Finish();
+  if (contour_stream != nullptr) *contour_stream = contour_encoder.Finish();
+  return absl::OkStatus();
+}
+
+// The contours' points as positions in units, from version 2's quarter-pixel steps.
+absl::Status UnitsOf(const v1::Contour& contour, const std::string& path, std::vector<std::array<int64_t, 2>>* points) {
+  points->clear();
+  int64_t quarter[2] = {0, 0};
+  for (int k = 0; k + 1 < contour.uv_delta_quarter_px_size(); k += 2) {
+    std::array<int64_t, 2> point;
+    for (int axis = 0; axis < 2; ++axis) {
+      quarter[axis] += contour.uv_delta_quarter_px(k + axis);
+      if (quarter[axis] % kQuarterPxPerUnit != 0) {
+        return absl::InvalidArgumentError(absl::StrCat(path, "[", k / 2, "]: ", quarter[axis],
+                                                       " quarter px, format version 4 sends half pixels"));
+      }
+      point[axis] = quarter[axis] / kQuarterPxPerUnit;
+      if (point[axis] < -kMaxContourUnits || point[axis] > kMaxContourUnits) {
+        return absl::InvalidArgumentError(absl::StrCat(path, "[", k / 2, "]: ", quarter[axis],
+                                                       " quarter px, format version 4 takes at most ",
+                                                       kMaxContourUnits * kQuarterPxPerUnit, " either way"));
+      }
+    }
+    points->push_back(point);
+  }
+  return absl::OkStatus();
+}
+
+// Format version 4's contour stream (ContourModelsV4 says how it codes a point).
+absl::Status PackContoursV4(const v1::Submap& message, std::string* contour_stream) {
+  RangeEncoder encoder;
+  ContourModelsV4 cm;
+  ContourEdges edges(message.calibration());
+  std::array<int64_t, 2> last{0, 0};
+  std::vector<std::array<int64_t, 2>> points;
+  for (int i = 0; i < message.keyframes_size(); ++i) {
+    const v1::Keyframe& kf = message.keyframes(i);
+    cm.contours.Encode(kf.contours_size(), &encoder);
+    for (int j = 0; j < kf.contours_size(); ++j) {
+      const v1::Contour& c = kf.contours(j);
+      const std::string path = absl::StrCat(KeyframePath(i), ".contours[", j, "].points");
+      if (c.uv_delta_quarter_px_size() % 2 != 0) {
+        return absl::InvalidArgumentError(absl::StrCat(path, ": an odd number of coordinates"));
+      }
+      SEMEDGE_RETURN_IF_ERROR(UnitsOf(c, path, &points));
+      cm.semantic_class.Encode(c.semantic_class(), &encoder);
+      encoder.EncodeBit(c.closed() ? 1 : 0, &cm.closed);
+      encoder.EncodeBit(c.start_cut() ? 1 : 0, &cm.start_cut);
+      encoder.EncodeBit(c.end_cut() ? 1 : 0, &cm.end_cut);
+      cm.points.Encode(static_cast<int64_t>(points.size()), &encoder);
+      const size_t n = points.size();
+      for (size_t k = 0; k < n; ++k) {
+        const auto [u, v] = points[k];
+        const bool cut_end = k == 0 ? c.start_cut() : (k == n - 1 && c.end_cut());
+        const int end = k == 0 ? 0 : 1;
+        const std::array<int64_t, 2>& from = k == 0 ? last : points[k - 1];
+        const int64_t du = u - from[0];
+        const int64_t dv = v - from[1];
+        if (cut_end) {
+          const CutEdge edge = edges.EdgeOf(u, v);
+          cm.edge[end].Encode(edge, &encoder);
+          edges.Vote(edge, v);
+          if (edge != kElsewhere) {
+            cm.along_edge[end].Encode(FixesU(edge) ? dv : du, &encoder);
+            continue;
+          }
+        }
+        if (k <= 1) {
+          (k == 0 ? cm.first_u : cm.first_step_u).Encode(du, &encoder);
+          (k == 0 ? cm.first_v : cm.first_step_v).Encode(dv, &encoder);
+          continue;
+        }
+        const int64_t pu = from[0] - points[k - 2][0];
+        const int64_t pv = from[1] - points[k - 2][1];
+        const bool u_major = std::abs(du) >= std::abs(dv);
+        encoder.EncodeBit(u_major == (std::abs(pu) >= std::abs(pv)) ? 1 : 0, &cm.same_axis);
+        const int64_t major = u_major ? du : dv;
+        const int64_t previous_major = u_major ? pu : pv;
+        cm.major.Encode(previous_major < 0 ? -major : major, &encoder);
+        cm.minor.Encode((u_major ? dv : du) - PredictedMinor(major, previous_major, u_major ? pv : pu), &encoder);
+      }
+      if (n > 0) last = points[n - 1];
+    }
+  }
+  *contour_stream = encoder.Finish();
   return absl::OkStatus();
 }
 
@@ -292,8 +474,10 @@ absl::Status UnpackKeyframes(const CodecOptions& options, v1::Submap* message) {
       obs->add_v_residual_eighth_px(static_cast<int32_t>(v));
     }
   }
-  SEMEDGE_RETURN_IF_ERROR(keyframes_in.Finish(absl::StrCat(num_keyframes, " keyframes")));
+  return keyframes_in.Finish(absl::StrCat(num_keyframes, " keyframes"));
+}
 
+absl::Status UnpackContoursV3(const CodecOptions& options, v1::Submap* message) {
   StreamReader contours_in("contour_stream", message->contour_stream());
   ContourModels cm;
   size_t total_contours = 0;
@@ -340,12 +524,108 @@ absl::Status UnpackKeyframes(const CodecOptions& options, v1::Submap* message) {
   return contours_in.Finish(absl::StrCat("the contours of ", message->keyframes_size(), " keyframes"));
 }
 
+absl::Status UnpackContoursV4(const CodecOptions& options, v1::Submap* message) {
+  StreamReader in("contour_stream", message->contour_stream());
+  ContourModelsV4 cm;
+  ContourEdges edges(message->calibration());
+  std::array<int64_t, 2> last{0, 0};
+  std::vector<std::array<int64_t, 2>> points;
+  size_t total_contours = 0;
+  size_t total_points = 0;
+  constexpr int64_t kMaxStep = 2 * kMaxContourUnits;
+  for (int i = 0; i < message->keyframes_size(); ++i) {
+    const FieldPath where = kKeyframes.Index(static_cast<size_t>(i));
+    const FieldPath contours = where.Field("contours");
+    SEMEDGE_ASSIGN_OR_RETURN(const int64_t num_contours,
+                             in.ReadCount(&cm.contours, options.max_contours - total_contours,
+                                          "what max_contours leaves", contours));
+    total_contours += static_cast<size_t>(num_contours);
+    v1::Keyframe* kf = message->mutable_keyframes(i);
+    for (int j = 0; j < num_contours; ++j) {
+      v1::Contour* c = kf->add_contours();
+      const FieldPath contour = contours.Index(static_cast<size_t>(j));
+      SEMEDGE_ASSIGN_OR_RETURN(const int64_t semantic_class,
+                               in.Read(&cm.semantic_class, kInt32Min, kInt32Max, contour.Field("semantic_class")));
+      // Unknown classes are Validate()'s to report.
+      c->set_semantic_class(static_cast<v1::SemanticClass>(semantic_class));
+      c->set_closed(in.decoder()->DecodeBit(&cm.closed) == 1);
+      c->set_start_cut(in.decoder()->DecodeBit(&cm.start_cut) == 1);
+      c->set_end_cut(in.decoder()->DecodeBit(&cm.end_cut) == 1);
+      const bool per_contour = options.max_points_per_contour <= options.max_contour_points - total_points;
+      SEMEDGE_ASSIGN_OR_RETURN(
+          const int64_t num_points,
+          in.ReadCount(&cm.points,
+                       per_contour ? options.max_points_per_contour : options.max_contour_points - total_points,
+                       per_contour ? "max_points_per_contour" : "what max_contour_points leaves",
+                       contour.Field("points")));
+      total_points += static_cast<size_t>(num_points);
+      const size_t n = static_cast<size_t>(num_points);
+      points.resize(n);
+      const FieldPath coordinates = contour.Field("uv_delta_quarter_px");
+      for (size_t k = 0; k < n; ++k) {
+        const FieldPath point = coordinates.Index(2 * k);
+        const bool cut_end = k == 0 ? c->start_cut() : (k == n - 1 && c->end_cut());
+        const int end = k == 0 ? 0 : 1;
+        const std::array<int64_t, 2> from = k == 0 ? last : points[k - 1];
+        int64_t du = 0;
+        int64_t dv = 0;
+        CutEdge edge = kElsewhere;
+        if (cut_end) {
+          SEMEDGE_ASSIGN_OR_RETURN(const int64_t coded, in.Read(&cm.edge[end], kElsewhere, kFirstRow, point.Field("edge")));
+          edge = static_cast<CutEdge>(coded);
+        }
+        if (edge != kElsewhere) {
+          SEMEDGE_ASSIGN_OR_RETURN(const int64_t along, in.Read(&cm.along_edge[end], -kMaxStep, kMaxStep, point));
+          const int64_t fixed = edges.FixedCoordinate(edge);
+          du = FixesU(edge) ? fixed - from[0] : along;
+          dv = FixesU(edge) ? along : fixed - from[1];
+        } else if (k <= 1) {
+          SEMEDGE_ASSIGN_OR_RETURN(du, in.Read(k == 0 ? &cm.first_u : &cm.first_step_u, -kMaxStep, kMaxStep, point));
+          SEMEDGE_ASSIGN_OR_RETURN(dv, in.Read(k == 0 ? &cm.first_v : &cm.first_step_v, -kMaxStep, kMaxStep, point));
+        } else {
+          const int64_t pu = from[0] - points[k - 2][0];
+          const int64_t pv = from[1] - points[k - 2][1];
+          const bool same_axis = in.decoder()->DecodeBit(&cm.same_axis) == 1;
+          const bool u_major = same_axis == (std::abs(pu) >= std::abs(pv));
+          const int64_t previous_major = u_major ? pu : pv;
+          SEMEDGE_ASSIGN_OR_RETURN(const int64_t coded_major, in.Read(&cm.major, -kMaxStep, kMaxStep, point));
+          const int64_t major = previous_major < 0 ? -coded_major : coded_major;
+          SEMEDGE_ASSIGN_OR_RETURN(const int64_t residual, in.Read(&cm.minor, -kMaxStep, kMaxStep, point));
+          const int64_t minor = residual + PredictedMinor(major, previous_major, u_major ? pv : pu);
+          du = u_major ? major : minor;
+          dv = u_major ? minor : major;
+        }
+        points[k] = {from[0] + du, from[1] + dv};
+        for (const int64_t coordinate : points[k]) {
+          if (coordinate < -kMaxContourUnits || coordinate > kMaxContourUnits) {
+            return in.Error(point, absl::StrCat(coordinate * kQuarterPxPerUnit, " quarter px, beyond ",
+                                                kMaxContourUnits * kQuarterPxPerUnit, " either way"));
+          }
+        }
+        if (cut_end) edges.Vote(edge, points[k][1]);
+      }
+      c->mutable_uv_delta_quarter_px()->Reserve(static_cast<int>(2 * n));
+      std::array<int64_t, 2> previous{0, 0};
+      for (const std::array<int64_t, 2>& p : points) {
+        for (int axis = 0; axis < 2; ++axis) {
+          c->add_uv_delta_quarter_px(static_cast<int32_t>((p[axis] - previous[axis]) * kQuarterPxPerUnit));
+        }
+        previous = p;
+      }
+      if (n > 0) last = points[n - 1];
+    }
+  }
+  return in.Finish(absl::StrCat("the contours of ", message->keyframes_size(), " keyframes"));
+}
+
 }  // namespace
 
 absl::Status PackStreams(v1::Submap* message) {
   std::string keyframe_stream;
   std::string contour_stream;
-  SEMEDGE_RETURN_IF_ERROR(PackKeyframes(*message, &keyframe_stream, &contour_stream));
+  const bool contours_v4 = message->format_version() >= kFirstHalfPixelContourVersion;
+  SEMEDGE_RETURN_IF_ERROR(PackKeyframes(*message, &keyframe_stream, contours_v4 ? nullptr : &contour_stream));
+  if (contours_v4) SEMEDGE_RETURN_IF_ERROR(PackContoursV4(*message, &contour_stream));
 
   RangeEncoder landmark_encoder;
   LandmarkModels lm;
@@ -412,6 +692,8 @@ absl::Status UnpackStreams(const CodecOptions& options, v1::Submap* message) {
   }
   SEMEDGE_RETURN_IF_ERROR(landmarks_in.Finish(absl::StrCat("the positions of ", num_landmarks, " landmarks")));
   SEMEDGE_RETURN_IF_ERROR(UnpackKeyframes(options, message));
+  SEMEDGE_RETURN_IF_ERROR(message->format_version() >= kFirstHalfPixelContourVersion ? UnpackContoursV4(options, message)
+                                                                                    : UnpackContoursV3(options, message));
   message->clear_keyframe_stream();
   message->clear_contour_stream();
   message->clear_landmark_stream();

@@ -17,14 +17,23 @@ namespace semedge::submap {
 // the version-2 fields and reads those as it reads version 2, so that both versions share one
 // decoder, its checks and its error messages.
 //
-//   v1::Submap message = ...;           // version 2's fields, format_version 3
+//   v1::Submap message = ...;           // version 2's fields, format_version 3 or 4
 //   PackStreams(&message);              // keyframes and landmarks now in the streams
 //   UnpackStreams(CodecOptions(), &message);  // and back, exactly
+
+// Format version 4 sends the contour points in half pixels (ToProto rounds them so; the
+// extractor's outlines run through pixel centres and the midpoints between them, so nothing is
+// lost) and codes them anew: a cut end on an image edge or on the row where the contours begin
+// sends only its other coordinate, a first point goes from the previous contour's end, a step
+// against the direction of the one before. 0.81x version 3's contour bytes on Vaduz drives.
+// Version 3's contour stream is read as it was.
+inline constexpr int kFirstHalfPixelContourVersion = 4;
 
 // Moves keyframes[] and landmarks[] of `message` into keyframe_stream, contour_stream,
 // landmark_stream and landmark_descriptors. INVALID_ARGUMENT, naming the field, where a value's
 // change from one keyframe to the next is beyond what the integer code takes (2^32 - 1: only a
-// stamp step of over an hour can be).
+// stamp step of over an hour can be), and in version 4 where a contour point is not on a half
+// pixel or lies beyond 2^28 quarter pixels either way.
 absl::Status PackStreams(v1::Submap* message);
 
 // The inverse: fills keyframes[] and landmarks[] from the streams and clears these. Exact for

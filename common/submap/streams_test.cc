@@ -1,6 +1,10 @@
 #include "common/submap/streams.h"
 
+#include <algorithm>
+#include <array>
+#include <cmath>
 #include <random>
+#include <vector>
 
 #include <google/protobuf/util/message_differencer.h>
 #include <gtest/gtest.h>
@@ -15,31 +19,44 @@ namespace {
 
 using google::protobuf::util::MessageDifferencer;
 
-// Version 2's message of a random submap, labelled version 3: what PackStreams takes.
-v1::Submap Unpacked(uint64_t seed = 1) {
+// Version 2's message of a random submap, labelled `version` (3 or 4): what PackStreams takes.
+// For version 4, the contour points on half pixels.
+v1::Submap Unpacked(uint64_t seed = 1, int version = 3) {
   RandomSubmapOptions options;
   options.seed = seed;
   Submap submap = RandomSubmap(options);
   submap.format_version = 2;
+  if (version >= kFirstHalfPixelContourVersion) {
+    for (Keyframe& kf : submap.keyframes) {
+      for (Contour& c : kf.contours) {
+        for (Eigen::Vector2d& p : c.points_px) p = (2.0 * p).array().round() / 2.0;
+      }
+    }
+  }
   v1::Submap message = *ToProto(submap);
-  message.set_format_version(v1::FORMAT_VERSION_3);
+  message.set_format_version(static_cast<v1::FormatVersion>(version));
   return message;
 }
 
-v1::Submap Packed(uint64_t seed = 1) {
-  v1::Submap message = Unpacked(seed);
+v1::Submap Packed(uint64_t seed = 1, int version = 3) {
+  v1::Submap message = Unpacked(seed, version);
   EXPECT_TRUE(PackStreams(&message).ok());
   return message;
 }
+
+// The tests that hold for every version with streams.
+class StreamsOfEveryVersion : public ::testing::TestWithParam<int> {};
+
+INSTANTIATE_TEST_SUITE_P(Versions, StreamsOfEveryVersion, ::testing::Range(3, kFormatVersion + 1));
 
 std::string Message(const v1::Submap& packed, const CodecOptions& options = CodecOptions()) {
   v1::Submap copy = packed;
   return std::string(UnpackStreams(options, &copy).message());
 }
 
-TEST(Streams, UnpackGivesBackVersion2sFieldsExactly) {
+TEST_P(StreamsOfEveryVersion, UnpackGivesBackVersion2sFieldsExactly) {
   for (uint64_t seed = 1; seed <= 10; ++seed) {
-    const v1::Submap unpacked = Unpacked(seed);
+    const v1::Submap unpacked = Unpacked(seed, GetParam());
     v1::Submap message = unpacked;
     ASSERT_TRUE(PackStreams(&message).ok());
     EXPECT_EQ(message.keyframes_size(), 0);
@@ -51,6 +68,137 @@ TEST(Streams, UnpackGivesBackVersion2sFieldsExactly) {
     ASSERT_TRUE(status.ok()) << status;
     EXPECT_TRUE(MessageDifferencer::Equals(message, unpacked)) << "seed " << seed;
   }
+}
+
+// A version-4 message of one keyframe per entry of `keyframes`, each a list of contours given
+// by their absolute points in quarter pixels, on a 1280 x 720 image.
+struct TestContour {
+  bool start_cut = false;
+  bool end_cut = false;
+  std::vector<std::array<int32_t, 2>> points;
+};
+
+v1::Submap Version4(const std::vector<std::vector<TestContour>>& keyframes) {
+  v1::Submap message;
+  message.set_format_version(v1::FORMAT_VERSION_4);
+  message.mutable_calibration()->set_width_px(1280);
+  message.mutable_calibration()->set_height_px(720);
+  for (const std::vector<TestContour>& contours : keyframes) {
+    v1::Keyframe* kf = message.add_keyframes();
+    kf->mutable_odometry();
+    for (const TestContour& contour : contours) {
+      v1::Contour* c = kf->add_contours();
+      c->set_semantic_class(v1::SEMANTIC_CLASS_LANE_MARKING);
+      c->set_start_cut(contour.start_cut);
+      c->set_end_cut(contour.end_cut);
+      std::array<int32_t, 2> previous{0, 0};
+      for (const std::array<int32_t, 2>& point : contour.points) {
+        c->add_uv_delta_quarter_px(point[0] - previous[0]);
+        c->add_uv_delta_quarter_px(point[1] - previous[1]);
+        previous = point;
+      }
+    }
+  }
+  return message;
+}
+
+size_t ContourStreamBytes(v1::Submap message) {
+  EXPECT_TRUE(PackStreams(&message).ok());
+  return message.contour_stream().size();
+}
+
+// Cut ends on each edge of the image (left u = 2, right u = 5118, bottom v = 2878 quarter px)
+// and on the row where the contours begin, cut ends elsewhere, uncut, single-point, empty and
+// far-off contours all come back exactly; the ends on the edges and the first row cost less
+// than the same ends a pixel inside.
+TEST(Streams, Version4CodesCutEndsOnTheImageEdges) {
+  const auto scene = [](int32_t inset) {
+    std::vector<std::vector<TestContour>> keyframes;
+    for (int i = 0; i < 30; ++i) {
+      const int32_t s = 8 * i;
+      keyframes.push_back({
+          {true, true, {{2 + inset, 2400 - s}, {900, 2100}, {1800, 1800 - s}, {2200, 1526 + inset * (i % 5)}}},
+          {true, true, {{2210, 1526 + inset * (i % 5)}, {1820, 1810 - s}, {910, 2110}, {2 + inset, 2410 - s}}},
+          {true, true, {{5118 - inset, 2600 + s}, {4000, 2200}, {3000, 1900 + s}, {2900, 2878 - inset}}},
+          {true, false, {{1200 + s, 2878 - inset}, {1300, 2500}, {1400, 2300 + s}}},
+          {false, true, {{3000, 1700}, {3100 + s, 1650}, {3300, 1640}, {3400, 1600 + 2 * s}}},  // cut by an occluder
+          {false, false, {{100, 2000}, {300, 2000 + s}, {300, 2200}, {100, 2200}}},
+          {true, true, {{5118 - inset, 1900 + s}}},
+          {true, true, {}},
+          {false, false, {{-4000, -6000 - 2 * s}, {268435456, -268435456}, {-268435456, 268435456}}},
+      });
+    }
+    return Version4(keyframes);
+  };
+  for (const int32_t inset : {0, 4}) {
+    const v1::Submap unpacked = scene(inset);
+    v1::Submap message = unpacked;
+    ASSERT_TRUE(PackStreams(&message).ok());
+    const absl::Status status = UnpackStreams(CodecOptions(), &message);
+    ASSERT_TRUE(status.ok()) << status;
+    EXPECT_TRUE(MessageDifferencer::Equals(message, unpacked)) << "inset " << inset;
+  }
+  EXPECT_LT(ContourStreamBytes(scene(0)), 0.95 * ContourStreamBytes(scene(4)));
+}
+
+// Version 4 codes half pixels: a quarter-pixel point, or one beyond 2^28 quarter pixels, is
+// refused by name.
+TEST(Streams, Version4TakesHalfPixels) {
+  v1::Submap message = Version4({{{true, true, {{2, 2400}, {900, 2100}}}}, {{false, false, {{10, 10}, {13, 20}}}}});
+  EXPECT_EQ(PackStreams(&message).message(),
+            "keyframes[1].contours[0].points[1]: 13 quarter px, format version 4 sends half pixels");
+  message = Version4({{{false, false, {{10, 10}, {268435458, 20}}}}});
+  EXPECT_EQ(PackStreams(&message).message(),
+            "keyframes[0].contours[0].points[1]: 268435458 quarter px, format version 4 takes at most 268435456 "
+            "either way");
+}
+
+// Outlines as a forward camera sees lane lines: both sides of each line from the bottom edge to
+// the row where the contours begin, converging on the road's vanishing point, with vertices
+// where a simplified, jittered outline puts them. Version 4 sends them in under 0.85x the bytes
+// of version 3.
+TEST(Streams, Version4SendsLaneLinesInFewerBytes) {
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  std::normal_distribution<double> jitter(0.0, 0.6);
+  std::vector<std::vector<TestContour>> keyframes;
+  const auto half_px = [](double px) { return static_cast<int32_t>(2 * std::lround(2 * px)); };
+  for (int i = 0; i < 60; ++i) {
+    const double vanishing_u = 640.0 + 40.0 * std::sin(0.1 * i);
+    const double vanishing_v = 360.0;
+    std::vector<TestContour> contours;
+    for (const double bottom_u : {-700.0, 100.0, 1180.0, 1980.0}) {
+      for (const double side : {-1.0, 1.0}) {
+        TestContour contour{true, true, {}};
+        const double width = 14.0 * side;
+        const double first_row = 381.5;
+        for (double t = 0.0;; t += 0.12 + 0.25 * unit(rng)) {
+          t = std::min(t, 1.0);
+          // From the first row (t = 0) to the bottom edge (t = 1).
+          const double v = first_row + t * (719.5 - first_row);
+          const double along = (v - vanishing_v) / (719.5 - vanishing_v);
+          double u = vanishing_u + along * (bottom_u + width - vanishing_u);
+          if (t > 0.0 && t < 1.0) u += jitter(rng);
+          if (u < 0.5 || u > 1279.5) {
+            if (!contour.points.empty()) break;
+            continue;
+          }
+          contour.points.push_back({half_px(u), half_px(v)});
+          if (t == 1.0) break;
+        }
+        if (contour.points.size() < 2) continue;
+        if (side > 0) std::reverse(contour.points.begin(), contour.points.end());
+        contours.push_back(contour);
+      }
+    }
+    keyframes.push_back(contours);
+  }
+  const v1::Submap version4 = Version4(keyframes);
+  v1::Submap version3 = version4;
+  version3.set_format_version(v1::FORMAT_VERSION_3);
+  const size_t bytes4 = ContourStreamBytes(version4);
+  const size_t bytes3 = ContourStreamBytes(version3);
+  EXPECT_LT(bytes4, 0.85 * bytes3) << bytes4 << " against " << bytes3;
 }
 
 // Values at the ends of their fields' ranges, and keyframes without GPS, observations or
@@ -88,8 +236,8 @@ TEST(Streams, PackRefusesWhatTheStreamsCannotHold) {
   EXPECT_EQ(PackStreams(&message).message(), "landmarks[3].orb_descriptor: 5 bytes, need 32");
 }
 
-TEST(Streams, TruncatedOverlongAndMixedStreamsAreRefused) {
-  const v1::Submap packed = Packed();
+TEST_P(StreamsOfEveryVersion, TruncatedOverlongAndMixedStreamsAreRefused) {
+  const v1::Submap packed = Packed(1, GetParam());
   const struct {
     const char* name;
     std::string* (v1::Submap::*field)();
@@ -117,15 +265,15 @@ TEST(Streams, TruncatedOverlongAndMixedStreamsAreRefused) {
                                            " bytes, not a multiple of 32"));
   message = packed;
   message.add_keyframes();
-  EXPECT_EQ(Message(message), "keyframes: format version 3 sends them in keyframe_stream");
+  EXPECT_EQ(Message(message), absl::StrCat("keyframes: format version ", GetParam(), " sends them in keyframe_stream"));
   message = packed;
   message.add_landmarks();
-  EXPECT_EQ(Message(message), "landmarks: format version 3 sends them in landmark_stream");
+  EXPECT_EQ(Message(message), absl::StrCat("landmarks: format version ", GetParam(), " sends them in landmark_stream"));
 }
 
-TEST(Streams, CountsAboveTheLimitsAreRefused) {
-  const v1::Submap packed = Packed();
-  const v1::Submap unpacked = Unpacked();
+TEST_P(StreamsOfEveryVersion, CountsAboveTheLimitsAreRefused) {
+  const v1::Submap packed = Packed(1, GetParam());
+  const v1::Submap unpacked = Unpacked(1, GetParam());
   CodecOptions options;
   options.max_keyframes = 3;
   EXPECT_EQ(Message(packed, options),
@@ -162,7 +310,7 @@ TEST(Streams, CountsAboveTheLimitsAreRefused) {
 
 // Random bytes in every stream are refused or unpack to something within the limits (the
 // decoder reads them as version 2), and never crash the decoder.
-TEST(Streams, GarbageStaysWithinTheLimits) {
+TEST_P(StreamsOfEveryVersion, GarbageStaysWithinTheLimits) {
   std::mt19937 rng(9);
   CodecOptions options;
   options.max_keyframes = 40;
@@ -174,7 +322,7 @@ TEST(Streams, GarbageStaysWithinTheLimits) {
     for (char& c : bytes) c = static_cast<char>(rng());
     return bytes;
   };
-  const v1::Submap packed = Packed();
+  const v1::Submap packed = Packed(1, GetParam());
   int refused = 0;
   for (int trial = 0; trial < 300; ++trial) {
     v1::Submap message = packed;
