@@ -106,13 +106,20 @@ struct KeyframeModels {
   IntegerModel v_residual;
 };
 
-struct ContourModels {
+// A contour's header, as every version of the contour stream sends it: per keyframe the number
+// of contours, per contour its class, the bits closed, start_cut and end_cut, and the number
+// of its points.
+struct ContourHeaderModels {
   IntegerModel contours;
   IntegerModel semantic_class;
   BitModel closed;
   BitModel start_cut;
   BitModel end_cut;
   IntegerModel points;
+};
+
+// Version 3's points: version 2's steps as they are.
+struct ContourPointModelsV3 {
   IntegerModel first_u;
   IntegerModel first_v;
   IntegerModel delta_u;
@@ -194,13 +201,7 @@ int64_t PredictedMinor(int64_t major, int64_t previous_major, int64_t previous_m
   return std::clamp(rounded, -limit, limit);
 }
 
-struct ContourModelsV4 {
-  IntegerModel contours;
-  IntegerModel semantic_class;
-  BitModel closed;
-  BitModel start_cut;
-  BitModel end_cut;
-  IntegerModel points;
+struct ContourPointModelsV4 {
   // Per end (start, end): the CutEdge of a cut end, and its coordinate along the edge.
   std::array<IntegerModel, 2> edge;
   std::array<IntegerModel, 2> along_edge;
@@ -270,12 +271,9 @@ std::string KeyframePath(int i) { return absl::StrCat("keyframes[", i, "]"); }
 
 const FieldPath kKeyframes("keyframes");
 
-// The keyframe stream, and format version 3's contour stream where `contour_stream` is set.
-absl::Status PackKeyframes(const v1::Submap& message, std::string* keyframe_stream, std::string* contour_stream) {
+absl::Status PackKeyframes(const v1::Submap& message, std::string* keyframe_stream) {
   RangeEncoder keyframe_encoder;
-  RangeEncoder contour_encoder;
   KeyframeModels km;
-  ContourModels cm;
   km.keyframes.Encode(message.keyframes_size(), &keyframe_encoder);
   KeyframeValues previous{};
   GpsValues previous_gps{};
@@ -283,7 +281,8 @@ absl::Status PackKeyframes(const v1::Submap& message, std::string* keyframe_stre
     const v1::Keyframe& kf = message.keyframes(i);
     if (kf.stamp_delta_us() > static_cast<uint64_t>(kUint32Max)) {
       return absl::InvalidArgumentError(absl::StrCat(KeyframePath(i), ".stamp_ns: ", kf.stamp_delta_us(),
-                                                     " us after the previous keyframe, format version 3 takes at most ",
+                                                     " us after the previous keyframe, format version ",
+                                                     message.format_version(), " takes at most ",
                                                      kUint32Max));
     }
     const KeyframeValues values = ValuesOf(kf);
@@ -300,7 +299,8 @@ absl::Status PackKeyframes(const v1::Submap& message, std::string* keyframe_stre
         obs.u_residual_eighth_px_size() != obs.landmark_delta_size() ||
         obs.v_residual_eighth_px_size() != obs.landmark_delta_size()) {
       return absl::InvalidArgumentError(
-          absl::StrCat(KeyframePath(i), ".observations: format version 3 packs one residual pair per landmark"));
+          absl::StrCat(KeyframePath(i), ".observations: format version ", message.format_version(),
+                       " packs one residual pair per landmark"));
     }
     km.observations.Encode(obs.landmark_delta_size(), &keyframe_encoder);
     for (int j = 0; j < obs.landmark_delta_size(); ++j) {
@@ -308,28 +308,8 @@ absl::Status PackKeyframes(const v1::Submap& message, std::string* keyframe_stre
       km.u_residual.Encode(obs.u_residual_eighth_px(j), &keyframe_encoder);
       km.v_residual.Encode(obs.v_residual_eighth_px(j), &keyframe_encoder);
     }
-
-    if (contour_stream == nullptr) continue;
-    cm.contours.Encode(kf.contours_size(), &contour_encoder);
-    for (int j = 0; j < kf.contours_size(); ++j) {
-      const v1::Contour& c = kf.contours(j);
-      if (c.uv_delta_quarter_px_size() % 2 != 0) {
-        return absl::InvalidArgumentError(
-            absl::StrCat(KeyframePath(i), ".contours[", j, "].points: an odd number of coordinates"));
-      }
-      cm.semantic_class.Encode(c.semantic_class(), &contour_encoder);
-      contour_encoder.EncodeBit(c.closed() ? 1 : 0, &cm.closed);
-      contour_encoder.EncodeBit(c.start_cut() ? 1 : 0, &cm.start_cut);
-      contour_encoder.EncodeBit(c.end_cut() ? 1 : 0, &cm.end_cut);
-      cm.points.Encode(c.uv_delta_quarter_px_size() / 2, &contour_encoder);
-      for (int k = 0; k < c.uv_delta_quarter_px_size(); k += 2) {
-        (k == 0 ? cm.first_u : cm.delta_u).Encode(c.uv_delta_quarter_px(k), &contour_encoder);
-        (k == 0 ? cm.first_v : cm.delta_v).Encode(c.uv_delta_quarter_px(k + 1), &contour_encoder);
-      }
-    }
   }
   *keyframe_stream = keyframe_encoder.Finish();
-  if (contour_stream != nullptr) *contour_stream = contour_encoder.Finish();
   return absl::OkStatus();
 }
 
@@ -357,64 +337,90 @@ absl::Status UnitsOf(const v1::Contour& contour, const std::string& path, std::v
   return absl::OkStatus();
 }
 
-// Format version 4's contour stream (ContourModelsV4 says how it codes a point).
-absl::Status PackContoursV4(const v1::Submap& message, std::string* contour_stream) {
+// A contour stream: the contours' headers, and their points as `write_points(contour, path,
+// encoder)` codes them (`path` names the points for errors).
+template <typename WritePoints>
+absl::Status PackContourStream(const v1::Submap& message, WritePoints write_points, std::string* contour_stream) {
   RangeEncoder encoder;
-  ContourModelsV4 cm;
-  ContourEdges edges(message.calibration());
-  std::array<int64_t, 2> last{0, 0};
-  std::vector<std::array<int64_t, 2>> points;
+  ContourHeaderModels header;
   for (int i = 0; i < message.keyframes_size(); ++i) {
     const v1::Keyframe& kf = message.keyframes(i);
-    cm.contours.Encode(kf.contours_size(), &encoder);
+    header.contours.Encode(kf.contours_size(), &encoder);
     for (int j = 0; j < kf.contours_size(); ++j) {
       const v1::Contour& c = kf.contours(j);
       const std::string path = absl::StrCat(KeyframePath(i), ".contours[", j, "].points");
       if (c.uv_delta_quarter_px_size() % 2 != 0) {
         return absl::InvalidArgumentError(absl::StrCat(path, ": an odd number of coordinates"));
       }
-      SEMEDGE_RETURN_IF_ERROR(UnitsOf(c, path, &points));
-      cm.semantic_class.Encode(c.semantic_class(), &encoder);
-      encoder.EncodeBit(c.closed() ? 1 : 0, &cm.closed);
-      encoder.EncodeBit(c.start_cut() ? 1 : 0, &cm.start_cut);
-      encoder.EncodeBit(c.end_cut() ? 1 : 0, &cm.end_cut);
-      cm.points.Encode(static_cast<int64_t>(points.size()), &encoder);
-      const size_t n = points.size();
-      for (size_t k = 0; k < n; ++k) {
-        const auto [u, v] = points[k];
-        const bool cut_end = k == 0 ? c.start_cut() : (k == n - 1 && c.end_cut());
-        const int end = k == 0 ? 0 : 1;
-        const std::array<int64_t, 2>& from = k == 0 ? last : points[k - 1];
-        const int64_t du = u - from[0];
-        const int64_t dv = v - from[1];
-        if (cut_end) {
-          const CutEdge edge = edges.EdgeOf(u, v);
-          cm.edge[end].Encode(edge, &encoder);
-          edges.Vote(edge, v);
-          if (edge != kElsewhere) {
-            cm.along_edge[end].Encode(FixesU(edge) ? dv : du, &encoder);
-            continue;
-          }
-        }
-        if (k <= 1) {
-          (k == 0 ? cm.first_u : cm.first_step_u).Encode(du, &encoder);
-          (k == 0 ? cm.first_v : cm.first_step_v).Encode(dv, &encoder);
-          continue;
-        }
-        const int64_t pu = from[0] - points[k - 2][0];
-        const int64_t pv = from[1] - points[k - 2][1];
-        const bool u_major = std::abs(du) >= std::abs(dv);
-        encoder.EncodeBit(u_major == (std::abs(pu) >= std::abs(pv)) ? 1 : 0, &cm.same_axis);
-        const int64_t major = u_major ? du : dv;
-        const int64_t previous_major = u_major ? pu : pv;
-        cm.major.Encode(previous_major < 0 ? -major : major, &encoder);
-        cm.minor.Encode((u_major ? dv : du) - PredictedMinor(major, previous_major, u_major ? pv : pu), &encoder);
-      }
-      if (n > 0) last = points[n - 1];
+      header.semantic_class.Encode(c.semantic_class(), &encoder);
+      encoder.EncodeBit(c.closed() ? 1 : 0, &header.closed);
+      encoder.EncodeBit(c.start_cut() ? 1 : 0, &header.start_cut);
+      encoder.EncodeBit(c.end_cut() ? 1 : 0, &header.end_cut);
+      header.points.Encode(c.uv_delta_quarter_px_size() / 2, &encoder);
+      SEMEDGE_RETURN_IF_ERROR(write_points(c, path, &encoder));
     }
   }
   *contour_stream = encoder.Finish();
   return absl::OkStatus();
+}
+
+absl::Status PackContoursV3(const v1::Submap& message, std::string* contour_stream) {
+  ContourPointModelsV3 pm;
+  return PackContourStream(
+      message,
+      [&pm](const v1::Contour& c, const std::string&, RangeEncoder* encoder) {
+        for (int k = 0; k < c.uv_delta_quarter_px_size(); k += 2) {
+          (k == 0 ? pm.first_u : pm.delta_u).Encode(c.uv_delta_quarter_px(k), encoder);
+          (k == 0 ? pm.first_v : pm.delta_v).Encode(c.uv_delta_quarter_px(k + 1), encoder);
+        }
+        return absl::OkStatus();
+      },
+      contour_stream);
+}
+
+// Version 4's points (ContourPointModelsV4 says how it codes them).
+absl::Status PackContoursV4(const v1::Submap& message, std::string* contour_stream) {
+  ContourPointModelsV4 pm;
+  ContourEdges edges(message.calibration());
+  std::array<int64_t, 2> last{0, 0};
+  std::vector<std::array<int64_t, 2>> points;
+  const auto write_points = [&](const v1::Contour& c, const std::string& path, RangeEncoder* encoder) {
+    SEMEDGE_RETURN_IF_ERROR(UnitsOf(c, path, &points));
+    const size_t n = points.size();
+    for (size_t k = 0; k < n; ++k) {
+      const auto [u, v] = points[k];
+      const bool cut_end = k == 0 ? c.start_cut() : (k == n - 1 && c.end_cut());
+      const int end = k == 0 ? 0 : 1;
+      const std::array<int64_t, 2>& from = k == 0 ? last : points[k - 1];
+      const int64_t du = u - from[0];
+      const int64_t dv = v - from[1];
+      if (cut_end) {
+        const CutEdge edge = edges.EdgeOf(u, v);
+        pm.edge[end].Encode(edge, encoder);
+        edges.Vote(edge, v);
+        if (edge != kElsewhere) {
+          pm.along_edge[end].Encode(FixesU(edge) ? dv : du, encoder);
+          continue;
+        }
+      }
+      if (k <= 1) {
+        (k == 0 ? pm.first_u : pm.first_step_u).Encode(du, encoder);
+        (k == 0 ? pm.first_v : pm.first_step_v).Encode(dv, encoder);
+        continue;
+      }
+      const int64_t pu = from[0] - points[k - 2][0];
+      const int64_t pv = from[1] - points[k - 2][1];
+      const bool u_major = std::abs(du) >= std::abs(dv);
+      encoder->EncodeBit(u_major == (std::abs(pu) >= std::abs(pv)) ? 1 : 0, &pm.same_axis);
+      const int64_t major = u_major ? du : dv;
+      const int64_t previous_major = u_major ? pu : pv;
+      pm.major.Encode(previous_major < 0 ? -major : major, encoder);
+      pm.minor.Encode((u_major ? dv : du) - PredictedMinor(major, previous_major, u_major ? pv : pu), encoder);
+    }
+    if (n > 0) last = points[n - 1];
+    return absl::OkStatus();
+  };
+  return PackContourStream(message, write_points, contour_stream);
 }
 
 absl::Status UnpackKeyframes(const CodecOptions& options, v1::Submap* message) {
@@ -477,67 +483,19 @@ absl::Status UnpackKeyframes(const CodecOptions& options, v1::Submap* message) {
   return keyframes_in.Finish(absl::StrCat(num_keyframes, " keyframes"));
 }
 
-absl::Status UnpackContoursV3(const CodecOptions& options, v1::Submap* message) {
-  StreamReader contours_in("contour_stream", message->contour_stream());
-  ContourModels cm;
-  size_t total_contours = 0;
-  size_t total_points = 0;
-  for (int i = 0; i < message->keyframes_size(); ++i) {
-    const FieldPath where = kKeyframes.Index(static_cast<size_t>(i));
-    const FieldPath contours = where.Field("contours");
-    SEMEDGE_ASSIGN_OR_RETURN(const int64_t num_contours,
-                             contours_in.ReadCount(&cm.contours, options.max_contours - total_contours,
-                                                   "what max_contours leaves", contours));
-    total_contours += static_cast<size_t>(num_contours);
-    v1::Keyframe* kf = message->mutable_keyframes(i);
-    for (int j = 0; j < num_contours; ++j) {
-      v1::Contour* c = kf->add_contours();
-      const FieldPath contour = contours.Index(static_cast<size_t>(j));
-      SEMEDGE_ASSIGN_OR_RETURN(const int64_t semantic_class,
-                               contours_in.Read(&cm.semantic_class, kInt32Min, kInt32Max, contour.Field("semantic_class")));
-      // Unknown classes are Validate()'s to report.
-      c->set_semantic_class(static_cast<v1::SemanticClass>(semantic_class));
-      c->set_closed(contours_in.decoder()->DecodeBit(&cm.closed) == 1);
-      c->set_start_cut(contours_in.decoder()->DecodeBit(&cm.start_cut) == 1);
-      c->set_end_cut(contours_in.decoder()->DecodeBit(&cm.end_cut) == 1);
-      const bool per_contour = options.max_points_per_contour <= options.max_contour_points - total_points;
-      SEMEDGE_ASSIGN_OR_RETURN(
-          const int64_t num_points,
-          contours_in.ReadCount(&cm.points,
-                                per_contour ? options.max_points_per_contour : options.max_contour_points - total_points,
-                                per_contour ? "max_points_per_contour" : "what max_contour_points leaves",
-                                contour.Field("points")));
-      total_points += static_cast<size_t>(num_points);
-      c->mutable_uv_delta_quarter_px()->Reserve(static_cast<int>(2 * num_points));
-      const FieldPath coordinates = contour.Field("uv_delta_quarter_px");
-      for (int k = 0; k < num_points; ++k) {
-        const FieldPath point = coordinates.Index(static_cast<size_t>(2 * k));
-        SEMEDGE_ASSIGN_OR_RETURN(const int64_t u,
-                                 contours_in.Read(k == 0 ? &cm.first_u : &cm.delta_u, kInt32Min, kInt32Max, point));
-        SEMEDGE_ASSIGN_OR_RETURN(const int64_t v,
-                                 contours_in.Read(k == 0 ? &cm.first_v : &cm.delta_v, kInt32Min, kInt32Max, point));
-        c->add_uv_delta_quarter_px(static_cast<int32_t>(u));
-        c->add_uv_delta_quarter_px(static_cast<int32_t>(v));
-      }
-    }
-  }
-  return contours_in.Finish(absl::StrCat("the contours of ", message->keyframes_size(), " keyframes"));
-}
-
-absl::Status UnpackContoursV4(const CodecOptions& options, v1::Submap* message) {
+// Reads a contour stream: the contours' headers here, the points of each by
+// `read_points(reader, num_points, contour path, contour)`.
+template <typename ReadPoints>
+absl::Status UnpackContourStream(const CodecOptions& options, v1::Submap* message, ReadPoints read_points) {
   StreamReader in("contour_stream", message->contour_stream());
-  ContourModelsV4 cm;
-  ContourEdges edges(message->calibration());
-  std::array<int64_t, 2> last{0, 0};
-  std::vector<std::array<int64_t, 2>> points;
+  ContourHeaderModels header;
   size_t total_contours = 0;
   size_t total_points = 0;
-  constexpr int64_t kMaxStep = 2 * kMaxContourUnits;
   for (int i = 0; i < message->keyframes_size(); ++i) {
     const FieldPath where = kKeyframes.Index(static_cast<size_t>(i));
     const FieldPath contours = where.Field("contours");
     SEMEDGE_ASSIGN_OR_RETURN(const int64_t num_contours,
-                             in.ReadCount(&cm.contours, options.max_contours - total_contours,
+                             in.ReadCount(&header.contours, options.max_contours - total_contours,
                                           "what max_contours leaves", contours));
     total_contours += static_cast<size_t>(num_contours);
     v1::Keyframe* kf = message->mutable_keyframes(i);
@@ -545,77 +503,105 @@ absl::Status UnpackContoursV4(const CodecOptions& options, v1::Submap* message) 
       v1::Contour* c = kf->add_contours();
       const FieldPath contour = contours.Index(static_cast<size_t>(j));
       SEMEDGE_ASSIGN_OR_RETURN(const int64_t semantic_class,
-                               in.Read(&cm.semantic_class, kInt32Min, kInt32Max, contour.Field("semantic_class")));
+                               in.Read(&header.semantic_class, kInt32Min, kInt32Max, contour.Field("semantic_class")));
       // Unknown classes are Validate()'s to report.
       c->set_semantic_class(static_cast<v1::SemanticClass>(semantic_class));
-      c->set_closed(in.decoder()->DecodeBit(&cm.closed) == 1);
-      c->set_start_cut(in.decoder()->DecodeBit(&cm.start_cut) == 1);
-      c->set_end_cut(in.decoder()->DecodeBit(&cm.end_cut) == 1);
+      c->set_closed(in.decoder()->DecodeBit(&header.closed) == 1);
+      c->set_start_cut(in.decoder()->DecodeBit(&header.start_cut) == 1);
+      c->set_end_cut(in.decoder()->DecodeBit(&header.end_cut) == 1);
       const bool per_contour = options.max_points_per_contour <= options.max_contour_points - total_points;
       SEMEDGE_ASSIGN_OR_RETURN(
           const int64_t num_points,
-          in.ReadCount(&cm.points,
+          in.ReadCount(&header.points,
                        per_contour ? options.max_points_per_contour : options.max_contour_points - total_points,
                        per_contour ? "max_points_per_contour" : "what max_contour_points leaves",
                        contour.Field("points")));
       total_points += static_cast<size_t>(num_points);
-      const size_t n = static_cast<size_t>(num_points);
-      points.resize(n);
-      const FieldPath coordinates = contour.Field("uv_delta_quarter_px");
-      for (size_t k = 0; k < n; ++k) {
-        const FieldPath point = coordinates.Index(2 * k);
-        const bool cut_end = k == 0 ? c->start_cut() : (k == n - 1 && c->end_cut());
-        const int end = k == 0 ? 0 : 1;
-        const std::array<int64_t, 2> from = k == 0 ? last : points[k - 1];
-        int64_t du = 0;
-        int64_t dv = 0;
-        CutEdge edge = kElsewhere;
-        if (cut_end) {
-          SEMEDGE_ASSIGN_OR_RETURN(const int64_t coded, in.Read(&cm.edge[end], kElsewhere, kFirstRow, point.Field("edge")));
-          edge = static_cast<CutEdge>(coded);
-        }
-        if (edge != kElsewhere) {
-          SEMEDGE_ASSIGN_OR_RETURN(const int64_t along, in.Read(&cm.along_edge[end], -kMaxStep, kMaxStep, point));
-          const int64_t fixed = edges.FixedCoordinate(edge);
-          du = FixesU(edge) ? fixed - from[0] : along;
-          dv = FixesU(edge) ? along : fixed - from[1];
-        } else if (k <= 1) {
-          SEMEDGE_ASSIGN_OR_RETURN(du, in.Read(k == 0 ? &cm.first_u : &cm.first_step_u, -kMaxStep, kMaxStep, point));
-          SEMEDGE_ASSIGN_OR_RETURN(dv, in.Read(k == 0 ? &cm.first_v : &cm.first_step_v, -kMaxStep, kMaxStep, point));
-        } else {
-          const int64_t pu = from[0] - points[k - 2][0];
-          const int64_t pv = from[1] - points[k - 2][1];
-          const bool same_axis = in.decoder()->DecodeBit(&cm.same_axis) == 1;
-          const bool u_major = same_axis == (std::abs(pu) >= std::abs(pv));
-          const int64_t previous_major = u_major ? pu : pv;
-          SEMEDGE_ASSIGN_OR_RETURN(const int64_t coded_major, in.Read(&cm.major, -kMaxStep, kMaxStep, point));
-          const int64_t major = previous_major < 0 ? -coded_major : coded_major;
-          SEMEDGE_ASSIGN_OR_RETURN(const int64_t residual, in.Read(&cm.minor, -kMaxStep, kMaxStep, point));
-          const int64_t minor = residual + PredictedMinor(major, previous_major, u_major ? pv : pu);
-          du = u_major ? major : minor;
-          dv = u_major ? minor : major;
-        }
-        points[k] = {from[0] + du, from[1] + dv};
-        for (const int64_t coordinate : points[k]) {
-          if (coordinate < -kMaxContourUnits || coordinate > kMaxContourUnits) {
-            return in.Error(point, absl::StrCat(coordinate * kQuarterPxPerUnit, " quarter px, beyond ",
-                                                kMaxContourUnits * kQuarterPxPerUnit, " either way"));
-          }
-        }
-        if (cut_end) edges.Vote(edge, points[k][1]);
-      }
-      c->mutable_uv_delta_quarter_px()->Reserve(static_cast<int>(2 * n));
-      std::array<int64_t, 2> previous{0, 0};
-      for (const std::array<int64_t, 2>& p : points) {
-        for (int axis = 0; axis < 2; ++axis) {
-          c->add_uv_delta_quarter_px(static_cast<int32_t>((p[axis] - previous[axis]) * kQuarterPxPerUnit));
-        }
-        previous = p;
-      }
-      if (n > 0) last = points[n - 1];
+      c->mutable_uv_delta_quarter_px()->Reserve(static_cast<int>(2 * num_points));
+      SEMEDGE_RETURN_IF_ERROR(read_points(&in, static_cast<size_t>(num_points), contour, c));
     }
   }
   return in.Finish(absl::StrCat("the contours of ", message->keyframes_size(), " keyframes"));
+}
+
+absl::Status UnpackContoursV3(const CodecOptions& options, v1::Submap* message) {
+  ContourPointModelsV3 pm;
+  const auto read_points = [&pm](StreamReader* in, size_t n, const FieldPath& contour, v1::Contour* c) {
+    const FieldPath coordinates = contour.Field("uv_delta_quarter_px");
+    for (size_t k = 0; k < n; ++k) {
+      const FieldPath point = coordinates.Index(2 * k);
+      SEMEDGE_ASSIGN_OR_RETURN(const int64_t u, in->Read(k == 0 ? &pm.first_u : &pm.delta_u, kInt32Min, kInt32Max, point));
+      SEMEDGE_ASSIGN_OR_RETURN(const int64_t v, in->Read(k == 0 ? &pm.first_v : &pm.delta_v, kInt32Min, kInt32Max, point));
+      c->add_uv_delta_quarter_px(static_cast<int32_t>(u));
+      c->add_uv_delta_quarter_px(static_cast<int32_t>(v));
+    }
+    return absl::OkStatus();
+  };
+  return UnpackContourStream(options, message, read_points);
+}
+
+absl::Status UnpackContoursV4(const CodecOptions& options, v1::Submap* message) {
+  ContourPointModelsV4 pm;
+  ContourEdges edges(message->calibration());
+  std::array<int64_t, 2> last{0, 0};
+  std::vector<std::array<int64_t, 2>> points;
+  constexpr int64_t kMaxStep = 2 * kMaxContourUnits;
+  const auto read_points = [&](StreamReader* in, size_t n, const FieldPath& contour, v1::Contour* c) -> absl::Status {
+    points.resize(n);
+    const FieldPath coordinates = contour.Field("uv_delta_quarter_px");
+    for (size_t k = 0; k < n; ++k) {
+      const FieldPath point = coordinates.Index(2 * k);
+      const bool cut_end = k == 0 ? c->start_cut() : (k == n - 1 && c->end_cut());
+      const int end = k == 0 ? 0 : 1;
+      const std::array<int64_t, 2> from = k == 0 ? last : points[k - 1];
+      int64_t du = 0;
+      int64_t dv = 0;
+      CutEdge edge = kElsewhere;
+      if (cut_end) {
+        SEMEDGE_ASSIGN_OR_RETURN(const int64_t coded, in->Read(&pm.edge[end], kElsewhere, kFirstRow, point.Field("edge")));
+        edge = static_cast<CutEdge>(coded);
+      }
+      if (edge != kElsewhere) {
+        SEMEDGE_ASSIGN_OR_RETURN(const int64_t along, in->Read(&pm.along_edge[end], -kMaxStep, kMaxStep, point));
+        const int64_t fixed = edges.FixedCoordinate(edge);
+        du = FixesU(edge) ? fixed - from[0] : along;
+        dv = FixesU(edge) ? along : fixed - from[1];
+      } else if (k <= 1) {
+        SEMEDGE_ASSIGN_OR_RETURN(du, in->Read(k == 0 ? &pm.first_u : &pm.first_step_u, -kMaxStep, kMaxStep, point));
+        SEMEDGE_ASSIGN_OR_RETURN(dv, in->Read(k == 0 ? &pm.first_v : &pm.first_step_v, -kMaxStep, kMaxStep, point));
+      } else {
+        const int64_t pu = from[0] - points[k - 2][0];
+        const int64_t pv = from[1] - points[k - 2][1];
+        const bool same_axis = in->decoder()->DecodeBit(&pm.same_axis) == 1;
+        const bool u_major = same_axis == (std::abs(pu) >= std::abs(pv));
+        const int64_t previous_major = u_major ? pu : pv;
+        SEMEDGE_ASSIGN_OR_RETURN(const int64_t coded_major, in->Read(&pm.major, -kMaxStep, kMaxStep, point));
+        const int64_t major = previous_major < 0 ? -coded_major : coded_major;
+        SEMEDGE_ASSIGN_OR_RETURN(const int64_t residual, in->Read(&pm.minor, -kMaxStep, kMaxStep, point));
+        const int64_t minor = residual + PredictedMinor(major, previous_major, u_major ? pv : pu);
+        du = u_major ? major : minor;
+        dv = u_major ? minor : major;
+      }
+      points[k] = {from[0] + du, from[1] + dv};
+      for (const int64_t coordinate : points[k]) {
+        if (coordinate < -kMaxContourUnits || coordinate > kMaxContourUnits) {
+          return in->Error(point, absl::StrCat(coordinate * kQuarterPxPerUnit, " quarter px, beyond ",
+                                               kMaxContourUnits * kQuarterPxPerUnit, " either way"));
+        }
+      }
+      if (cut_end) edges.Vote(edge, points[k][1]);
+    }
+    std::array<int64_t, 2> previous{0, 0};
+    for (const std::array<int64_t, 2>& p : points) {
+      for (int axis = 0; axis < 2; ++axis) {
+        c->add_uv_delta_quarter_px(static_cast<int32_t>((p[axis] - previous[axis]) * kQuarterPxPerUnit));
+      }
+      previous = p;
+    }
+    if (n > 0) last = points[n - 1];
+    return absl::OkStatus();
+  };
+  return UnpackContourStream(options, message, read_points);
 }
 
 }  // namespace
@@ -623,9 +609,10 @@ absl::Status UnpackContoursV4(const CodecOptions& options, v1::Submap* message) 
 absl::Status PackStreams(v1::Submap* message) {
   std::string keyframe_stream;
   std::string contour_stream;
-  const bool contours_v4 = message->format_version() >= kFirstHalfPixelContourVersion;
-  SEMEDGE_RETURN_IF_ERROR(PackKeyframes(*message, &keyframe_stream, contours_v4 ? nullptr : &contour_stream));
-  if (contours_v4) SEMEDGE_RETURN_IF_ERROR(PackContoursV4(*message, &contour_stream));
+  SEMEDGE_RETURN_IF_ERROR(PackKeyframes(*message, &keyframe_stream));
+  SEMEDGE_RETURN_IF_ERROR(message->format_version() >= kFirstHalfPixelContourVersion
+                              ? PackContoursV4(*message, &contour_stream)
+                              : PackContoursV3(*message, &contour_stream));
 
   RangeEncoder landmark_encoder;
   LandmarkModels lm;
