@@ -182,9 +182,12 @@ absl::StatusOr<int32_t> QuantizeContourCoordinate(double px, int format_version,
 // (proto/semedge/v1/submap.proto, Observations). From decoded values only, so that the encoder
 // and the decoder compute the same; vehicle_from_anchor is the inverse of the decoded
 // anchor_from_vehicle (Rigid3d::Inverse).
+// Rounded to whole `step`s of 1/8 px (2 from format version 4 on, where keypoints go in
+// quarter pixels).
 std::array<int64_t, 2> PredictedKeypoint(const CameraCalibration& calibration,
                                          const geo::Rigid3d& vehicle_from_anchor,
-                                         const Eigen::Vector3d& landmark_in_anchor) {
+                                         const Eigen::Vector3d& landmark_in_anchor,
+                                         int64_t step) {
   const Eigen::Vector3d in_camera = calibration.camera_from_vehicle * (vehicle_from_anchor * landmark_in_anchor);
   if (!(in_camera.z() > 1e-3)) return {0, 0};
   const auto clamped = [](double value, double size) {
@@ -195,7 +198,8 @@ std::array<int64_t, 2> PredictedKeypoint(const CameraCalibration& calibration,
                            calibration.width_px);
   const double v = clamped(calibration.fy_px * in_camera.y() / in_camera.z() + calibration.cy_px,
                            calibration.height_px);
-  return {std::llround(u * kEighthPx), std::llround(v * kEighthPx)};
+  const double units = kEighthPx / static_cast<double>(step);
+  return {std::llround(u * units) * step, std::llround(v * units) * step};
 }
 
 // `landmarks`: the landmarks' positions as the decoder will see them (for format version 2).
@@ -287,8 +291,14 @@ absl::Status EncodeKeyframes(const Submap& in,
         const std::string op = absl::StrCat(p, ".observations[", j, "]");
         obs->add_landmark_delta(static_cast<int32_t>(int64_t{o.landmark_index} - previous_index));
         previous_index = o.landmark_index;
-        SEMEDGE_ASSIGN_OR_RETURN(uint32_t u, QuantizeU32(o.keypoint_px.x(), kEighthPx, op + ".keypoint_px"));
-        SEMEDGE_ASSIGN_OR_RETURN(uint32_t v, QuantizeU32(o.keypoint_px.y(), kEighthPx, op + ".keypoint_px"));
+        const int64_t step = KeypointStepEighths(in.format_version);
+        constexpr int64_t kMaxSteps = std::numeric_limits<uint32_t>::max() / 2;
+        SEMEDGE_ASSIGN_OR_RETURN(const int64_t u_steps,
+                                 Quantize(o.keypoint_px.x(), kEighthPx / step, 0, kMaxSteps, op + ".keypoint_px"));
+        SEMEDGE_ASSIGN_OR_RETURN(const int64_t v_steps,
+                                 Quantize(o.keypoint_px.y(), kEighthPx / step, 0, kMaxSteps, op + ".keypoint_px"));
+        const auto u = static_cast<uint32_t>(u_steps * step);
+        const auto v = static_cast<uint32_t>(v_steps * step);
         if (!residual_keypoints) {
           obs->add_u_eighth_px(u);
           obs->add_v_eighth_px(v);
@@ -296,7 +306,7 @@ absl::Status EncodeKeyframes(const Submap& in,
         }
         std::array<int64_t, 2> predicted = {0, 0};
         if (o.landmark_index < landmarks.size()) {
-          predicted = PredictedKeypoint(calibration, vehicle_from_anchor, landmarks[o.landmark_index]);
+          predicted = PredictedKeypoint(calibration, vehicle_from_anchor, landmarks[o.landmark_index], step);
         }
         const std::string residual_path = op + ".keypoint_px (residual against the landmark's projection)";
         SEMEDGE_ASSIGN_OR_RETURN(int32_t du, Delta(u, predicted[0], residual_path));
@@ -422,7 +432,8 @@ absl::Status DecodeKeyframes(const v1::Submap& in, Submap* out) {
       // Out of range is Validate()'s to report.
       std::array<int64_t, 2> predicted = {0, 0};
       if (static_cast<size_t>(index) < out->landmarks.size()) {
-        predicted = PredictedKeypoint(out->calibration, vehicle_from_anchor, out->landmarks[index].position_in_anchor);
+        predicted = PredictedKeypoint(out->calibration, vehicle_from_anchor, out->landmarks[index].position_in_anchor,
+                                      KeypointStepEighths(in.format_version()));
       }
       kf_out.observations[j].keypoint_px =
           Eigen::Vector2d(static_cast<double>(predicted[0] + obs.u_residual_eighth_px(j)),

@@ -12,10 +12,11 @@ namespace semedge::submap {
 
 // The submap codec: quantize and delta-code (ToProto), serialize, zstd-compress; and back.
 // Quantization steps are those of proto/semedge/v1/submap.proto: mm for positions,
-// microradians for rotations, microseconds for time, 1/8 px for keypoints, 1/2 px for
-// contour points (1/4 px before version 4), 1e-7 deg for GPS. Consecutive contour points that
-// quantize to the same value are sent once. Submap::format_version picks the encoding (4, the
-// default: version 3 with the contour points coded anew; 3: version 2's keyframes, contours
+// microradians for rotations, microseconds for time, 1/4 px for keypoints and 1/2 px for
+// contour points (1/8 and 1/4 px before version 4), 1e-7 deg for GPS. Consecutive contour
+// points that quantize to the same value are sent once. Submap::format_version picks the
+// encoding (4, the default: version 3 on those coarser steps, with the contour points coded
+// anew; 3: version 2's keyframes, contours
 // and landmarks range-coded, streams.h; 2: keypoints as residuals against their landmark's
 // projection; 1: as they are); decoding reads all four.
 //

@@ -18,8 +18,11 @@ double AngleBetween(const Eigen::Quaterniond& a, const Eigen::Quaterniond& b) {
 }
 
 void ExpectNear(const Submap& a, const Submap& b) {
-  // Contour points go in quarter pixels, from format version 4 on in half pixels.
-  const double contour_step_px = std::max(a.format_version, b.format_version) >= 4 ? 0.5 : 0.25;
+  // Contour points go in quarter pixels and keypoints in eighths, from format version 4 on in
+  // half and quarter pixels.
+  const bool coarser = std::max(a.format_version, b.format_version) >= 4;
+  const double contour_step_px = coarser ? 0.5 : 0.25;
+  const double keypoint_step_px = coarser ? 0.25 : 0.125;
   EXPECT_EQ(a.submap_id, b.submap_id);
   EXPECT_EQ(a.vehicle_id, b.vehicle_id);
   EXPECT_EQ(a.session_id, b.session_id);
@@ -56,7 +59,7 @@ void ExpectNear(const Submap& a, const Submap& b) {
     for (size_t j = 0; j < ka.observations.size(); ++j) {
       EXPECT_EQ(ka.observations[j].landmark_index, kb.observations[j].landmark_index);
       EXPECT_LE((ka.observations[j].keypoint_px - kb.observations[j].keypoint_px).cwiseAbs().maxCoeff(),
-                1.0 / 16 + 1e-12);
+                keypoint_step_px / 2 + 1e-12);
     }
     ASSERT_EQ(ka.contours.size(), kb.contours.size());
     for (size_t j = 0; j < ka.contours.size(); ++j) {
@@ -264,6 +267,27 @@ TEST(Codec, Version2CodesKeypointsAgainstTheirProjection) {
     }
     ASSERT_EQ(a.contours.size(), b.contours.size());
     for (size_t j = 0; j < a.contours.size(); ++j) EXPECT_EQ(a.contours[j].points_px, b.contours[j].points_px);
+  }
+
+  // Format version 4 sends the keypoints in quarter pixels and the contour points in half
+  // pixels: smaller again, and every value on that grid, within half a step of the submap's.
+  Submap v4 = submap;
+  v4.format_version = 4;
+  const absl::StatusOr<std::string> blob_v4 = EncodeCompressed(v4);
+  ASSERT_TRUE(blob_v4.ok()) << blob_v4.status();
+  EXPECT_LT(blob_v4->size(), 0.95 * blob_v3->size());
+  const absl::StatusOr<Submap> decoded_v4 = DecodeCompressed(*blob_v4);
+  ASSERT_TRUE(decoded_v4.ok()) << decoded_v4.status();
+  EXPECT_EQ(decoded_v4->format_version, 4);
+  ExpectNear(submap, *decoded_v4);
+  const auto on_grid = [](const Eigen::Vector2d& px, double step) {
+    return ((px / step).array() - (px / step).array().round()).abs().maxCoeff() < 1e-9;
+  };
+  for (const Keyframe& kf : decoded_v4->keyframes) {
+    for (const Observation& o : kf.observations) EXPECT_TRUE(on_grid(o.keypoint_px, 0.25)) << o.keypoint_px.transpose();
+    for (const Contour& c : kf.contours) {
+      for (const Eigen::Vector2d& p : c.points_px) EXPECT_TRUE(on_grid(p, 0.5)) << p.transpose();
+    }
   }
 }
 

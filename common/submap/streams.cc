@@ -274,6 +274,7 @@ const FieldPath kKeyframes("keyframes");
 absl::Status PackKeyframes(const v1::Submap& message, std::string* keyframe_stream) {
   RangeEncoder keyframe_encoder;
   KeyframeModels km;
+  const int32_t keypoint_step = KeypointStepEighths(message.format_version());
   km.keyframes.Encode(message.keyframes_size(), &keyframe_encoder);
   KeyframeValues previous{};
   GpsValues previous_gps{};
@@ -305,8 +306,16 @@ absl::Status PackKeyframes(const v1::Submap& message, std::string* keyframe_stre
     km.observations.Encode(obs.landmark_delta_size(), &keyframe_encoder);
     for (int j = 0; j < obs.landmark_delta_size(); ++j) {
       km.landmark_delta.Encode(obs.landmark_delta(j), &keyframe_encoder);
-      km.u_residual.Encode(obs.u_residual_eighth_px(j), &keyframe_encoder);
-      km.v_residual.Encode(obs.v_residual_eighth_px(j), &keyframe_encoder);
+      const int32_t residual[2] = {obs.u_residual_eighth_px(j), obs.v_residual_eighth_px(j)};
+      for (int axis = 0; axis < 2; ++axis) {
+        if (residual[axis] % keypoint_step != 0) {
+          return absl::InvalidArgumentError(absl::StrCat(KeyframePath(i), ".observations.", axis == 0 ? "u" : "v",
+                                                         "_residual_eighth_px[", j, "]: ", residual[axis],
+                                                         ", format version ", message.format_version(),
+                                                         " sends quarter pixels"));
+        }
+        (axis == 0 ? km.u_residual : km.v_residual).Encode(residual[axis] / keypoint_step, &keyframe_encoder);
+      }
     }
   }
   *keyframe_stream = keyframe_encoder.Finish();
@@ -426,6 +435,7 @@ absl::Status PackContoursV4(const v1::Submap& message, std::string* contour_stre
 absl::Status UnpackKeyframes(const CodecOptions& options, v1::Submap* message) {
   StreamReader keyframes_in("keyframe_stream", message->keyframe_stream());
   KeyframeModels km;
+  const int64_t keypoint_step = KeypointStepEighths(message->format_version());
   SEMEDGE_ASSIGN_OR_RETURN(const int64_t num_keyframes,
                            keyframes_in.ReadCount(&km.keyframes, options.max_keyframes, "max_keyframes", kKeyframes));
   KeyframeValues previous{};
@@ -471,13 +481,15 @@ absl::Status UnpackKeyframes(const CodecOptions& options, v1::Submap* message) {
       const FieldPath o = observations.Index(static_cast<size_t>(j));
       SEMEDGE_ASSIGN_OR_RETURN(const int64_t delta,
                                keyframes_in.Read(&km.landmark_delta, kInt32Min, kInt32Max, o.Field("landmark_delta")));
-      SEMEDGE_ASSIGN_OR_RETURN(const int64_t u, keyframes_in.Read(&km.u_residual, kInt32Min, kInt32Max,
+      SEMEDGE_ASSIGN_OR_RETURN(const int64_t u, keyframes_in.Read(&km.u_residual, kInt32Min / keypoint_step,
+                                                                  kInt32Max / keypoint_step,
                                                                   o.Field("u_residual_eighth_px")));
-      SEMEDGE_ASSIGN_OR_RETURN(const int64_t v, keyframes_in.Read(&km.v_residual, kInt32Min, kInt32Max,
+      SEMEDGE_ASSIGN_OR_RETURN(const int64_t v, keyframes_in.Read(&km.v_residual, kInt32Min / keypoint_step,
+                                                                  kInt32Max / keypoint_step,
                                                                   o.Field("v_residual_eighth_px")));
       obs->add_landmark_delta(static_cast<int32_t>(delta));
-      obs->add_u_residual_eighth_px(static_cast<int32_t>(u));
-      obs->add_v_residual_eighth_px(static_cast<int32_t>(v));
+      obs->add_u_residual_eighth_px(static_cast<int32_t>(u * keypoint_step));
+      obs->add_v_residual_eighth_px(static_cast<int32_t>(v * keypoint_step));
     }
   }
   return keyframes_in.Finish(absl::StrCat(num_keyframes, " keyframes"));

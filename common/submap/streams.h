@@ -28,6 +28,15 @@ namespace semedge::submap {
 // against the direction of the one before. 0.81x version 3's contour bytes on Vaduz drives.
 // Version 3's contour stream is read as it was.
 inline constexpr int kFirstHalfPixelContourVersion = 4;
+// From format version 4 on, keypoints (and the projections their residuals are taken against)
+// go in quarter pixels, and the keyframe stream sends the residuals in quarter pixels: the
+// keypoints' own noise is about half a pixel, and the residuals cost a quarter less.
+inline constexpr int kFirstQuarterPixelKeypointVersion = 4;
+
+// Eighths of a pixel per step of a keypoint, and of its residual, in `format_version`.
+inline constexpr int KeypointStepEighths(int format_version) {
+  return format_version >= kFirstQuarterPixelKeypointVersion ? 2 : 1;
+}
 
 // Moves keyframes[] and landmarks[] of `message` into keyframe_stream, contour_stream,
 // landmark_stream and landmark_descriptors. INVALID_ARGUMENT, naming the field, where a value's

@@ -19,22 +19,15 @@ namespace {
 
 using google::protobuf::util::MessageDifferencer;
 
-// Version 2's message of a random submap, labelled `version` (3 or 4): what PackStreams takes.
-// For version 4, the contour points on half pixels.
+// Version 2's fields of a random submap as `version` (3 or 4) sends them, labelled `version`:
+// what PackStreams takes.
 v1::Submap Unpacked(uint64_t seed = 1, int version = 3) {
   RandomSubmapOptions options;
   options.seed = seed;
   Submap submap = RandomSubmap(options);
-  submap.format_version = 2;
-  if (version >= kFirstHalfPixelContourVersion) {
-    for (Keyframe& kf : submap.keyframes) {
-      for (Contour& c : kf.contours) {
-        for (Eigen::Vector2d& p : c.points_px) p = (2.0 * p).array().round() / 2.0;
-      }
-    }
-  }
+  submap.format_version = version;
   v1::Submap message = *ToProto(submap);
-  message.set_format_version(static_cast<v1::FormatVersion>(version));
+  EXPECT_TRUE(UnpackStreams(CodecOptions(), &message).ok());
   return message;
 }
 
@@ -141,9 +134,9 @@ TEST(Streams, Version4CodesCutEndsOnTheImageEdges) {
   EXPECT_LT(ContourStreamBytes(scene(0)), 0.95 * ContourStreamBytes(scene(4)));
 }
 
-// Version 4 codes half pixels: a quarter-pixel point, or one beyond 2^28 quarter pixels, is
-// refused by name.
-TEST(Streams, Version4TakesHalfPixels) {
+// Version 4 codes contour points in half pixels and keypoint residuals in quarter pixels: a
+// finer one, or a point beyond 2^28 quarter pixels, is refused by name.
+TEST(Streams, Version4TakesHalfAndQuarterPixels) {
   v1::Submap message = Version4({{{true, true, {{2, 2400}, {900, 2100}}}}, {{false, false, {{10, 10}, {13, 20}}}}});
   EXPECT_EQ(PackStreams(&message).message(),
             "keyframes[1].contours[0].points[1]: 13 quarter px, format version 4 sends half pixels");
@@ -151,6 +144,12 @@ TEST(Streams, Version4TakesHalfPixels) {
   EXPECT_EQ(PackStreams(&message).message(),
             "keyframes[0].contours[0].points[1]: 268435458 quarter px, format version 4 takes at most 268435456 "
             "either way");
+  message = Unpacked(1, 4);
+  v1::Observations* observations = message.mutable_keyframes(2)->mutable_observations();
+  observations->set_v_residual_eighth_px(1, observations->v_residual_eighth_px(1) + 1);
+  EXPECT_EQ(PackStreams(&message).message(),
+            absl::StrCat("keyframes[2].observations.v_residual_eighth_px[1]: ", observations->v_residual_eighth_px(1),
+                         ", format version 4 sends quarter pixels"));
 }
 
 // Outlines as a forward camera sees lane lines: both sides of each line from the bottom edge to

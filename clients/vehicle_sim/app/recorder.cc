@@ -89,14 +89,16 @@ submap::Descriptor MajorityDescriptor(const std::vector<const submap::Descriptor
   return result;
 }
 
-// The bytes of a submap by part, as its format version (3 or later) sends it. The range-coded streams are
-// what zstd cannot shrink, and the cost of each value in them does not depend on the others:
-// the keyframe stream is split by packing it again without the observations, then also
-// without GPS and odometry. What is left (ids, calibration, anchor, framing) counts as poses.
+// The bytes of a submap by part, as its format version (3 or later) sends it. The range-coded
+// streams are what zstd cannot shrink, and the cost of each value in them does not depend on
+// the others: the keyframe stream is split by packing it again without the observations, then
+// also without GPS and odometry. What is left (ids, calibration, anchor, framing) counts as
+// poses.
 absl::Status AddPartSizes(const submap::Submap& submap, uint64_t compressed_bytes, RecordSummary* parts) {
-  submap::Submap unpacked = submap;
-  unpacked.format_version = 2;
-  SEMEDGE_ASSIGN_OR_RETURN(v1::Submap message, submap::ToProto(unpacked));
+  if (submap.format_version < 3) return absl::InvalidArgumentError("bytes by part: format version 3 or later");
+  SEMEDGE_ASSIGN_OR_RETURN(v1::Submap message, submap::ToProto(submap));
+  // The values that the streams send, as version 2's fields.
+  SEMEDGE_RETURN_IF_ERROR(submap::UnpackStreams(submap::CodecOptions(), &message));
   parts->num_landmarks += message.landmarks_size();
   for (const v1::Keyframe& kf : message.keyframes()) {
     parts->num_observations += kf.observations().landmark_delta_size();
@@ -104,7 +106,6 @@ absl::Status AddPartSizes(const submap::Submap& submap, uint64_t compressed_byte
     // The points sent (those that quantize alike once).
     for (const v1::Contour& c : kf.contours()) parts->num_contour_points += c.uv_delta_quarter_px_size() / 2;
   }
-  message.set_format_version(static_cast<v1::FormatVersion>(std::max(submap.format_version, 3)));
   const auto keyframe_stream_bytes = [](v1::Submap m, uint64_t* contours, uint64_t* landmarks) -> absl::StatusOr<uint64_t> {
     SEMEDGE_RETURN_IF_ERROR(submap::PackStreams(&m));
     if (contours != nullptr) *contours = m.contour_stream().size();
