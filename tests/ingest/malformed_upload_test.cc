@@ -270,13 +270,17 @@ std::vector<Case> Corpus() {
     for (int i = 0; i < contour.uv_delta_quarter_px_size(); ++i) contour.set_uv_delta_quarter_px(i, 2147483647);
   }, "keyframes[0].contours[0].points");
 
-  // Format version 3's streams (each case replaces the whole message).
-  auto v3 = [&c](std::string name, std::function<void(v1::Submap&)> f, std::string prefix) {
-    c.push_back({std::move(name), [f](v1::Submap& m) {
-                   m = ValidMessage(3);
-                   f(m);
-                 }, nullptr, std::move(prefix)});
+  // Format version 3's and 4's streams (each case replaces the whole message).
+  auto of_version = [&c](int version) {
+    return [&c, version](std::string name, std::function<void(v1::Submap&)> f, std::string prefix) {
+      c.push_back({std::move(name), [f, version](v1::Submap& m) {
+                     m = ValidMessage(version);
+                     f(m);
+                   }, nullptr, std::move(prefix)});
+    };
   };
+  auto v3 = of_version(3);
+  auto v4 = of_version(4);
   v3("stream_keyframes_truncated", [](v1::Submap& m) {
     m.mutable_keyframe_stream()->resize(m.keyframe_stream().size() / 2);
   }, "keyframe_stream (keyframes[");
@@ -304,6 +308,21 @@ std::vector<Case> Corpus() {
   v3("stream_keypoint_outside_image", [](v1::Submap& m) {
     submap::Submap decoded = *submap::FromProto(m);
     decoded.keyframes[0].observations[0].keypoint_px.x() = 1e6;
+    m = *submap::ToProto(decoded);
+  }, "keyframes[0].observations[0].keypoint_px");
+  v4("v4_stream_contours_truncated", [](v1::Submap& m) {
+    m.mutable_contour_stream()->resize(m.contour_stream().size() / 2);
+  }, "contour_stream (keyframes[");
+  v4("v4_stream_contours_overlong", [](v1::Submap& m) { m.mutable_contour_stream()->append("\xff"); },
+     "contour_stream: ");
+  v4("v4_contour_point_outside_image", [](v1::Submap& m) {
+    submap::Submap decoded = *submap::FromProto(m);
+    decoded.keyframes[1].contours[0].points_px[1].y() = -5000.0;
+    m = *submap::ToProto(decoded);
+  }, "keyframes[1].contours[0].points[1]");
+  v4("v4_stream_keypoint_outside_image", [](v1::Submap& m) {
+    submap::Submap decoded = *submap::FromProto(m);
+    decoded.keyframes[0].observations[0].keypoint_px.y() = 1e6;
     m = *submap::ToProto(decoded);
   }, "keyframes[0].observations[0].keypoint_px");
 
