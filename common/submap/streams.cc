@@ -190,7 +190,8 @@ bool FixesU(CutEdge edge) { return edge == kLeftEdge || edge == kRightEdge; }
 // `major` in magnitude, as the smaller component is.
 int64_t PredictedMinor(int64_t major, int64_t previous_major, int64_t previous_minor) {
   if (previous_major == 0) return 0;
-  // |major| < 2^28 and |previous_minor| < 2^28: the product fits.
+  // |major| and |previous_minor| are at most 2^28 (steps between coordinates within 2^27): the
+  // product fits.
   const int64_t numerator = major * previous_minor;
   const int64_t denominator = previous_major < 0 ? -previous_major : previous_major;
   const int64_t signed_numerator = previous_major < 0 ? -numerator : numerator;
@@ -542,8 +543,10 @@ absl::Status UnpackContoursV3(const CodecOptions& options, v1::Submap* message) 
     const FieldPath coordinates = contour.Field("uv_delta_quarter_px");
     for (size_t k = 0; k < n; ++k) {
       const FieldPath point = coordinates.Index(2 * k);
-      SEMEDGE_ASSIGN_OR_RETURN(const int64_t u, in->Read(k == 0 ? &pm.first_u : &pm.delta_u, kInt32Min, kInt32Max, point));
-      SEMEDGE_ASSIGN_OR_RETURN(const int64_t v, in->Read(k == 0 ? &pm.first_v : &pm.delta_v, kInt32Min, kInt32Max, point));
+      SEMEDGE_ASSIGN_OR_RETURN(const int64_t u,
+                               in->Read(k == 0 ? &pm.first_u : &pm.delta_u, kInt32Min, kInt32Max, point));
+      SEMEDGE_ASSIGN_OR_RETURN(const int64_t v,
+                               in->Read(k == 0 ? &pm.first_v : &pm.delta_v, kInt32Min, kInt32Max, point));
       c->add_uv_delta_quarter_px(static_cast<int32_t>(u));
       c->add_uv_delta_quarter_px(static_cast<int32_t>(v));
     }
@@ -570,7 +573,8 @@ absl::Status UnpackContoursV4(const CodecOptions& options, v1::Submap* message) 
       int64_t dv = 0;
       CutEdge edge = kElsewhere;
       if (cut_end) {
-        SEMEDGE_ASSIGN_OR_RETURN(const int64_t coded, in->Read(&pm.edge[end], kElsewhere, kFirstRow, point.Field("edge")));
+        SEMEDGE_ASSIGN_OR_RETURN(const int64_t coded,
+                                 in->Read(&pm.edge[end], kElsewhere, kFirstRow, point.Field("edge")));
         edge = static_cast<CutEdge>(coded);
       }
       if (edge != kElsewhere) {
@@ -691,8 +695,9 @@ absl::Status UnpackStreams(const CodecOptions& options, v1::Submap* message) {
   }
   SEMEDGE_RETURN_IF_ERROR(landmarks_in.Finish(absl::StrCat("the positions of ", num_landmarks, " landmarks")));
   SEMEDGE_RETURN_IF_ERROR(UnpackKeyframes(options, message));
-  SEMEDGE_RETURN_IF_ERROR(message->format_version() >= kFirstHalfPixelContourVersion ? UnpackContoursV4(options, message)
-                                                                                    : UnpackContoursV3(options, message));
+  SEMEDGE_RETURN_IF_ERROR(message->format_version() >= kFirstHalfPixelContourVersion
+                              ? UnpackContoursV4(options, message)
+                              : UnpackContoursV3(options, message));
   message->clear_keyframe_stream();
   message->clear_contour_stream();
   message->clear_landmark_stream();
