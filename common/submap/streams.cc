@@ -593,7 +593,8 @@ absl::Status UnpackContoursV4(const CodecOptions& options, v1::Submap* message) 
         const int64_t previous_major = u_major ? pu : pv;
         SEMEDGE_ASSIGN_OR_RETURN(const int64_t coded_major, in->Read(&pm.major, -kMaxStep, kMaxStep, point));
         const int64_t major = previous_major < 0 ? -coded_major : coded_major;
-        SEMEDGE_ASSIGN_OR_RETURN(const int64_t residual, in->Read(&pm.minor, -kMaxStep, kMaxStep, point));
+        // The smaller component and its prediction are each at most |major|: the residual, twice.
+        SEMEDGE_ASSIGN_OR_RETURN(const int64_t residual, in->Read(&pm.minor, -2 * kMaxStep, 2 * kMaxStep, point));
         const int64_t minor = residual + PredictedMinor(major, previous_major, u_major ? pv : pu);
         du = u_major ? major : minor;
         dv = u_major ? minor : major;

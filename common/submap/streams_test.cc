@@ -134,6 +134,31 @@ TEST(Streams, Version4CodesCutEndsOnTheImageEdges) {
   EXPECT_LT(ContourStreamBytes(scene(0)), 0.95 * ContourStreamBytes(scene(4)));
 }
 
+// Points anywhere within the range version 4 takes (2^28 quarter pixels either way), in random
+// zig-zags whose steps turn every way against the one before, come back exactly.
+TEST(Streams, Version4TakesItsWholeRange) {
+  std::mt19937 rng(5);
+  std::uniform_int_distribution<int32_t> half_px(-(1 << 27), 1 << 27);
+  std::vector<std::vector<TestContour>> keyframes(20);
+  for (std::vector<TestContour>& contours : keyframes) {
+    for (int j = 0; j < 10; ++j) {
+      TestContour contour{j % 2 == 0, j % 3 == 0, {}};
+      for (int k = 0; k < 20; ++k) contour.points.push_back({2 * half_px(rng), 2 * half_px(rng)});
+      contours.push_back(contour);
+    }
+  }
+  // And the corners, a step across the whole range after one that points the other way.
+  constexpr int32_t kEdge = 1 << 28;
+  keyframes[0].push_back({false, false, {{kEdge, 0}, {kEdge, -kEdge}, {-kEdge, kEdge}, {kEdge, -kEdge}, {-kEdge, -kEdge},
+                                         {kEdge, kEdge}, {kEdge - 2, -kEdge}, {-kEdge, kEdge - 2}}});
+  const v1::Submap unpacked = Version4(keyframes);
+  v1::Submap message = unpacked;
+  ASSERT_TRUE(PackStreams(&message).ok());
+  const absl::Status status = UnpackStreams(CodecOptions(), &message);
+  ASSERT_TRUE(status.ok()) << status;
+  EXPECT_TRUE(MessageDifferencer::Equals(message, unpacked));
+}
+
 // Version 4 codes contour points in half pixels and keypoint residuals in quarter pixels: a
 // finer one, or a point beyond 2^28 quarter pixels, is refused by name.
 TEST(Streams, Version4TakesHalfAndQuarterPixels) {
