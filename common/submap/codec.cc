@@ -29,6 +29,9 @@ constexpr double kEighthPx = 8.0;     // units per pixel (keypoints)
 constexpr double kQuarterPx = 4.0;    // units per pixel (contours)
 constexpr double kE7Deg = 1e7;        // units per degree (GPS offsets)
 constexpr int64_t kNsPerUs = 1000;
+constexpr int64_t kInt32Min = std::numeric_limits<int32_t>::min();
+constexpr int64_t kInt32Max = std::numeric_limits<int32_t>::max();
+constexpr int64_t kUint32Max = std::numeric_limits<uint32_t>::max();
 
 // Quantizes value * scale to an integer in [lo, hi]; fails naming `path` otherwise.
 absl::StatusOr<int64_t> Quantize(double value,
@@ -46,17 +49,22 @@ absl::StatusOr<int64_t> Quantize(double value,
 }
 
 absl::StatusOr<int32_t> QuantizeS32(double value, double scale, const std::string& path) {
-  SEMEDGE_ASSIGN_OR_RETURN(
-      int64_t q,
-      Quantize(value, scale, std::numeric_limits<int32_t>::min(),
-               std::numeric_limits<int32_t>::max(), path));
+  SEMEDGE_ASSIGN_OR_RETURN(int64_t q, Quantize(value, scale, kInt32Min, kInt32Max, path));
   return static_cast<int32_t>(q);
 }
 
 absl::StatusOr<uint32_t> QuantizeU32(double value, double scale, const std::string& path) {
-  SEMEDGE_ASSIGN_OR_RETURN(
-      int64_t q, Quantize(value, scale, 0, std::numeric_limits<uint32_t>::max(), path));
+  SEMEDGE_ASSIGN_OR_RETURN(int64_t q, Quantize(value, scale, 0, kUint32Max, path));
   return static_cast<uint32_t>(q);
+}
+
+// Quantizes value * scale (the field's unit) to the nearest whole number of `step`s, in [lo, hi]:
+// a multiple of `step` in the field's unit.
+absl::StatusOr<int64_t> QuantizeInSteps(double value, double scale, int64_t step, int64_t lo, int64_t hi,
+                                        const std::string& path) {
+  SEMEDGE_ASSIGN_OR_RETURN(const int64_t steps, Quantize(value, scale / static_cast<double>(step), lo / step,
+                                                         hi / step, path));
+  return steps * step;
 }
 
 // Difference of two quantized values as sint32, failing where it does not fit.
@@ -169,15 +177,6 @@ constexpr int kFirstResidualKeypointVersion = 2;
 // From format version 3 on, version 2's keyframes and landmarks are range-coded (streams.h).
 constexpr int kFirstStreamVersion = 3;
 
-// A contour coordinate in quarter pixels, from format version 4 on rounded to the nearest half
-// pixel (where the extractor's outlines lie: pixel centres and the midpoints between them).
-absl::StatusOr<int32_t> QuantizeContourCoordinate(double px, int format_version, const std::string& path) {
-  if (format_version < kFirstHalfPixelContourVersion) return QuantizeS32(px, kQuarterPx, path);
-  constexpr int64_t kLimit = std::numeric_limits<int32_t>::max() / 2;
-  SEMEDGE_ASSIGN_OR_RETURN(const int64_t half_px, Quantize(px, kQuarterPx / 2, -kLimit, kLimit, path));
-  return static_cast<int32_t>(2 * half_px);
-}
-
 // The keypoint that the landmark's position predicts in the keyframe, in 1/8 px
 // (proto/semedge/v1/submap.proto, Observations). From decoded values only, so that the encoder
 // and the decoder compute the same; vehicle_from_anchor is the inverse of the decoded
@@ -208,6 +207,8 @@ absl::Status EncodeKeyframes(const Submap& in,
                              v1::Submap* out) {
   const CameraCalibration calibration = DecodeCalibration(out->calibration());
   const bool residual_keypoints = in.format_version >= kFirstResidualKeypointVersion;
+  const int64_t keypoint_step = KeypointStepEighths(in.format_version);
+  const int64_t contour_step = ContourStepQuarters(in.format_version);
   int64_t previous_stamp_us = 0;
   int64_t previous_position[3] = {0, 0, 0};
   int64_t previous_rotation[3] = {0, 0, 0};
@@ -291,22 +292,18 @@ absl::Status EncodeKeyframes(const Submap& in,
         const std::string op = absl::StrCat(p, ".observations[", j, "]");
         obs->add_landmark_delta(static_cast<int32_t>(int64_t{o.landmark_index} - previous_index));
         previous_index = o.landmark_index;
-        const int64_t step = KeypointStepEighths(in.format_version);
-        constexpr int64_t kMaxSteps = std::numeric_limits<uint32_t>::max() / 2;
-        SEMEDGE_ASSIGN_OR_RETURN(const int64_t u_steps,
-                                 Quantize(o.keypoint_px.x(), kEighthPx / step, 0, kMaxSteps, op + ".keypoint_px"));
-        SEMEDGE_ASSIGN_OR_RETURN(const int64_t v_steps,
-                                 Quantize(o.keypoint_px.y(), kEighthPx / step, 0, kMaxSteps, op + ".keypoint_px"));
-        const auto u = static_cast<uint32_t>(u_steps * step);
-        const auto v = static_cast<uint32_t>(v_steps * step);
+        SEMEDGE_ASSIGN_OR_RETURN(const int64_t u, QuantizeInSteps(o.keypoint_px.x(), kEighthPx, keypoint_step, 0,
+                                                                  kUint32Max, op + ".keypoint_px"));
+        SEMEDGE_ASSIGN_OR_RETURN(const int64_t v, QuantizeInSteps(o.keypoint_px.y(), kEighthPx, keypoint_step, 0,
+                                                                  kUint32Max, op + ".keypoint_px"));
         if (!residual_keypoints) {
-          obs->add_u_eighth_px(u);
-          obs->add_v_eighth_px(v);
+          obs->add_u_eighth_px(static_cast<uint32_t>(u));
+          obs->add_v_eighth_px(static_cast<uint32_t>(v));
           continue;
         }
         std::array<int64_t, 2> predicted = {0, 0};
         if (o.landmark_index < landmarks.size()) {
-          predicted = PredictedKeypoint(calibration, vehicle_from_anchor, landmarks[o.landmark_index], step);
+          predicted = PredictedKeypoint(calibration, vehicle_from_anchor, landmarks[o.landmark_index], keypoint_step);
         }
         const std::string residual_path = op + ".keypoint_px (residual against the landmark's projection)";
         SEMEDGE_ASSIGN_OR_RETURN(int32_t du, Delta(u, predicted[0], residual_path));
@@ -328,8 +325,10 @@ absl::Status EncodeKeyframes(const Submap& in,
       int64_t previous_v = 0;
       for (size_t k = 0; k < c.points_px.size(); ++k) {
         const Eigen::Vector2d& point = c.points_px[k];
-        SEMEDGE_ASSIGN_OR_RETURN(int32_t u, QuantizeContourCoordinate(point.x(), in.format_version, cp));
-        SEMEDGE_ASSIGN_OR_RETURN(int32_t v, QuantizeContourCoordinate(point.y(), in.format_version, cp));
+        SEMEDGE_ASSIGN_OR_RETURN(const int64_t u,
+                                 QuantizeInSteps(point.x(), kQuarterPx, contour_step, kInt32Min, kInt32Max, cp));
+        SEMEDGE_ASSIGN_OR_RETURN(const int64_t v,
+                                 QuantizeInSteps(point.y(), kQuarterPx, contour_step, kInt32Min, kInt32Max, cp));
         // Points closer than the quantization step collapse into one.
         if (k > 0 && u == previous_u && v == previous_v) continue;
         SEMEDGE_ASSIGN_OR_RETURN(int32_t du, Delta(u, previous_u, cp));

@@ -8,6 +8,7 @@
 
 #include "absl/strings/match.h"
 #include "common/submap/random_submap.h"
+#include "common/submap/streams.h"
 #include "common/submap/validate.h"
 
 namespace semedge::submap {
@@ -20,9 +21,9 @@ double AngleBetween(const Eigen::Quaterniond& a, const Eigen::Quaterniond& b) {
 void ExpectNear(const Submap& a, const Submap& b) {
   // Contour points go in quarter pixels and keypoints in eighths, from format version 4 on in
   // half and quarter pixels.
-  const bool coarser = std::max(a.format_version, b.format_version) >= 4;
-  const double contour_step_px = coarser ? 0.5 : 0.25;
-  const double keypoint_step_px = coarser ? 0.25 : 0.125;
+  const int version = std::max(a.format_version, b.format_version);
+  const double contour_step_px = ContourStepQuarters(version) / 4.0;
+  const double keypoint_step_px = KeypointStepEighths(version) / 8.0;
   EXPECT_EQ(a.submap_id, b.submap_id);
   EXPECT_EQ(a.vehicle_id, b.vehicle_id);
   EXPECT_EQ(a.session_id, b.session_id);

@@ -134,7 +134,7 @@ struct ContourPointModelsV3 {
 // each further step as its larger component (its sign against the previous step's along the
 // same axis), then the smaller one as its difference from the value the previous step's
 // direction gives it.
-constexpr int64_t kQuarterPxPerUnit = 2;
+constexpr int64_t kQuarterPxPerUnit = ContourStepQuarters(kFirstHalfPixelContourVersion);
 // Coordinates beyond this many units (2^27 half pixels) are no image's; the bound keeps every
 // sum, product and step of the code within 64 bits and a step within an int32 of quarter pixels.
 constexpr int64_t kMaxContourUnits = int64_t{1} << 27;

@@ -33,6 +33,11 @@ inline constexpr int kFirstHalfPixelContourVersion = 4;
 // keypoints' own noise is about half a pixel, and the residuals cost a quarter less.
 inline constexpr int kFirstQuarterPixelKeypointVersion = 4;
 
+// Quarter pixels per step of a contour point in `format_version`.
+inline constexpr int ContourStepQuarters(int format_version) {
+  return format_version >= kFirstHalfPixelContourVersion ? 2 : 1;
+}
+
 // Eighths of a pixel per step of a keypoint, and of its residual, in `format_version`.
 inline constexpr int KeypointStepEighths(int format_version) {
   return format_version >= kFirstQuarterPixelKeypointVersion ? 2 : 1;
