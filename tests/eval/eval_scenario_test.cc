@@ -175,11 +175,35 @@ TEST_F(EvalScenarioTest, ServicesAndInprocReportTheSameData) {
   }
   EXPECT_GT(services["accuracy"]["dashes"]["relative"]["recall"].get<double>(), 0.3)
       << services["accuracy"]["dashes"].dump();
+  // The relative accuracy per processing tile, the worst F1@0.1 first: the tiles split the
+  // ground truth and the map between them, and the same tiles come out of both modes.
+  {
+    const nlohmann::json& tiles = services["accuracy"]["relative_per_tile"];
+    ASSERT_TRUE(tiles.is_array());
+    ASSERT_GE(tiles.size(), 1u);
+    EXPECT_EQ(tiles.size(), inproc["accuracy"]["relative_per_tile"].size());
+    double gt_length_m = 0.0, rec_length_m = 0.0, previous_f1 = -1.0;
+    for (const nlohmann::json& tile : tiles) {
+      gt_length_m += tile["gt_length_m"].get<double>();
+      rec_length_m += tile["rec_length_m"].get<double>();
+      if (tile["f1"]["0.1"].is_null()) continue;
+      EXPECT_GE(tile["f1"]["0.1"].get<double>(), previous_f1) << tile.dump();
+      previous_f1 = tile["f1"]["0.1"].get<double>();
+    }
+    const nlohmann::json& all = services["accuracy"]["relative"]["all"];
+    EXPECT_NEAR(gt_length_m, all["gt_length_m"].get<double>(), 1e-6 * gt_length_m);
+    EXPECT_NEAR(rec_length_m, all["rec_length_m"].get<double>(), 1e-6 * rec_length_m);
+    const nlohmann::json& groups = services["accuracy"]["relative_by_groups"];
+    EXPECT_EQ(groups["one_group"]["tiles"].get<size_t>() + groups["several_groups"]["tiles"].get<size_t>(),
+              tiles.size());
+  }
   {
     std::ifstream md(*root_ / "services" / "report.md");
     const std::string text((std::istreambuf_iterator<char>(md)), std::istreambuf_iterator<char>());
     EXPECT_NE(text.find("dashes apart, absolute"), std::string::npos);
     EXPECT_NE(text.find("dashes apart, relative"), std::string::npos);
+    EXPECT_NE(text.find("worst tiles, F1@0.1"), std::string::npos);
+    EXPECT_NE(text.find("tiles merged as one group"), std::string::npos);
   }
   // Two sessions: the map lies within decimetres of the truth, its shape closer still.
   EXPECT_GT(services["accuracy"]["absolute"]["all"]["f1"]["0.5"].get<double>(), 0.4);

@@ -132,20 +132,55 @@ ClassAccuracy Finish(Tally* tally) {
   accuracy.num_gt_samples = tally->num_gt;
   accuracy.num_rec_samples = tally->num_rec;
   accuracy.num_rec_matched = tally->num_matched;
+  accuracy.num_rec_within = tally->rec_within;
+  accuracy.num_gt_within = tally->gt_within;
   return accuracy;
 }
 
+// Counts a reconstructed sample of `length_m` whose nearest ground truth is `nearest`.
+void CountReconstructed(const SegmentIndex::Nearest& nearest, double vertical_m, double length_m,
+                        const std::vector<double>& thresholds, Tally* tally) {
+  ++tally->num_rec;
+  tally->rec_length_m += length_m;
+  if (!nearest.found) return;
+  ++tally->num_matched;
+  tally->errors_m.push_back(nearest.horizontal_m);
+  tally->sum_abs_vertical_m += std::abs(vertical_m);
+  for (size_t k = 0; k < thresholds.size(); ++k) {
+    if (nearest.horizontal_m <= thresholds[k]) ++tally->rec_within[k];
+  }
+}
+
+// Counts a ground-truth sample of `length_m` whose nearest reconstruction is `nearest`.
+void CountGroundTruth(const SegmentIndex::Nearest& nearest, double length_m,
+                      const std::vector<double>& thresholds, Tally* tally) {
+  ++tally->num_gt;
+  tally->gt_length_m += length_m;
+  if (!nearest.found) return;
+  for (size_t k = 0; k < thresholds.size(); ++k) {
+    if (nearest.horizontal_m <= thresholds[k]) ++tally->gt_within[k];
+  }
+}
+
 // Scores reconstructed samples at `rec_points_m` (one per prepared.rec_samples) against
-// `gt_index`, and ground-truth samples against `rec_index`.
+// `gt_index`, and ground-truth samples against `rec_index`. With `rec_tiles` (the tile of each
+// reconstructed sample) and `gt_tile_of` (the tile of a ground-truth sample's position), also
+// every class pooled per tile.
 EdgeAccuracy Score(const Prepared& prepared,
                    const std::vector<Eigen::Vector3d>& rec_points_m,
                    const std::vector<TileId>* rec_tiles,
+                   const TileOfFn& gt_tile_of,
                    const SegmentIndex& gt_index,
                    const SegmentIndex& rec_index,
                    const EdgeEvalOptions& options) {
   const std::vector<double>& thresholds = options.thresholds_m;
   const double max_distance_m = options.max_match_distance_m;
   std::vector<Tally> tallies(prepared.class_names.size(), Tally(thresholds.size()));
+  const bool by_tile = rec_tiles != nullptr && gt_tile_of;
+  std::map<TileId, Tally> tile_tallies;
+  const auto tile_tally = [&](TileId tile) -> Tally& {
+    return tile_tallies.try_emplace(tile, thresholds.size()).first->second;
+  };
 
   EdgeAccuracy accuracy;
   accuracy.thresholds_m = thresholds;
@@ -159,23 +194,16 @@ EdgeAccuracy Score(const Prepared& prepared,
     const EdgeSample& sample = prepared.rec_samples[i];
     const int class_id = prepared.rec_class_of_edge[static_cast<size_t>(sample.edge_index)];
     const Eigen::Vector3d& point_m = rec_points_m[i];
-    Tally& tally = tallies[static_cast<size_t>(class_id)];
     const SegmentIndex::Nearest nearest = gt_index.FindNearest(point_m, class_id, max_distance_m);
-    ++tally.num_rec;
-    tally.rec_length_m += sample.length_m;
-    SampleError error;
-    if (nearest.found) {
-      const double vertical_m = point_m.z() - nearest.foot_m.z();
-      ++tally.num_matched;
-      tally.errors_m.push_back(nearest.horizontal_m);
-      tally.sum_abs_vertical_m += std::abs(vertical_m);
-      for (size_t k = 0; k < thresholds.size(); ++k) {
-        if (nearest.horizontal_m <= thresholds[k]) ++tally.rec_within[k];
-      }
-      error.horizontal_m = nearest.horizontal_m;
-      error.vertical_m = vertical_m;
-    }
+    const double vertical_m = nearest.found ? point_m.z() - nearest.foot_m.z() : kNaN;
+    CountReconstructed(nearest, vertical_m, sample.length_m, thresholds, &tallies[static_cast<size_t>(class_id)]);
+    if (by_tile) CountReconstructed(nearest, vertical_m, sample.length_m, thresholds, &tile_tally((*rec_tiles)[i]));
     if (options.export_sample_errors) {
+      SampleError error;
+      if (nearest.found) {
+        error.horizontal_m = nearest.horizontal_m;
+        error.vertical_m = vertical_m;
+      }
       error.point_m = point_m;
       error.class_index = class_id;
       if (rec_tiles != nullptr) error.tile = (*rec_tiles)[i];
@@ -185,20 +213,16 @@ EdgeAccuracy Score(const Prepared& prepared,
 
   for (const EdgeSample& sample : prepared.gt_samples) {
     const int class_id = prepared.gt_class_of_edge[static_cast<size_t>(sample.edge_index)];
-    Tally& tally = tallies[static_cast<size_t>(class_id)];
     const SegmentIndex::Nearest nearest =
         rec_index.FindNearest(sample.point_m, class_id, max_distance_m);
-    ++tally.num_gt;
-    tally.gt_length_m += sample.length_m;
-    SampleError error;
-    if (nearest.found) {
-      for (size_t k = 0; k < thresholds.size(); ++k) {
-        if (nearest.horizontal_m <= thresholds[k]) ++tally.gt_within[k];
-      }
-      error.horizontal_m = nearest.horizontal_m;
-      error.vertical_m = sample.point_m.z() - nearest.foot_m.z();
-    }
+    CountGroundTruth(nearest, sample.length_m, thresholds, &tallies[static_cast<size_t>(class_id)]);
+    if (by_tile) CountGroundTruth(nearest, sample.length_m, thresholds, &tile_tally(gt_tile_of(sample.point_m.head<2>())));
     if (options.export_sample_errors) {
+      SampleError error;
+      if (nearest.found) {
+        error.horizontal_m = nearest.horizontal_m;
+        error.vertical_m = sample.point_m.z() - nearest.foot_m.z();
+      }
       error.point_m = sample.point_m;
       error.class_index = class_id;
       accuracy.gt_errors.push_back(error);
@@ -211,6 +235,7 @@ EdgeAccuracy Score(const Prepared& prepared,
     accuracy.classes.emplace(prepared.class_names[c], Finish(&tallies[c]));
   }
   accuracy.classes.emplace(std::string(kAllClasses), Finish(&all));
+  for (auto& [tile, tally] : tile_tallies) accuracy.tiles.emplace(tile, Finish(&tally));
   return accuracy;
 }
 
@@ -240,6 +265,33 @@ absl::Status EdgeEvalOptions::Validate() const {
                                                    ") to 1000"));
   }
   return absl::OkStatus();
+}
+
+ClassAccuracy PoolAccuracies(const std::vector<const ClassAccuracy*>& parts, size_t num_thresholds) {
+  Tally tally(num_thresholds);
+  double sum_error_m = 0.0;
+  for (const ClassAccuracy* part : parts) {
+    tally.num_gt += part->num_gt_samples;
+    tally.num_rec += part->num_rec_samples;
+    tally.num_matched += part->num_rec_matched;
+    tally.gt_length_m += part->gt_length_m;
+    tally.rec_length_m += part->rec_length_m;
+    if (part->num_rec_matched > 0) {
+      sum_error_m += part->mean_m * static_cast<double>(part->num_rec_matched);
+      tally.sum_abs_vertical_m += part->mean_vertical_m * static_cast<double>(part->num_rec_matched);
+    }
+    for (size_t k = 0; k < num_thresholds && k < part->num_rec_within.size(); ++k) {
+      tally.rec_within[k] += part->num_rec_within[k];
+      tally.gt_within[k] += part->num_gt_within[k];
+    }
+  }
+  ClassAccuracy pooled = Finish(&tally);
+  if (tally.num_matched > 0) {
+    const double n = static_cast<double>(tally.num_matched);
+    pooled.mean_m = sum_error_m / n;
+    pooled.mean_vertical_m = tally.sum_abs_vertical_m / n;
+  }
+  return pooled;
 }
 
 std::string EdgeAccuracy::BriefReport() const {
@@ -284,7 +336,7 @@ absl::StatusOr<EdgeAccuracy> EvaluateEdges(const std::vector<Edge>& ground_truth
   std::vector<Eigen::Vector3d> rec_points_m;
   rec_points_m.reserve(prepared->rec_samples.size());
   for (const EdgeSample& sample : prepared->rec_samples) rec_points_m.push_back(sample.point_m);
-  return Score(*prepared, rec_points_m, nullptr, gt_index, rec_index, options);
+  return Score(*prepared, rec_points_m, nullptr, TileOfFn(), gt_index, rec_index, options);
 }
 
 absl::Status RelativeEvalOptions::Validate() const {
@@ -375,7 +427,7 @@ absl::StatusOr<RelativeAccuracy> EvaluateEdgesRelative(const std::vector<Edge>& 
     segment.b_m = it->second * segment.b_m;
   }
   const SegmentIndex rec_index(std::move(rec_segments), num_classes, cell_m);
-  result.accuracy = Score(*prepared, rec_points_m, &rec_tiles, gt_index, rec_index, options.eval);
+  result.accuracy = Score(*prepared, rec_points_m, &rec_tiles, tile_of, gt_index, rec_index, options.eval);
   return result;
 }
 

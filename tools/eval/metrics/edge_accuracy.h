@@ -67,6 +67,10 @@ struct ClassAccuracy {
   int64_t num_rec_samples = 0;
   // Reconstructed samples within max_match_distance_m of a ground-truth edge of their class.
   int64_t num_rec_matched = 0;
+  // Per threshold: reconstructed samples within it of the ground truth, and ground-truth
+  // samples within it of the reconstruction (precision and recall are their shares).
+  std::vector<int64_t> num_rec_within;
+  std::vector<int64_t> num_gt_within;
 };
 
 // One sample's distance to the other set, for histograms.
@@ -94,11 +98,21 @@ struct EdgeAccuracy {
   // truth (precision side) and ground-truth samples against the reconstruction (recall side).
   std::vector<SampleError> rec_errors;
   std::vector<SampleError> gt_errors;
+  // The relative evaluation's accuracy of each tile, every class pooled: a reconstructed sample
+  // counts in the tile it was aligned with, a ground-truth sample in the tile that holds it.
+  // Empty in the absolute evaluation.
+  std::map<TileId, ClassAccuracy> tiles;
 
   const ClassAccuracy& all() const { return classes.at(std::string(kAllClasses)); }
   // One line per class: P/R/F1 at each threshold, errors and lengths.
   std::string BriefReport() const;
 };
+
+// The accuracy of the samples of `parts` together (e.g. of several tiles of
+// EdgeAccuracy::tiles, or classes, all scored at the same thresholds): shares, F1, the mean
+// errors and lengths. Median and p95 need the samples themselves and are NaN. Parts without
+// samples add nothing; none at all give NaN shares, as EvaluateEdges does.
+ClassAccuracy PoolAccuracies(const std::vector<const ClassAccuracy*>& parts, size_t num_thresholds);
 
 absl::StatusOr<EdgeAccuracy> EvaluateEdges(const std::vector<Edge>& ground_truth,
                                            const std::vector<Edge>& reconstructed,

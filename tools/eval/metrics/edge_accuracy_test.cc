@@ -3,6 +3,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <map>
 #include <random>
 
 #include <gtest/gtest.h>
@@ -333,6 +334,57 @@ TEST(EdgeAccuracyRelative, EachTileGetsItsOwnAlignment) {
   ASSERT_EQ(merged->tiles.size(), 1u);
   EXPECT_EQ(merged->tiles[0].tile, TileId{42});
   EXPECT_GT(merged->accuracy.all().mean_m, 0.05);
+}
+
+TEST(EdgeAccuracyRelative, ScoresEachTileOnItsOwn) {
+  // The west tile comes back exactly; the east one, shifted (the alignment takes that out),
+  // misses one of its ten 80 m lines and adds a spurious 80 m line over 100 m from any truth.
+  std::vector<Edge> gt = Grid({0, 0});
+  const std::vector<Edge> east = Grid({400, 0});
+  gt.insert(gt.end(), east.begin(), east.end());
+  std::vector<Edge> rec = Grid({0, 0});
+  std::vector<Edge> rec_east(east.begin() + 1, east.end());
+  rec_east.push_back(Line("lane_marking", {410, 200, 0}, {490, 200, 0}));
+  rec_east = Transformed(rec_east, RotationAbout(0.0, {450, 50}, {0.7, -0.4}));
+  rec.insert(rec.end(), rec_east.begin(), rec_east.end());
+
+  const absl::StatusOr<RelativeAccuracy> relative =
+      EvaluateEdgesRelative(gt, rec, Coverage::Everywhere(), RelativeEvalOptions());
+  ASSERT_TRUE(relative.ok()) << relative.status();
+  const std::map<TileId, ClassAccuracy>& tiles = relative->accuracy.tiles;
+  ASSERT_EQ(tiles.size(), 2u);
+  const ClassAccuracy& west_tile = tiles.at(SquareTileId(0, 0));
+  const ClassAccuracy& east_tile = tiles.at(SquareTileId(1, 0));
+  for (size_t k = 0; k < west_tile.f1.size(); ++k) {
+    EXPECT_DOUBLE_EQ(west_tile.f1[k], 1.0) << k;
+    EXPECT_NEAR(east_tile.recall[k], 0.9, 0.01) << k;
+    EXPECT_NEAR(east_tile.precision[k], 0.9, 0.01) << k;
+  }
+  EXPECT_LT(east_tile.mean_m, 1e-3);
+  EXPECT_NEAR(east_tile.gt_length_m, 800.0, 1.0);
+  EXPECT_NEAR(east_tile.rec_length_m, 800.0, 1.0);
+  // The tiles split the samples of the whole.
+  const ClassAccuracy& all = relative->accuracy.all();
+  EXPECT_EQ(west_tile.num_rec_samples + east_tile.num_rec_samples, all.num_rec_samples);
+  EXPECT_EQ(west_tile.num_gt_samples + east_tile.num_gt_samples, all.num_gt_samples);
+  EXPECT_NEAR(all.recall[1], 0.95, 0.01);
+  for (size_t k = 0; k < all.f1.size(); ++k) {
+    EXPECT_EQ(west_tile.num_gt_within[k], west_tile.num_gt_samples) << k;
+    EXPECT_EQ(west_tile.num_rec_within[k] + east_tile.num_rec_within[k], all.num_rec_within[k]) << k;
+    EXPECT_EQ(west_tile.num_gt_within[k] + east_tile.num_gt_within[k], all.num_gt_within[k]) << k;
+    EXPECT_DOUBLE_EQ(static_cast<double>(all.num_gt_within[k]) / all.num_gt_samples, all.recall[k]) << k;
+  }
+
+  // Pooled again, the tiles give the whole.
+  const ClassAccuracy pooled = PoolAccuracies({&west_tile, &east_tile}, all.f1.size());
+  for (size_t k = 0; k < all.f1.size(); ++k) EXPECT_NEAR(pooled.f1[k], all.f1[k], 1e-12) << k;
+  EXPECT_NEAR(pooled.mean_m, all.mean_m, 1e-12);
+  EXPECT_NEAR(pooled.gt_length_m, all.gt_length_m, 1e-6);
+  EXPECT_TRUE(std::isnan(pooled.median_m));
+  EXPECT_TRUE(std::isnan(PoolAccuracies({}, all.f1.size()).f1[0]));
+
+  // The absolute evaluation has no tiles.
+  EXPECT_TRUE(Evaluate(gt, rec).tiles.empty());
 }
 
 TEST(EdgeAccuracyRelative, UnalignedTilesAreStillScored) {

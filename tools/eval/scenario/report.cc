@@ -57,6 +57,17 @@ nlohmann::json DashesToJson(const DashRecall& dashes) {
 }
 
 // The session of a keyframe's submap id ("session:sequence").
+// The name ("16/x/y") of a processing tile's id as processing_tile_of (below) makes it.
+std::string ProcessingTileName(TileId tile) {
+  return geo::TileKey{geo::kProcessingZoom, tile.value >> 32, tile.value & 0xffffffff}.ToString();
+}
+
+// The index of `threshold_m` among `thresholds_m` (the first where it is missing).
+size_t ThresholdIndex(const std::vector<double>& thresholds_m, double threshold_m) {
+  const auto it = std::find(thresholds_m.begin(), thresholds_m.end(), threshold_m);
+  return it == thresholds_m.end() ? 0 : static_cast<size_t>(it - thresholds_m.begin());
+}
+
 std::string SessionOf(const std::string& submap_id) { return submap_id.substr(0, submap_id.find(':')); }
 
 std::vector<Eigen::Vector2d> Footprints(const std::vector<KeyframePose>& poses) {
@@ -208,6 +219,36 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
     dashes_relative = *found;
   }
 
+  // The relative map accuracy of each processing tile, the worst F1@0.1 first, beside the
+  // number of groups the merge left joined by GPS alone there (one where the merge did not say),
+  // and pooled over the tiles of one group and those of several: how much of what the map
+  // lacks lies where GPS alone placed parts of a tile against each other.
+  const size_t headline_k = relative ? ThresholdIndex(relative->accuracy.thresholds_m, 0.1) : 0;
+  nlohmann::json tiles_accuracy = nlohmann::json::array();
+  nlohmann::json groups_accuracy;
+  if (relative) {
+    const std::vector<double>& thresholds = relative->accuracy.thresholds_m;
+    std::vector<std::pair<std::string, const ClassAccuracy*>> tiles;
+    for (const auto& [tile, accuracy] : relative->accuracy.tiles) tiles.emplace_back(ProcessingTileName(tile), &accuracy);
+    const auto f1_of = [&](const ClassAccuracy* a) { return std::isnan(a->f1[headline_k]) ? 2.0 : a->f1[headline_k]; };
+    std::stable_sort(tiles.begin(), tiles.end(), [&](const auto& a, const auto& b) { return f1_of(a.second) < f1_of(b.second); });
+    std::vector<const ClassAccuracy*> one_group, several_groups;
+    for (const auto& [name, accuracy] : tiles) {
+      nlohmann::json entry = ClassAccuracyToJson(*accuracy, thresholds);
+      entry["tile"] = name;
+      const auto groups = result.joined_groups.find(name);
+      const int num_groups = groups != result.joined_groups.end() ? groups->second : 1;
+      if (groups != result.joined_groups.end()) entry["joined_groups"] = num_groups;
+      (num_groups > 1 ? several_groups : one_group).push_back(accuracy);
+      tiles_accuracy.push_back(std::move(entry));
+    }
+    for (const auto& [key, parts] : {std::pair{"one_group", &one_group}, std::pair{"several_groups", &several_groups}}) {
+      nlohmann::json pooled = ClassAccuracyToJson(PoolAccuracies(*parts, thresholds.size()), thresholds);
+      pooled["tiles"] = parts->size();
+      groups_accuracy[key] = std::move(pooled);
+    }
+  }
+
   // Trajectories.
   const Trajectory truth = ToTrajectory(result.truth);
   const Trajectory frontend = ToTrajectory(result.frontend);
@@ -276,12 +317,12 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
                      [](const TileAlignedErrors::Tile& a, const TileAlignedErrors::Tile& b) { return a.mean_m > b.mean_m; });
     nlohmann::json per_tile = nlohmann::json::array();
     for (const TileAlignedErrors::Tile& tile : tiles) {
-      const geo::TileKey key{geo::kProcessingZoom, tile.tile.value >> 32, tile.tile.value & 0xffffffff};
+      const std::string name = ProcessingTileName(tile.tile);
       nlohmann::json entry = {
-          {"tile", key.ToString()}, {"keyframes", tile.num_points}, {"mean_m", tile.mean_m}, {"max_m", tile.max_m}};
-      const auto groups = result.joined_groups.find(key.ToString());
+          {"tile", name}, {"keyframes", tile.num_points}, {"mean_m", tile.mean_m}, {"max_m", tile.max_m}};
+      const auto groups = result.joined_groups.find(name);
       if (groups != result.joined_groups.end()) entry["joined_groups"] = groups->second;
-      const auto gap = result.nearest_group_gap_m.find(key.ToString());
+      const auto gap = result.nearest_group_gap_m.find(name);
       if (gap != result.nearest_group_gap_m.end()) entry["nearest_group_gap_m"] = gap->second;
       per_tile.push_back(std::move(entry));
     }
@@ -350,6 +391,8 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
   if (relative) {
     j["accuracy"]["relative_tiles"] = {{"aligned", relative->num_tiles_aligned},
                                        {"unaligned", relative->num_tiles_unaligned}};
+    j["accuracy"]["relative_per_tile"] = tiles_accuracy;
+    j["accuracy"]["relative_by_groups"] = groups_accuracy;
     j["accuracy"]["dashes"] = {{"absolute", DashesToJson(*dashes_absolute)},
                                {"relative", DashesToJson(*dashes_relative)},
                                {"tolerance_m", dash_options.tolerance_m}};
@@ -579,6 +622,29 @@ absl::StatusOr<Report> WriteReport(const ScenarioOptions& options, const Scenari
                           absolute->all().rec_length_m, absolute->all().gt_length_m);
     accuracy_line("map accuracy, absolute", absolute->all(), absolute->thresholds_m);
     accuracy_line("map accuracy, relative", relative->accuracy.all(), relative->accuracy.thresholds_m);
+    const double headline_m = relative->accuracy.thresholds_m[headline_k];
+    std::vector<std::string> worst;
+    for (const nlohmann::json& tile : tiles_accuracy) {
+      if (worst.size() == 3) break;
+      const nlohmann::json& f1 = tile["f1"][ThresholdKey(headline_m)];
+      if (f1.is_null()) continue;
+      std::string groups;
+      if (tile.value("joined_groups", 1) > 1) groups = absl::StrFormat(", %d groups", tile["joined_groups"].get<int>());
+      worst.push_back(absl::StrFormat("%s %.3f (%.0f m%s)", tile["tile"].get<std::string>(), f1.get<double>(),
+                                      tile["gt_length_m"].get<double>(), groups));
+    }
+    absl::StrAppendFormat(&t, "  %-34s %s\n", absl::StrFormat("  worst tiles, F1@%g", headline_m), absl::StrJoin(worst, ", "));
+    const double gt_total_m = std::max(relative->accuracy.all().gt_length_m, 1e-9);
+    for (const auto& [name, key] : {std::pair{"  tiles merged as one group", "one_group"},
+                                    std::pair{"  tiles merged in several groups", "several_groups"}}) {
+      const nlohmann::json& pooled = groups_accuracy[key];
+      const nlohmann::json& f1 = pooled["f1"][ThresholdKey(headline_m)];
+      const nlohmann::json& mean = pooled["mean_m"];
+      absl::StrAppendFormat(&t, "  %-34s F1@%g %s, mean %s m (%d tiles, %.0f %% of the ground truth seen)\n", name,
+                            headline_m, f1.is_null() ? "n/a" : absl::StrFormat("%.3f", f1.get<double>()),
+                            mean.is_null() ? "n/a" : absl::StrFormat("%.3f", mean.get<double>()),
+                            pooled["tiles"].get<int>(), 100.0 * pooled["gt_length_m"].get<double>() / gt_total_m);
+    }
     for (const auto& [name, dashes] : {std::pair{"dashes apart, absolute", &*dashes_absolute},
                                        std::pair{"dashes apart, relative", &*dashes_relative}}) {
       absl::StrAppendFormat(&t, "  %-34s %.3f (%d of %d seen dashes; %d merged with another, %d missed)\n", name,
