@@ -221,6 +221,28 @@ TEST_F(TileMergerTest, LoadsTheSubmapsThatReachTheTile) {
   EXPECT_TRUE(far->submaps.empty());
 }
 
+// A worker merges many tiles one after the other: each tile's poses must not depend on
+// which tiles the process merged before (a retried job lands on a worker with another past).
+TEST_F(TileMergerTest, ATilesPosesDoNotDependOnWhatTheProcessMergedBefore) {
+  db::ConnectionPool pool(TestDatabase::Get().conninfo(), 2);
+  const std::set<geo::TileKey> tiles = IngestAll(&pool);
+  ASSERT_GE(tiles.size(), 2u);
+  TileMerger merger(TileMerger::Options(), &pool, util::NullLogger());
+  std::map<geo::TileKey, std::map<KeyframeId, GlobalPose>> forward;
+  for (const geo::TileKey& tile : tiles) {
+    TileMerger::Outcome outcome;
+    absl::StatusOr<std::map<KeyframeId, GlobalPose>> poses = merger.MergeTile(tile, nullptr, &outcome);
+    ASSERT_TRUE(poses.ok()) << poses.status();
+    forward[tile] = *std::move(poses);
+  }
+  for (auto it = tiles.rbegin(); it != tiles.rend(); ++it) {
+    TileMerger::Outcome outcome;
+    absl::StatusOr<std::map<KeyframeId, GlobalPose>> poses = merger.MergeTile(*it, nullptr, &outcome);
+    ASSERT_TRUE(poses.ok()) << poses.status();
+    ExpectSamePoses(forward[*it], *poses, it->ToString());
+  }
+}
+
 // Two workers merge every tile once; each tile's poses and its reconstruct job are there,
 // and the merge brought the keyframes closer to the truth than their GPS-anchored submaps.
 TEST_F(TileMergerTest, WorkersMergeEveryTileAndEnqueueItsReconstruction) {

@@ -260,6 +260,45 @@ TEST_F(TileReconstructorTest, PublishesEveryMergedTile) {
   EXPECT_GT(accuracy->all().f1.back(), 0.5);
 }
 
+// A worker reconstructs many tiles one after the other: each tile's edges must not depend on
+// which tiles the process reconstructed before (a retried job lands on a worker with another
+// past), to the last bit of every figure.
+TEST_F(TileReconstructorTest, ATilesEdgesDoNotDependOnWhatTheProcessReconstructedBefore) {
+  db::ConnectionPool pool(TestDatabase::Get().conninfo(), 4);
+  const std::set<geo::TileKey> tiles = IngestAndMerge(&pool);
+  ASSERT_GE(tiles.size(), 2u);
+  absl::StatusOr<db::Connection> conn = TestDatabase::Get().Connect();
+  ASSERT_TRUE(conn.ok());
+  const ReconstructCore core(ReconstructCore::Options{});
+  auto reconstruct = [&](const geo::TileKey& tile) {
+    absl::StatusOr<merge::TileSubmaps> inputs = merge::LoadTileSubmaps(*conn, tile, 40.0);
+    absl::StatusOr<merge::StoredPoses> poses = merge::LoadAlignedPoses(*conn, tile);
+    EXPECT_TRUE(inputs.ok() && poses.ok());
+    std::vector<const submap::Submap*> submaps;
+    for (const submap::Submap& s : inputs->submaps) submaps.push_back(&s);
+    absl::StatusOr<std::vector<PublishedEdge>> edges = ReconstructTileInputs(core, tile, submaps, poses->poses, nullptr);
+    EXPECT_TRUE(edges.ok()) << edges.status();
+    return edges.ok() ? *std::move(edges) : std::vector<PublishedEdge>();
+  };
+  std::map<geo::TileKey, std::vector<PublishedEdge>> forward;
+  for (const geo::TileKey& tile : tiles) forward[tile] = reconstruct(tile);
+  for (auto it = tiles.rbegin(); it != tiles.rend(); ++it) {
+    const std::vector<PublishedEdge> again = reconstruct(*it);
+    const std::vector<PublishedEdge>& first = forward[*it];
+    ASSERT_EQ(again.size(), first.size()) << it->ToString();
+    for (size_t e = 0; e < first.size(); ++e) {
+      EXPECT_EQ(again[e].residual_px, first[e].residual_px) << it->ToString() << " edge " << e;
+      EXPECT_EQ(again[e].confidence, first[e].confidence) << it->ToString() << " edge " << e;
+      EXPECT_EQ(again[e].observation_count, first[e].observation_count) << it->ToString() << " edge " << e;
+      ASSERT_EQ(again[e].points.size(), first[e].points.size()) << it->ToString() << " edge " << e;
+      for (size_t i = 0; i < first[e].points.size(); ++i) {
+        EXPECT_EQ(again[e].points[i].longitude_deg, first[e].points[i].longitude_deg) << it->ToString() << " edge " << e;
+        EXPECT_EQ(again[e].points[i].latitude_deg, first[e].points[i].latitude_deg) << it->ToString() << " edge " << e;
+      }
+    }
+  }
+}
+
 // A reconstruct worker killed in the middle of a job: another finishes it once the lease
 // runs out, and the published map equals an undisturbed run's.
 TEST_F(TileReconstructorTest, AKilledWorkersJobIsFinishedByAnotherWithTheSameMap) {
