@@ -171,6 +171,19 @@ class TileReconstructorTest : public ::testing::Test {
     return tiles.ok() ? *tiles : std::set<geo::TileKey>();
   }
 
+  // The tile's edges as the core computes them in memory from its stored submaps and poses.
+  static absl::StatusOr<std::vector<PublishedEdge>> ReconstructStoredTile(db::Connection& conn,
+                                                                         const ReconstructCore& core,
+                                                                         const geo::TileKey& tile) {
+    absl::StatusOr<merge::TileSubmaps> inputs = merge::LoadTileSubmaps(conn, tile, 40.0);
+    if (!inputs.ok()) return inputs.status();
+    absl::StatusOr<merge::StoredPoses> poses = merge::LoadAlignedPoses(conn, tile);
+    if (!poses.ok()) return poses.status();
+    std::vector<const submap::Submap*> submaps;
+    for (const submap::Submap& s : inputs->submaps) submaps.push_back(&s);
+    return ReconstructTileInputs(core, tile, submaps, poses->poses, nullptr);
+  }
+
   static std::string ProgramPath() { return std::string(SEMEDGE_BIN_DIR) + "/semedge-reconstruct"; }
 
   static std::unique_ptr<eval::ServiceProcess> StartWorker(const std::string& name, int lease_s) {
@@ -220,12 +233,7 @@ TEST_F(TileReconstructorTest, PublishesEveryMergedTile) {
   const ReconstructCore core(ReconstructCore::Options{});
   size_t expected_count = 0;
   for (const geo::TileKey& tile : tiles) {
-    absl::StatusOr<merge::TileSubmaps> inputs = merge::LoadTileSubmaps(*conn, tile, 40.0);
-    absl::StatusOr<merge::StoredPoses> poses = merge::LoadAlignedPoses(*conn, tile);
-    ASSERT_TRUE(inputs.ok() && poses.ok());
-    std::vector<const submap::Submap*> submaps;
-    for (const submap::Submap& s : inputs->submaps) submaps.push_back(&s);
-    absl::StatusOr<std::vector<PublishedEdge>> edges = ReconstructTileInputs(core, tile, submaps, poses->poses, nullptr);
+    absl::StatusOr<std::vector<PublishedEdge>> edges = ReconstructStoredTile(*conn, core, tile);
     ASSERT_TRUE(edges.ok()) << edges.status();
     expected_count += edges->size();
   }
@@ -271,12 +279,7 @@ TEST_F(TileReconstructorTest, ATilesEdgesDoNotDependOnWhatTheProcessReconstructe
   ASSERT_TRUE(conn.ok());
   const ReconstructCore core(ReconstructCore::Options{});
   auto reconstruct = [&](const geo::TileKey& tile) {
-    absl::StatusOr<merge::TileSubmaps> inputs = merge::LoadTileSubmaps(*conn, tile, 40.0);
-    absl::StatusOr<merge::StoredPoses> poses = merge::LoadAlignedPoses(*conn, tile);
-    EXPECT_TRUE(inputs.ok() && poses.ok());
-    std::vector<const submap::Submap*> submaps;
-    for (const submap::Submap& s : inputs->submaps) submaps.push_back(&s);
-    absl::StatusOr<std::vector<PublishedEdge>> edges = ReconstructTileInputs(core, tile, submaps, poses->poses, nullptr);
+    absl::StatusOr<std::vector<PublishedEdge>> edges = ReconstructStoredTile(*conn, core, tile);
     EXPECT_TRUE(edges.ok()) << edges.status();
     return edges.ok() ? *std::move(edges) : std::vector<PublishedEdge>();
   };
