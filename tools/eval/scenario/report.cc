@@ -56,7 +56,6 @@ nlohmann::json DashesToJson(const DashRecall& dashes) {
           {"recall", dashes.seen > 0 ? nlohmann::json(dashes.recall()) : nlohmann::json()}};
 }
 
-// The session of a keyframe's submap id ("session:sequence").
 // The name ("16/x/y") of a processing tile's id as processing_tile_of (below) makes it.
 std::string ProcessingTileName(TileId tile) {
   return geo::TileKey{geo::kProcessingZoom, tile.value >> 32, tile.value & 0xffffffff}.ToString();
@@ -68,6 +67,7 @@ size_t ThresholdIndex(const std::vector<double>& thresholds_m, double threshold_
   return it == thresholds_m.end() ? 0 : static_cast<size_t>(it - thresholds_m.begin());
 }
 
+// The session of a keyframe's submap id ("session:sequence").
 std::string SessionOf(const std::string& submap_id) { return submap_id.substr(0, submap_id.find(':')); }
 
 std::vector<Eigen::Vector2d> Footprints(const std::vector<KeyframePose>& poses) {
