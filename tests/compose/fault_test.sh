@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Faults in the compose stack, against the undisturbed native map of the same scenario:
+# Faults in the compose stack, against the same stack's undisturbed map of the scenario
+# (compose_reference, a project of its own):
 #   1. PostGIS goes down for 8 s and comes back while the fleet uploads (rate-limited
 #      vehicles): the vehicles retry, every submap of the recording is acknowledged and stored
 #      exactly once, ingest and tiles recover without a restart.
@@ -7,7 +8,7 @@
 #      reconstruct container are killed (docker kill) while they hold a running job: the
 #      other replica finishes those jobs once the lease ran out, no job is left pending,
 #      running or failed, every tile is merged and published exactly once, and the map equals
-#      the native one.
+#      the undisturbed one.
 #
 #   tests/compose/fault_test.sh [BUILD_DIR]      (from the repo root, as root; default build)
 #
@@ -26,7 +27,7 @@ export SEMEDGE_FLEET_RATE=0.2
 build_images
 record_scenario "$WORK/recording"
 SUBMAPS="$(find "$WORK/recording/submaps" -name '*.submap' | wc -l)"
-native_reference "$WORK/recording" "$WORK/native.geojson"
+compose_reference "$WORK/recording" "$WORK/reference.geojson"
 
 start_stack_without_workers "$WORK/recording"
 
@@ -83,6 +84,6 @@ say "jobs per worker: $(pg "SELECT string_agg(lease_owner || '=' || n, ' ' ORDER
 say "reading the map from the tiles service"
 wait_healthy 60 tiles
 fetch_map "http://127.0.0.1:$SEMEDGE_TILES_PORT" "$(map_bbox)" "$WORK/compose.geojson"
-say "comparing with the native map"
-compare_maps "$WORK/native.geojson" "$WORK/compose.geojson" || fail "the map after the faults differs from the native one"
+say "comparing with the undisturbed map"
+compare_maps "$WORK/reference.geojson" "$WORK/compose.geojson" || fail "the map after the faults differs from the undisturbed one"
 say "1 passed, 0 failed"

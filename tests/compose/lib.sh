@@ -12,6 +12,9 @@
 #   await_native NAME LOG CMD  waits until CMD succeeds while the last native process lives
 #   native_reference REC OUT   the same programs natively on a throwaway PostGIS: replay REC,
 #                              then merge and reconstruct, then OUT = GeoJSON from semedge-tiles
+#   compose_reference REC OUT  the stack itself undisturbed, in a project of its own (torn
+#                              down after): the fleet uploads REC, two workers of each kind
+#                              merge and reconstruct it, OUT = GeoJSON from its tiles service
 #   fetch_map URL BBOX OUT     all edges of BBOX from a tiles HTTP service (all pages)
 #   compare_maps A B           the two GeoJSON maps are equal (edge ids aside)
 #   map_bbox                   lon0,lat0,lon1,lat1 of the stack's tiles
@@ -216,6 +219,31 @@ native_reference() {
   for i in "${NATIVE_PIDS[@]}"; do kill "$i" 2>/dev/null || true; done
   for i in "${NATIVE_PIDS[@]}"; do wait "$i" 2>/dev/null || true; done
   NATIVE_PIDS=()
+}
+
+# compose_reference RECORDING OUT_GEOJSON: the undisturbed map of the stack itself, which the
+# fault tests compare with. Against the native map the containers' solves can differ in the
+# last bits (on one Debian 12 host the poses of tiles that SuiteSparse solves, 1e-14 deg apart,
+# with the same programs and library versions), and the refinement's stopping test carries
+# that into the eighth digit of a few outlines' residuals and confidences: the faults' effect is
+# measured against the same stack undisturbed, in a project of its own that is torn down after.
+compose_reference() {
+  local rec="$1" out="$2" t0=$SECONDS main_project="$PROJECT"
+  PROJECT="$main_project-reference"
+  PG_CID=""
+  start_stack_without_workers "$rec"
+  say "reference: the fleet uploads the recording, then two workers of each kind"
+  SEMEDGE_FLEET_RATE=0 compose --profile fleet run --rm fleet >"$WORK/reference_fleet.log" 2>&1 ||
+    { tail -n 20 "$WORK/reference_fleet.log"; fail "reference fleet failed"; }
+  compose up -d --no-build merge reconstruct 2>&1 | sed "s/^/$TEST_NAME:   /"
+  [ "${PIPESTATUS[0]}" -eq 0 ] || fail "compose up merge reconstruct failed (reference)"
+  wait_jobs_idle 600
+  wait_healthy 60 merge reconstruct tiles
+  fetch_map "http://127.0.0.1:$SEMEDGE_TILES_PORT" "$(map_bbox)" "$out"
+  say "reference: $(python3 "$REPO_ROOT/tests/compose/geojson.py" count "$out") edges in $((SECONDS - t0)) s; tearing it down"
+  compose --profile fleet down -v --remove-orphans --timeout 10 >/dev/null 2>&1 || true
+  PROJECT="$main_project"
+  PG_CID=""
 }
 
 fetch_map() {

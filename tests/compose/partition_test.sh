@@ -1,12 +1,12 @@
 #!/usr/bin/env bash
-# A worker cut off the network in the middle of a job, against the undisturbed native map of
-# the same scenario: one merge and one reconstruct container are disconnected (docker network
+# A worker cut off the network in the middle of a job, against the same stack's undisturbed
+# map of the scenario (compose_reference, a project of its own): one merge and one reconstruct container are disconnected (docker network
 # disconnect) while each holds a running job. Their leases (10 s) run out and the other
 # replica finishes the jobs; then the two are connected again. Checked: the jobs were
 # finished by the other replicas, the cut-off workers noticed (their database calls failed
 # or were refused as stale: lease lost) and kept running, work they did meanwhile was never
 # written (every tile merged and published exactly once), they are healthy again after
-# coming back, and the map equals the native one. Beside them a psql client that holds a job
+# coming back, and the map equals the undisturbed one. Beside them a psql client that holds a job
 # locked is cut off too: the server has to end its session (keepalives) and free the job.
 #
 #   tests/compose/partition_test.sh [BUILD_DIR]      (from the repo root, as root; default build)
@@ -23,7 +23,7 @@ export SEMEDGE_LEASE_S=10 SEMEDGE_POLL_MS=1000
 
 build_images
 record_scenario "$WORK/recording"
-native_reference "$WORK/recording" "$WORK/native.geojson"
+compose_reference "$WORK/recording" "$WORK/reference.geojson"
 
 start_stack_without_workers "$WORK/recording"
 say "fleet: replaying the recording"
@@ -131,6 +131,6 @@ say "jobs per worker: $(pg "SELECT string_agg(lease_owner || '=' || n, ' ' ORDER
 say "reading the map from the tiles service"
 wait_healthy 60 tiles
 fetch_map "http://127.0.0.1:$SEMEDGE_TILES_PORT" "$(map_bbox)" "$WORK/compose.geojson"
-say "comparing with the native map"
-compare_maps "$WORK/native.geojson" "$WORK/compose.geojson" || fail "the map after the partition differs from the native one"
+say "comparing with the undisturbed map"
+compare_maps "$WORK/reference.geojson" "$WORK/compose.geojson" || fail "the map after the partition differs from the undisturbed one"
 say "1 passed, 0 failed"
