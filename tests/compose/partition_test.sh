@@ -1,13 +1,14 @@
 #!/usr/bin/env bash
 # A worker cut off the network in the middle of a job, against the same stack's undisturbed
-# map of the scenario (compose_reference, a project of its own): one merge and one reconstruct container are disconnected (docker network
-# disconnect) while each holds a running job. Their leases (10 s) run out and the other
-# replica finishes the jobs; then the two are connected again. Checked: the jobs were
-# finished by the other replicas, the cut-off workers noticed (their database calls failed
-# or were refused as stale: lease lost) and kept running, work they did meanwhile was never
-# written (every tile merged and published exactly once), they are healthy again after
-# coming back, and the map equals the undisturbed one. Beside them a psql client that holds a job
-# locked is cut off too: the server has to end its session (keepalives) and free the job.
+# map of the scenario (compose_reference, a project of its own): one merge and one
+# reconstruct container are disconnected (docker network disconnect) while each holds a
+# running job. Their leases (10 s) run out and the other replica finishes the jobs; then the
+# two are connected again. Checked: the jobs were finished by the other replicas, the cut-off
+# workers noticed (their database calls failed or were refused as stale: lease lost) and kept
+# running, work they did meanwhile was never written (every tile merged and published exactly
+# once), they are healthy again after coming back, and the map equals the undisturbed one.
+# Beside them a psql client that holds a job locked is cut off too: the server has to end its
+# session (keepalives) and free the job.
 #
 #   tests/compose/partition_test.sh [BUILD_DIR]      (from the repo root, as root; default build)
 #
