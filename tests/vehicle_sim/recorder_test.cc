@@ -221,6 +221,45 @@ TEST_F(RecorderTest, UploadsTheFirstDescriptorBits) {
   EXPECT_EQ(options.Validate().message(), "descriptor_bits: 100, need a multiple of 64 from 64 to 256");
 }
 
+// Contours go up only to contour_range_m; the frontend registers the ground over those to
+// ground_contour_range_m all the same, so uploading to the farther range changes the
+// contours alone: the same odometer calibration, poses and landmarks.
+TEST_F(RecorderTest, UploadsContoursToTheirRangeAndRegistersTheGroundFarther) {
+  ASSERT_TRUE(summary_->ok());
+  Recorder::Options options = Options();
+  ASSERT_LT(options.contour_range_m, options.ground_contour_range_m);
+  options.contour_range_m = options.ground_contour_range_m;
+  absl::StatusOr<RecordSummary> farther = Recorder(options).Record(*spec_, *world_, (*root_ / "d").string());
+  ASSERT_TRUE(farther.ok()) << farther.status();
+  EXPECT_EQ(farther->ground_scale_pairs, (*summary_)->ground_scale_pairs);
+  EXPECT_EQ(farther->max_odometry_scale_error, (*summary_)->max_odometry_scale_error);
+  EXPECT_EQ(farther->mean_error_100m_m, (*summary_)->mean_error_100m_m);
+  EXPECT_GT(farther->bytes_contours, (*summary_)->bytes_contours * 21 / 20);
+
+  const double near_v = FlatGroundRow(Recorder::DefaultCalibration(), Options().contour_range_m) + 0.5;
+  const std::vector<fs::path> a = SubmapFiles(*root_ / "a");
+  const std::vector<fs::path> d = SubmapFiles(*root_ / "d");
+  ASSERT_EQ(a.size(), d.size());
+  int points_beyond = 0;
+  for (size_t i = 0; i < a.size(); ++i) {
+    absl::StatusOr<submap::Submap> near = submap::DecodeCompressed(ReadFile(a[i]));
+    absl::StatusOr<submap::Submap> far = submap::DecodeCompressed(ReadFile(d[i]));
+    ASSERT_TRUE(near.ok() && far.ok()) << a[i];
+    ASSERT_EQ(near->keyframes.size(), far->keyframes.size());
+    EXPECT_EQ(near->landmarks.size(), far->landmarks.size());
+    for (size_t k = 0; k < near->keyframes.size(); ++k) {
+      EXPECT_EQ(near->keyframes[k].anchor_from_vehicle.translation, far->keyframes[k].anchor_from_vehicle.translation);
+      for (const submap::Contour& c : near->keyframes[k].contours) {
+        for (const Eigen::Vector2d& p : c.points_px) EXPECT_GE(p.y(), near_v) << a[i] << " keyframe " << k;
+      }
+      for (const submap::Contour& c : far->keyframes[k].contours) {
+        for (const Eigen::Vector2d& p : c.points_px) points_beyond += p.y() < near_v ? 1 : 0;
+      }
+    }
+  }
+  EXPECT_GT(points_beyond, 1000);
+}
+
 TEST_F(RecorderTest, ReplayStoresEverySubmap) {
   ASSERT_TRUE(summary_->ok());
   using db::testing::TestDatabase;

@@ -47,6 +47,8 @@ ABSL_FLAG(std::string, bin_dir, "", "where the service programs are (default: be
 ABSL_FLAG(int, vehicles, 4, "vehicles uploading at once");
 ABSL_FLAG(int, threads, 2, "drives recorded in parallel");
 ABSL_FLAG(int, descriptor_bits, 256, "bits of each landmark descriptor the vehicles upload (64, 128, 192 or 256)");
+ABSL_FLAG(double, contour_range_m, -1,
+          "contours the vehicles upload, of ground up to this far ahead, m (0: all; default: the recorder's)");
 ABSL_FLAG(int, merge_workers, 2, "semedge-merge processes (services mode; attached mode starts none)");
 ABSL_FLAG(int, reconstruct_workers, 2, "semedge-reconstruct processes (services mode; attached mode starts none)");
 ABSL_FLAG(double, merge_margin_m, 40.0,
@@ -92,6 +94,7 @@ int Main(const char* argv0) {
   options.record.gps.sigma_bias_m = absl::GetFlag(FLAGS_gps_sigma);
   options.record.threads = absl::GetFlag(FLAGS_threads);
   options.record.descriptor_bits = absl::GetFlag(FLAGS_descriptor_bits);
+  if (absl::GetFlag(FLAGS_contour_range_m) >= 0) options.record.contour_range_m = absl::GetFlag(FLAGS_contour_range_m);
   options.inproc = absl::GetFlag(FLAGS_inproc);
   absl::StatusOr<TruthForMap> truth_for_map =
       ParseTruthForMap(absl::GetFlag(FLAGS_reconstruct_from_truth));

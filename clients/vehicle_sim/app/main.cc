@@ -30,7 +30,9 @@ ABSL_FLAG(double, km_per_session, 2.0, "record: route length per drive, km");
 ABSL_FLAG(double, gps_sigma, 1.5, "record: per-axis sigma of the GPS bias, metres");
 ABSL_FLAG(int, fleet, 0, "record: vehicles the drives are dealt to (0: one per drive)");
 ABSL_FLAG(double, keyframe_spacing_m, -1, "record: a keyframe every this many metres (default: the recorder's)");
-ABSL_FLAG(double, contour_range_m, -1, "record: contours of ground up to this far ahead, m (0: all; default: the recorder's)");
+ABSL_FLAG(double, contour_range_m, -1, "record: contours uploaded of ground up to this far ahead, m (0: all; default: the recorder's)");
+ABSL_FLAG(double, ground_contour_range_m, -1,
+          "record: contours the frontend registers on the ground, up to this far ahead, m (0: all; default: the recorder's)");
 ABSL_FLAG(double, contour_epsilon_px, -1, "record: Douglas-Peucker tolerance of contours, px (default: the recorder's)");
 ABSL_FLAG(int, min_landmark_observations, -1, "record: landmarks with fewer inlier observations are not uploaded (default: the recorder's)");
 ABSL_FLAG(int, descriptor_bits, -1, "record: bits of each landmark descriptor uploaded, 64, 128, 192 or 256 (default: the recorder's)");
@@ -87,6 +89,9 @@ int Record() {
   options.threads = absl::GetFlag(FLAGS_threads);
   if (absl::GetFlag(FLAGS_keyframe_spacing_m) >= 0) options.keyframe_spacing_m = absl::GetFlag(FLAGS_keyframe_spacing_m);
   if (absl::GetFlag(FLAGS_contour_range_m) >= 0) options.contour_range_m = absl::GetFlag(FLAGS_contour_range_m);
+  if (absl::GetFlag(FLAGS_ground_contour_range_m) >= 0) {
+    options.ground_contour_range_m = absl::GetFlag(FLAGS_ground_contour_range_m);
+  }
   options.ground_scale = absl::GetFlag(FLAGS_ground_scale);
   if (absl::GetFlag(FLAGS_min_landmark_observations) >= 0) {
     options.min_landmark_observations = absl::GetFlag(FLAGS_min_landmark_observations);

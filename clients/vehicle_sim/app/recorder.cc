@@ -131,18 +131,20 @@ absl::Status AddPartSizes(const submap::Submap& submap, uint64_t compressed_byte
   return absl::OkStatus();
 }
 
+}  // namespace
+
+int FlatGroundRow(const submap::CameraCalibration& calibration, double range_m) {
+  if (!(range_m > 0)) return 0;
+  const Eigen::Vector3d ahead_in_camera = calibration.camera_from_vehicle * Eigen::Vector3d(range_m, 0.0, 0.0);
+  if (ahead_in_camera.z() <= 0) return 0;
+  const double v = calibration.fy_px * ahead_in_camera.y() / ahead_in_camera.z() + calibration.cy_px;
+  return std::clamp(static_cast<int>(std::floor(v)), 0, calibration.height_px - 1);
+}
+
+namespace {
+
 class SessionRecorder {
  public:
-  // The image row of flat ground at contour_range_m straight ahead (0 when unlimited).
-  int ContourFirstRow() const {
-    if (!(options_.contour_range_m > 0)) return 0;
-    const Eigen::Vector3d ahead_in_camera =
-        options_.calibration.camera_from_vehicle * Eigen::Vector3d(options_.contour_range_m, 0.0, 0.0);
-    if (ahead_in_camera.z() <= 0) return 0;
-    const double v = options_.calibration.fy_px * ahead_in_camera.y() / ahead_in_camera.z() + options_.calibration.cy_px;
-    return std::clamp(static_cast<int>(std::floor(v)), 0, options_.calibration.height_px - 1);
-  }
-
   SessionRecorder(const Recorder::Options& options, const World& world, const std::string& dir)
       : options_(options), world_(world), dir_(dir) {}
 
@@ -172,7 +174,11 @@ class SessionRecorder {
         LandmarkObserver::Create(world_, options_.calibration, options_.landmarks);
     if (!observer.ok()) return observer.status();
     ContourExtractor::Options contour_options = options_.contours;
-    contour_options.first_row_px = std::max(contour_options.first_row_px, ContourFirstRow());
+    // Extracted to the farther of the two ranges; uploaded from upload_row on.
+    const int upload_row = std::max(contour_options.first_row_px, FlatGroundRow(options_.calibration, options_.contour_range_m));
+    contour_options.first_row_px =
+        std::max(contour_options.first_row_px,
+                 std::min(FlatGroundRow(options_.calibration, options_.contour_range_m), FlatGroundRow(options_.calibration, options_.ground_contour_range_m)));
     absl::StatusOr<ContourExtractor> extractor = ContourExtractor::Create(contour_options);
     if (!extractor.ok()) return extractor.status();
     const geo::Rigid3d vehicle_from_camera = options_.calibration.camera_from_vehicle.Inverse();
@@ -233,6 +239,14 @@ class SessionRecorder {
       stage_start = Clock::now();
       if (absl::Status calibrated = CalibrateOdometry(&keyframes, &result); !calibrated.ok()) return calibrated;
       result.parts.frontend_seconds += SecondsSince(stage_start);
+    }
+    // What the ground registration saw beyond the upload range stays on the vehicle.
+    if (upload_row > contour_options.first_row_px) {
+      stage_start = Clock::now();
+      for (KeyframeRecord& record : keyframes) {
+        record.contours = KeepBelowRow(record.contours, upload_row, contour_options.min_open_length_px);
+      }
+      result.parts.contour_seconds += SecondsSince(stage_start);
     }
     result.true_odometry_scale = 1.0 / odometry.scale();
     result.true_yaw_rate_bias_radps = odometry.yaw_rate_bias_radps();
@@ -691,6 +705,12 @@ absl::Status Recorder::Options::Validate() const {
   if (!(keyframe_spacing_m > 0.1)) return absl::InvalidArgumentError("keyframe_spacing_m: need more than 0.1");
   if (!(tracking_spacing_m > 0.1)) return absl::InvalidArgumentError("tracking_spacing_m: need more than 0.1");
   if (threads < 1) return absl::InvalidArgumentError("threads: need at least 1");
+  if (!(contour_range_m >= 0.0) || !std::isfinite(contour_range_m)) {
+    return absl::InvalidArgumentError("contour_range_m: need a finite range >= 0 (0: the whole image)");
+  }
+  if (!(ground_contour_range_m >= 0.0) || !std::isfinite(ground_contour_range_m)) {
+    return absl::InvalidArgumentError("ground_contour_range_m: need a finite range >= 0 (0: the whole image)");
+  }
   if (absl::Status s = submap::CheckDescriptorBits(descriptor_bits); !s.ok()) return s;
   if (absl::Status s = drive.Validate(); !s.ok()) return s;
   if (absl::Status s = gps.Validate(); !s.ok()) return s;

@@ -122,9 +122,14 @@ class Recorder {
     // simulator's descriptor bits are independent, so matching loses nothing here, whereas
     // the bits of real ORB descriptors are correlated and each carries less.
     int descriptor_bits = submap::kDescriptorBits;
-    // Contours are extracted below the image row where flat ground this far ahead appears, m
-    // (0: the whole image).
-    double contour_range_m = 20.0;
+    // Contours are uploaded below the image row where flat ground this far ahead appears, m
+    // (0: the whole image). The reconstruction lifts them to 15 m from the camera
+    // (ReconstructCore::Options::far_range_m), 16.5 m from the vehicle's origin.
+    double contour_range_m = 16.5;
+    // ... and extracted below the row of this range, or of contour_range_m where that is
+    // farther: the frontend registers consecutive keyframes' markings on the ground to
+    // GroundMotion::Options::max_range_m from the camera (0: the whole image).
+    double ground_contour_range_m = 20.0;
     // Sessions recorded in parallel.
     int threads = 2;
     // Vehicles of the fleet; sessions are dealt to them in turn.
@@ -178,5 +183,9 @@ class Recorder {
  private:
   Options options_;
 };
+
+// The image row where flat ground appears `range_m` straight ahead of the vehicle (0 for a
+// range of 0: the whole image).
+int FlatGroundRow(const submap::CameraCalibration& calibration, double range_m);
 
 }  // namespace semedge::vehicle_sim

@@ -326,4 +326,65 @@ absl::StatusOr<ContourSet> ContourExtractor::Extract(const cv::Mat& labels) cons
   return set;
 }
 
+std::vector<submap::Contour> KeepBelowRow(const std::vector<submap::Contour>& contours, int first_row_px,
+                                          double min_open_length_px) {
+  const double v_min = first_row_px + 0.5;
+  const auto below = [&](const Point& p) { return p.y() >= v_min; };
+  std::vector<submap::Contour> kept;
+  kept.reserve(contours.size());
+  for (const submap::Contour& contour : contours) {
+    const std::vector<Point>& points = contour.points_px;
+    const size_t n = points.size();
+    const auto first_above = std::find_if_not(points.begin(), points.end(), below);
+    if (first_above == points.end()) {
+      kept.push_back(contour);
+      continue;
+    }
+    // Walk from a point above the line (around once for a ring), starting a piece where the
+    // contour comes down across the line and ending it where it goes up again.
+    const size_t start = contour.closed ? static_cast<size_t>(first_above - points.begin()) : 0;
+    const size_t steps = contour.closed ? n : n - 1;
+    std::vector<Point> piece;
+    bool piece_start_cut = true;
+    auto flush = [&](bool end_cut) {
+      if (piece.size() >= 2 && PolylineLength(piece) >= min_open_length_px) {
+        submap::Contour out;
+        out.semantic_class = contour.semantic_class;
+        out.closed = false;
+        out.start_cut = piece_start_cut;
+        out.end_cut = end_cut;
+        out.points_px = std::move(piece);
+        kept.push_back(std::move(out));
+      }
+      piece.clear();
+      piece_start_cut = true;
+    };
+    auto crossing = [&](const Point& a, const Point& b) {
+      const double t = (v_min - a.y()) / (b.y() - a.y());
+      return Point(a.x() + t * (b.x() - a.x()), v_min);
+    };
+    if (!contour.closed && below(points[0])) {
+      piece.push_back(points[0]);
+      piece_start_cut = contour.start_cut;
+    }
+    for (size_t k = 0; k < steps; ++k) {
+      const Point& a = points[(start + k) % n];
+      const Point& b = points[(start + k + 1) % n];
+      if (below(a) && below(b)) {
+        piece.push_back(b);
+      } else if (!below(a) && below(b)) {
+        const Point entry = crossing(a, b);
+        piece.push_back(entry);
+        if (b != entry) piece.push_back(b);
+      } else if (below(a)) {
+        const Point exit = crossing(a, b);
+        if (piece.empty() || piece.back() != exit) piece.push_back(exit);
+        flush(/*end_cut=*/true);
+      }
+    }
+    flush(contour.closed || contour.end_cut);
+  }
+  return kept;
+}
+
 }  // namespace semedge::vehicle_sim

@@ -96,6 +96,15 @@ class ContourExtractor {
   Options options_;
 };
 
+// The parts of `contours` that lie at or below the image row `first_row_px`, cut as
+// ContourExtractor cuts at Options::first_row_px: the pieces of a contour that crosses the
+// line v = first_row_px + 0.5 (where the extractor's cut ends on that row lie) end on it,
+// flagged cut, and open pieces shorter than `min_open_length_px` are dropped. The recorder
+// extracts contours to the range its frontend registers the ground over and uploads them only
+// to the range the reconstruction lifts.
+std::vector<submap::Contour> KeepBelowRow(const std::vector<submap::Contour>& contours, int first_row_px,
+                                          double min_open_length_px);
+
 }  // namespace semedge::vehicle_sim
 
 #endif  // SEMEDGE_CLIENTS_VEHICLE_SIM_CONTOURS_CONTOUR_EXTRACTOR_H_

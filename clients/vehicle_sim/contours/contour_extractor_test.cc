@@ -158,6 +158,78 @@ TEST(ContourExtractor, RowsAboveFirstRowAreNotUsed) {
   EXPECT_EQ(markings[0].points_px.back(), Point(140, 60.5));
 }
 
+// Contours extracted from the whole image, then kept below row 60, are those extracted
+// from row 60 on: a rectangle across the row opens along it, one above it goes.
+TEST(KeepBelowRow, CutsAsTheExtractorCutsAtItsFirstRow) {
+  cv::Mat labels = Blank();
+  Fill(&labels, 100, 40, 140, 90, kMarking);  // straddles row 60
+  Fill(&labels, 200, 10, 220, 50, kMarking);  // wholly above it
+  Fill(&labels, 20, 120, 60, 150, kMarking);  // wholly below it
+  ContourExtractor::Options from_row;
+  from_row.first_row_px = 60;
+  const std::vector<submap::Contour> expected =
+      OfClass(Extract(labels, from_row), v1::SEMANTIC_CLASS_LANE_MARKING);
+  ContourSet whole = Extract(labels);
+  whole.contours = KeepBelowRow(whole.contours, 60, from_row.min_open_length_px);
+  const std::vector<submap::Contour> kept = OfClass(whole, v1::SEMANTIC_CLASS_LANE_MARKING);
+  ASSERT_EQ(kept.size(), 2u);
+  ASSERT_EQ(expected.size(), 2u);
+  for (size_t i = 0; i < kept.size(); ++i) {
+    EXPECT_EQ(kept[i].closed, expected[i].closed) << i;
+    EXPECT_EQ(kept[i].start_cut, expected[i].start_cut) << i;
+    EXPECT_EQ(kept[i].end_cut, expected[i].end_cut) << i;
+    // The same outline; a ring may begin at another corner.
+    ASSERT_EQ(kept[i].points_px.size(), expected[i].points_px.size()) << i;
+    for (const Point& p : kept[i].points_px) EXPECT_TRUE(Contains(expected[i].points_px, p)) << p.transpose();
+  }
+  const auto open = std::find_if(kept.begin(), kept.end(), [](const submap::Contour& c) { return !c.closed; });
+  ASSERT_NE(open, kept.end());
+  EXPECT_EQ(open->points_px.front(), Point(100, 60.5));
+  EXPECT_EQ(open->points_px.back(), Point(140, 60.5));
+  EXPECT_EQ(std::count_if(kept.begin(), kept.end(), [](const submap::Contour& c) { return c.closed; }), 1);
+}
+
+// An open polyline that rises above the row and comes down again: two pieces, the new ends
+// cut on the row, the old ends as they were; a piece shorter than the minimum goes.
+TEST(KeepBelowRow, SplitsAnOpenPolylineWhereItCrossesTheRow) {
+  submap::Contour line;
+  line.semantic_class = v1::SEMANTIC_CLASS_DRIVABLE_AREA;
+  line.start_cut = false;
+  line.end_cut = false;
+  line.points_px = {{10, 100}, {30, 40.5}, {50, 100}, {70, 100}, {71, 60}, {72, 100}};
+  const std::vector<submap::Contour> kept = KeepBelowRow({line}, 60, 2.0);
+  ASSERT_EQ(kept.size(), 3u);
+  // 100 -> 40.5 crosses 60.5 at two thirds of the way down from 40.5.
+  EXPECT_FALSE(kept[0].start_cut);
+  EXPECT_TRUE(kept[0].end_cut);
+  ASSERT_EQ(kept[0].points_px.size(), 2u);
+  EXPECT_EQ(kept[0].points_px[0], Point(10, 100));
+  EXPECT_NEAR(kept[0].points_px[1].x(), 10 + 20 * (100 - 60.5) / (100 - 40.5), 1e-12);
+  EXPECT_EQ(kept[0].points_px[1].y(), 60.5);
+  EXPECT_TRUE(kept[1].start_cut);
+  EXPECT_TRUE(kept[1].end_cut);
+  EXPECT_EQ(kept[1].points_px.front().y(), 60.5);
+  EXPECT_EQ(kept[1].points_px.back().y(), 60.5);
+  // Entry, (50, 100), (70, 100), exit: the spike to (71, 60) ends it, just above the row.
+  ASSERT_EQ(kept[1].points_px.size(), 4u);
+  EXPECT_EQ(kept[1].points_px[1], Point(50, 100));
+  EXPECT_EQ(kept[1].points_px[2], Point(70, 100));
+  EXPECT_TRUE(kept[2].start_cut);
+  EXPECT_FALSE(kept[2].end_cut);
+  EXPECT_EQ(kept[2].points_px.back(), Point(72, 100));
+  for (const submap::Contour& c : kept) {
+    EXPECT_FALSE(c.closed);
+    EXPECT_EQ(c.semantic_class, v1::SEMANTIC_CLASS_DRIVABLE_AREA);
+    for (const Point& p : c.points_px) EXPECT_GE(p.y(), 60.5) << p.transpose();
+  }
+
+  // A stub below the row shorter than the minimum length is dropped.
+  submap::Contour stub;
+  stub.points_px = {{10, 40}, {10, 61}, {11, 40}};  // about 1 px below the line
+  EXPECT_TRUE(KeepBelowRow({stub}, 60, 2.0).empty());
+  EXPECT_EQ(KeepBelowRow({stub}, 60, 0.5).size(), 1u);
+}
+
 TEST(ContourExtractor, OccluderSplitsTheContourAndNoKeptPointTouchesIt) {
   cv::Mat labels = Blank();
   Fill(&labels, 0, 0, 320, 200, kDrivable);
