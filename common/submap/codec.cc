@@ -99,15 +99,19 @@ class Accumulator {
 // submap, so that Validate() reports the real rule while no sum can overflow.
 constexpr int64_t kAccumulatorLimit = int64_t{1} << 41;
 
+// In whole `step_urad`s of a microradian.
 absl::Status EncodeRotationVector(const Eigen::Quaterniond& q,
                                   const std::string& path,
                                   int32_t* rx,
                                   int32_t* ry,
-                                  int32_t* rz) {
+                                  int32_t* rz,
+                                  int64_t step_urad = 1) {
   const Eigen::Vector3d rv = geo::RotationVectorFromQuaternion(q);
-  SEMEDGE_ASSIGN_OR_RETURN(*rx, QuantizeS32(rv.x(), kUrad, path));
-  SEMEDGE_ASSIGN_OR_RETURN(*ry, QuantizeS32(rv.y(), kUrad, path));
-  SEMEDGE_ASSIGN_OR_RETURN(*rz, QuantizeS32(rv.z(), kUrad, path));
+  int32_t* const out[3] = {rx, ry, rz};
+  for (int axis = 0; axis < 3; ++axis) {
+    SEMEDGE_ASSIGN_OR_RETURN(const int64_t value, QuantizeInSteps(rv[axis], kUrad, step_urad, kInt32Min, kInt32Max, path));
+    *out[axis] = static_cast<int32_t>(value);
+  }
   return absl::OkStatus();
 }
 
@@ -209,6 +213,7 @@ absl::Status EncodeKeyframes(const Submap& in,
   const bool residual_keypoints = in.format_version >= kFirstResidualKeypointVersion;
   const int64_t keypoint_step = KeypointStepEighths(in.format_version);
   const int64_t contour_step = ContourStepQuarters(in.format_version);
+  const int64_t rotation_step = KeyframeRotationStepUrad(in.format_version);
   int64_t previous_stamp_us = 0;
   int64_t previous_position[3] = {0, 0, 0};
   int64_t previous_rotation[3] = {0, 0, 0};
@@ -241,7 +246,7 @@ absl::Status EncodeKeyframes(const Submap& in,
     int32_t rotation[3];
     SEMEDGE_RETURN_IF_ERROR(EncodeRotationVector(kf.anchor_from_vehicle.rotation,
                                                  p + ".anchor_from_vehicle.rotation",
-                                                 &rotation[0], &rotation[1], &rotation[2]));
+                                                 &rotation[0], &rotation[1], &rotation[2], rotation_step));
     kf_out->set_rotation_delta_rx_urad(static_cast<int32_t>(rotation[0] - previous_rotation[0]));
     kf_out->set_rotation_delta_ry_urad(static_cast<int32_t>(rotation[1] - previous_rotation[1]));
     kf_out->set_rotation_delta_rz_urad(static_cast<int32_t>(rotation[2] - previous_rotation[2]));

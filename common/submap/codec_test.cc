@@ -24,6 +24,8 @@ void ExpectNear(const Submap& a, const Submap& b) {
   const int version = std::max(a.format_version, b.format_version);
   const double contour_step_px = ContourStepQuarters(version) / 4.0;
   const double keypoint_step_px = KeypointStepEighths(version) / 8.0;
+  // Rotation vectors within half a step on each axis.
+  const double rotation_bound_rad = (std::sqrt(3.0) / 2 * KeyframeRotationStepUrad(version) + 0.2) * 1e-6;
   EXPECT_EQ(a.submap_id, b.submap_id);
   EXPECT_EQ(a.vehicle_id, b.vehicle_id);
   EXPECT_EQ(a.session_id, b.session_id);
@@ -46,7 +48,7 @@ void ExpectNear(const Submap& a, const Submap& b) {
                   .cwiseAbs()
                   .maxCoeff(),
               0.5e-3 + 1e-12);
-    EXPECT_LT(AngleBetween(ka.anchor_from_vehicle.rotation, kb.anchor_from_vehicle.rotation), 2e-6);
+    EXPECT_LT(AngleBetween(ka.anchor_from_vehicle.rotation, kb.anchor_from_vehicle.rotation), rotation_bound_rad);
     ASSERT_EQ(ka.gps.has_value(), kb.gps.has_value());
     if (ka.gps) {
       EXPECT_NEAR(ka.gps->latitude_deg, kb.gps->latitude_deg, 0.5e-7 + 1e-12);
@@ -310,11 +312,11 @@ TEST(Codec, RejectsKeypointsOfTheOtherVersion) {
 
   // Neither encodes nor decodes a version it does not know.
   Submap future = submap;
-  future.format_version = 5;
-  EXPECT_EQ(ToProto(future).status().message(), "format_version: 5 is not supported (supported: 1 to 4)");
+  future.format_version = 6;
+  EXPECT_EQ(ToProto(future).status().message(), "format_version: 6 is not supported (supported: 1 to 5)");
   message = *ToProto(submap);
-  message.set_format_version(static_cast<v1::FormatVersion>(5));
-  EXPECT_EQ(FromProto(message).status().message(), "format_version: 5 is not supported (supported: 1 to 4)");
+  message.set_format_version(static_cast<v1::FormatVersion>(6));
+  EXPECT_EQ(FromProto(message).status().message(), "format_version: 6 is not supported (supported: 1 to 5)");
 }
 
 TEST(Codec, RejectsGarbageAndTruncation) {

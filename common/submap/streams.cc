@@ -2,13 +2,18 @@
 
 #include <algorithm>
 #include <array>
+#include <cmath>
 #include <cstdlib>
 #include <cstdint>
 #include <limits>
 #include <string>
 #include <vector>
 
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
 #include "absl/strings/str_cat.h"
+#include "common/geo/rigid3.h"
 #include "common/submap/field_path.h"
 #include "common/submap/range_coder.h"
 #include "common/submap/validate.h"
@@ -92,6 +97,115 @@ void SetValues(const GpsValues& values, v1::GpsFix* gps) {
   gps->set_sigma_east_mm(static_cast<uint32_t>(values[3]));
   gps->set_sigma_north_mm(static_cast<uint32_t>(values[4]));
   gps->set_sigma_up_mm(static_cast<uint32_t>(values[5]));
+}
+
+// Indices into KeyframeValues.
+constexpr size_t kStamp = 0;
+constexpr size_t kPosition = 1;  // x, y, z
+constexpr size_t kRotation = 4;  // rx, ry, rz
+constexpr size_t kDistance = 7;
+constexpr size_t kYawChange = 8;
+
+// x rounded, NaN as 0, limited to [-limit, limit].
+int64_t RoundWithin(double x, int64_t limit) {
+  const double bound = static_cast<double>(limit);
+  if (!(x == x)) return 0;
+  return std::llround(std::clamp(x, -bound, bound));
+}
+
+// Format version 5's predictions (streams.h, kFirstPredictedKeyframeVersion), from the values
+// decoded so far: the encoder and the decoder each keep one and feed it the same integers.
+class KeyframePredictor {
+ public:
+  KeyframePredictor(const v1::AnchorPose& anchor, int64_t rotation_step_urad)
+      : rotation_step_(rotation_step_urad),
+        enu_from_anchor_(geo::QuaternionFromRotationVector(
+                             Eigen::Vector3d(anchor.enu_from_anchor_rx_urad(), anchor.enu_from_anchor_ry_urad(),
+                                             anchor.enu_from_anchor_rz_urad()) *
+                             1e-6)
+                             .toRotationMatrix()) {
+    // A sphere of the WGS84 equatorial radius: only a prediction, so any fixed scale will do.
+    metres_per_lat_unit_ = 6378137.0 * M_PI / 180.0 * 1e-7;
+    metres_per_lon_unit_ =
+        metres_per_lat_unit_ * std::max(std::cos(std::clamp(anchor.latitude_deg(), -90.0, 90.0) * M_PI / 180.0), 1e-3);
+    if (!(metres_per_lon_unit_ > 0.0)) metres_per_lon_unit_ = metres_per_lat_unit_ * 1e-3;
+  }
+
+  // The position step (mm, anchor frame) and the rotation vector (urad, whole steps) that the
+  // keyframe's odometry predicts from the previous keyframe.
+  void Predict(int64_t distance_mm, int64_t yaw_change_urad, std::array<int64_t, 3>* position_step,
+               std::array<int64_t, 3>* rotation) const {
+    if (!have_previous_) {
+      *position_step = {0, 0, 0};
+      *rotation = {0, 0, 0};
+      return;
+    }
+    const double distance_m = static_cast<double>(distance_mm) * 1e-3;
+    const double yaw_rad = static_cast<double>(yaw_change_urad) * 1e-6;
+    double scale = 1.0;
+    double climb = 0.0;
+    if (have_previous_step_ && previous_distance_m_ > 0.1) {
+      scale = std::min(previous_step_.norm() / previous_distance_m_, 4.0);
+      climb = std::clamp(previous_step_.z() / previous_distance_m_, -1.0, 1.0);
+    }
+    const Eigen::Vector3d step_in_vehicle(scale * distance_m * std::cos(0.5 * yaw_rad),
+                                          scale * distance_m * std::sin(0.5 * yaw_rad), climb * distance_m);
+    const Eigen::Vector3d step_mm = anchor_from_previous_ * step_in_vehicle * 1e3;
+    const Eigen::Matrix3d turned = anchor_from_previous_ * Eigen::AngleAxisd(yaw_rad, Eigen::Vector3d::UnitZ());
+    const Eigen::Vector3d rotation_urad = geo::RotationVectorFromQuaternion(Eigen::Quaterniond(turned)) * 1e6;
+    const double step = static_cast<double>(rotation_step_);
+    for (int axis = 0; axis < 3; ++axis) {
+      (*position_step)[axis] = RoundWithin(step_mm[axis], kInt32Max);
+      (*rotation)[axis] = RoundWithin(rotation_urad[axis] / step, kInt32Max / rotation_step_) * rotation_step_;
+    }
+  }
+
+  // The keyframe as decoded: its position (mm) and rotation vector (urad) in the anchor frame.
+  void Accept(const std::array<int64_t, 3>& position, const std::array<int64_t, 3>& rotation, int64_t distance_mm) {
+    const Eigen::Vector3d position_m = Eigen::Vector3d(position[0], position[1], position[2]) * 1e-3;
+    if (have_previous_) {
+      previous_step_ = anchor_from_previous_.transpose() * (position_m - position_m_);
+      previous_distance_m_ = static_cast<double>(distance_mm) * 1e-3;
+      have_previous_step_ = true;
+    }
+    position_m_ = position_m;
+    anchor_from_previous_ =
+        geo::QuaternionFromRotationVector(Eigen::Vector3d(rotation[0], rotation[1], rotation[2]) * 1e-6)
+            .toRotationMatrix();
+    have_previous_ = true;
+  }
+
+  // The change of the GPS offsets (latitude, longitude in 1e-7 degrees, altitude in mm) since
+  // the previous fix (or since the anchor) that the last accepted keyframe's motion predicts.
+  std::array<int64_t, 3> FixChange() const {
+    const Eigen::Vector3d enu = enu_from_anchor_ * (position_m_ - position_at_fix_m_);
+    return {RoundWithin(enu.y() / metres_per_lat_unit_, kInt32Max), RoundWithin(enu.x() / metres_per_lon_unit_, kInt32Max),
+            RoundWithin(enu.z() * 1e3, kInt32Max)};
+  }
+  void AcceptFix() { position_at_fix_m_ = position_m_; }
+
+ private:
+  int64_t rotation_step_;
+  Eigen::Matrix3d enu_from_anchor_;
+  double metres_per_lat_unit_ = 0.0;
+  double metres_per_lon_unit_ = 0.0;
+  bool have_previous_ = false;
+  bool have_previous_step_ = false;
+  Eigen::Vector3d position_m_ = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d anchor_from_previous_ = Eigen::Matrix3d::Identity();
+  // The previous keyframe's step in the frame of the keyframe before it, and its odometry.
+  Eigen::Vector3d previous_step_ = Eigen::Vector3d::Zero();
+  double previous_distance_m_ = 0.0;
+  Eigen::Vector3d position_at_fix_m_ = Eigen::Vector3d::Zero();
+};
+
+// What a fix's values are coded against: the previous fix's, the offsets moved by
+// `change` (KeyframePredictor::FixChange), each kept within an int32 so that a value's
+// difference from it fits the integer code.
+GpsValues PredictedFix(const GpsValues& previous, const std::array<int64_t, 3>& change) {
+  GpsValues base = previous;
+  for (size_t v = 0; v < change.size(); ++v) base[v] = std::clamp(previous[v] + change[v], kInt32Min, kInt32Max);
+  return base;
 }
 
 // One model per kind of value, as the grammar names them.
@@ -277,6 +391,11 @@ absl::Status PackKeyframes(const v1::Submap& message, std::string* keyframe_stre
   KeyframeModels km;
   const int32_t keypoint_step = KeypointStepEighths(message.format_version());
   km.keyframes.Encode(message.keyframes_size(), &keyframe_encoder);
+  const bool predicted = message.format_version() >= kFirstPredictedKeyframeVersion;
+  const int64_t rotation_step = KeyframeRotationStepUrad(message.format_version());
+  KeyframePredictor predictor(message.anchor(), rotation_step);
+  std::array<int64_t, 3> position{};  // the keyframe's, in the anchor frame
+  std::array<int64_t, 3> rotation{};
   KeyframeValues previous{};
   GpsValues previous_gps{};
   for (int i = 0; i < message.keyframes_size(); ++i) {
@@ -288,13 +407,39 @@ absl::Status PackKeyframes(const v1::Submap& message, std::string* keyframe_stre
                                                      kUint32Max));
     }
     const KeyframeValues values = ValuesOf(kf);
-    for (size_t v = 0; v < values.size(); ++v) km.values[v].Encode(values[v] - previous[v], &keyframe_encoder);
+    if (!predicted) {
+      for (size_t v = 0; v < values.size(); ++v) km.values[v].Encode(values[v] - previous[v], &keyframe_encoder);
+    } else {
+      for (size_t v : {kStamp, kDistance, kYawChange}) km.values[v].Encode(values[v] - previous[v], &keyframe_encoder);
+      std::array<int64_t, 3> step_prediction;
+      std::array<int64_t, 3> rotation_prediction;
+      predictor.Predict(values[kDistance], values[kYawChange], &step_prediction, &rotation_prediction);
+      for (size_t axis = 0; axis < 3; ++axis) {
+        km.values[kPosition + axis].Encode(values[kPosition + axis] - step_prediction[axis], &keyframe_encoder);
+        position[axis] += values[kPosition + axis];
+      }
+      for (size_t axis = 0; axis < 3; ++axis) {
+        rotation[axis] += values[kRotation + axis];
+        if (rotation[axis] % rotation_step != 0 || rotation[axis] < kInt32Min || rotation[axis] > kInt32Max) {
+          return absl::InvalidArgumentError(absl::StrCat(KeyframePath(i), ".", kKeyframeFields[kRotation + axis].name,
+                                                         ": the rotation comes to ", rotation[axis],
+                                                         " urad, format version ", message.format_version(),
+                                                         " sends whole steps of ", rotation_step,
+                                                         " within an int32"));
+        }
+        km.values[kRotation + axis].Encode((rotation[axis] - rotation_prediction[axis]) / rotation_step,
+                                           &keyframe_encoder);
+      }
+      predictor.Accept(position, rotation, values[kDistance]);
+    }
     previous = values;
     keyframe_encoder.EncodeBit(kf.has_gps() ? 1 : 0, &km.has_gps);
     if (kf.has_gps()) {
       const GpsValues gps = ValuesOf(kf.gps());
-      for (size_t v = 0; v < gps.size(); ++v) km.gps[v].Encode(gps[v] - previous_gps[v], &keyframe_encoder);
+      const GpsValues base = PredictedFix(previous_gps, predicted ? predictor.FixChange() : std::array<int64_t, 3>{});
+      for (size_t v = 0; v < gps.size(); ++v) km.gps[v].Encode(gps[v] - base[v], &keyframe_encoder);
       previous_gps = gps;
+      predictor.AcceptFix();
     }
     const v1::Observations& obs = kf.observations();
     if (obs.u_eighth_px_size() > 0 || obs.v_eighth_px_size() > 0 ||
@@ -439,6 +584,11 @@ absl::Status UnpackKeyframes(const CodecOptions& options, v1::Submap* message) {
   const int64_t keypoint_step = KeypointStepEighths(message->format_version());
   SEMEDGE_ASSIGN_OR_RETURN(const int64_t num_keyframes,
                            keyframes_in.ReadCount(&km.keyframes, options.max_keyframes, "max_keyframes", kKeyframes));
+  const bool predicted = message->format_version() >= kFirstPredictedKeyframeVersion;
+  const int64_t rotation_step = KeyframeRotationStepUrad(message->format_version());
+  KeyframePredictor predictor(message->anchor(), rotation_step);
+  std::array<int64_t, 3> position{};
+  std::array<int64_t, 3> rotation{};
   KeyframeValues previous{};
   GpsValues previous_gps{};
   size_t total_observations = 0;
@@ -446,22 +596,52 @@ absl::Status UnpackKeyframes(const CodecOptions& options, v1::Submap* message) {
     v1::Keyframe* kf = message->add_keyframes();
     const FieldPath where = kKeyframes.Index(static_cast<size_t>(i));
     KeyframeValues values;
-    for (size_t v = 0; v < values.size(); ++v) {
+    const auto read_value = [&](size_t v, int64_t base) -> absl::Status {
       const Field& field = kKeyframeFields[v];
-      SEMEDGE_ASSIGN_OR_RETURN(values[v], keyframes_in.Read(&km.values[v], field.lo, field.hi,
-                                                            where.Field(field.name), previous[v]));
+      SEMEDGE_ASSIGN_OR_RETURN(values[v],
+                               keyframes_in.Read(&km.values[v], field.lo, field.hi, where.Field(field.name), base));
+      return absl::OkStatus();
+    };
+    if (!predicted) {
+      for (size_t v = 0; v < values.size(); ++v) SEMEDGE_RETURN_IF_ERROR(read_value(v, previous[v]));
+    } else {
+      for (size_t v : {kStamp, kDistance, kYawChange}) SEMEDGE_RETURN_IF_ERROR(read_value(v, previous[v]));
+      std::array<int64_t, 3> step_prediction;
+      std::array<int64_t, 3> rotation_prediction;
+      predictor.Predict(values[kDistance], values[kYawChange], &step_prediction, &rotation_prediction);
+      for (size_t axis = 0; axis < 3; ++axis) {
+        SEMEDGE_RETURN_IF_ERROR(read_value(kPosition + axis, step_prediction[axis]));
+        position[axis] += values[kPosition + axis];
+      }
+      for (size_t axis = 0; axis < 3; ++axis) {
+        const FieldPath field = where.Field(kKeyframeFields[kRotation + axis].name);
+        SEMEDGE_ASSIGN_OR_RETURN(const int64_t steps, keyframes_in.Read(&km.values[kRotation + axis],
+                                                                         kInt32Min / rotation_step,
+                                                                         kInt32Max / rotation_step, field));
+        const int64_t value = rotation_prediction[axis] + steps * rotation_step;
+        const int64_t delta = value - rotation[axis];
+        if (value < kInt32Min || value > kInt32Max || delta < kInt32Min || delta > kInt32Max) {
+          return keyframes_in.Error(field, absl::StrCat("the rotation comes to ", value, " urad, a step of ", delta,
+                                                        ": beyond an int32"));
+        }
+        values[kRotation + axis] = delta;
+        rotation[axis] = value;
+      }
+      predictor.Accept(position, rotation, values[kDistance]);
     }
     SetValues(values, kf);
     previous = values;
     if (keyframes_in.decoder()->DecodeBit(&km.has_gps) == 1) {
       GpsValues gps;
+      const GpsValues base = PredictedFix(previous_gps, predicted ? predictor.FixChange() : std::array<int64_t, 3>{});
       for (size_t v = 0; v < gps.size(); ++v) {
         const Field& field = kGpsFields[v];
         SEMEDGE_ASSIGN_OR_RETURN(gps[v], keyframes_in.Read(&km.gps[v], field.lo, field.hi,
-                                                           where.Field(field.name), previous_gps[v]));
+                                                           where.Field(field.name), base[v]));
       }
       SetValues(gps, kf->mutable_gps());
       previous_gps = gps;
+      predictor.AcceptFix();
     }
     const FieldPath observations = where.Field("observations");
     const bool per_keyframe = options.max_observations_per_keyframe <= options.max_observations - total_observations;

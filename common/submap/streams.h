@@ -32,6 +32,27 @@ inline constexpr int kFirstHalfPixelContourVersion = 4;
 // go in quarter pixels, and the keyframe stream sends the residuals in quarter pixels: the
 // keypoints' own noise is about half a pixel, and the residuals cost a quarter less.
 inline constexpr int kFirstQuarterPixelKeypointVersion = 4;
+// Format version 5 sends keypoints and their residuals in half pixels: rounding adds 0.14 px
+// rms to a detector noise of about half a pixel (4 % more spread), and the observations cost
+// a quarter less. On the standard scenario the merge registered 7920 keyframe pairs against
+// 7925 and the map's relative F1 at 0.1 m stayed 0.811.
+inline constexpr int kFirstHalfPixelKeypointVersion = 5;
+
+// Format version 5 sends the keyframes' rotations in steps of 10 microradians (0.15 mm at the
+// 15 m the reconstruction lifts to) and codes each keyframe's values against what the decoder
+// can predict from the ones before: the odometry first, then the position step as the
+// odometry's distance and half its turn in the previous keyframe's frame, scaled by how the
+// previous step compared with its odometry; the rotation as the previous one turned by the
+// odometry's yaw change; a GPS fix's change as the poses' change since the previous fix, in
+// east, north and up. 0.76x version 4's keyframe bytes, without the observations, on Vaduz
+// drives. The predictions are computed in double precision from decoded integers, by the same
+// code on both sides.
+inline constexpr int kFirstPredictedKeyframeVersion = 5;
+
+// Microradians per step of a keyframe's rotation vector in `format_version`.
+inline constexpr int KeyframeRotationStepUrad(int format_version) {
+  return format_version >= kFirstPredictedKeyframeVersion ? 10 : 1;
+}
 
 // Quarter pixels per step of a contour point in `format_version`.
 inline constexpr int ContourStepQuarters(int format_version) {
@@ -40,6 +61,7 @@ inline constexpr int ContourStepQuarters(int format_version) {
 
 // Eighths of a pixel per step of a keypoint, and of its residual, in `format_version`.
 inline constexpr int KeypointStepEighths(int format_version) {
+  if (format_version >= kFirstHalfPixelKeypointVersion) return 4;
   return format_version >= kFirstQuarterPixelKeypointVersion ? 2 : 1;
 }
 

@@ -6,11 +6,13 @@
 #include <random>
 #include <vector>
 
+#include <Eigen/Geometry>
 #include <google/protobuf/util/message_differencer.h>
 #include <gtest/gtest.h>
 
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
+#include "common/geo/local_frame.h"
 #include "common/submap/codec.h"
 #include "common/submap/random_submap.h"
 
@@ -250,11 +252,105 @@ TEST(Streams, ExtremeValuesComeBack) {
   EXPECT_TRUE(MessageDifferencer::Equals(message, unpacked));
 }
 
+// Version 2's fields of a drive as a vehicle's frontend gives it (version 5, without
+// observations): keyframes every 6 to 7.5 m along a road that bends and climbs, the odometry
+// 1 % long with a little noise, GPS with a slowly wandering bias.
+v1::Submap Drive(uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> normal;
+  std::uniform_real_distribution<double> unit;
+  RandomSubmapOptions options;
+  options.seed = seed;
+  Submap submap = RandomSubmap(options);
+  submap.format_version = 5;
+  submap.landmarks.clear();
+  submap.keyframes.resize(60);
+  const geo::LocalFrame frame({submap.anchor.latitude_deg, submap.anchor.longitude_deg, submap.anchor.altitude_m});
+  Eigen::Vector3d position = Eigen::Vector3d::Zero();
+  double yaw_rad = 0.0;
+  double pitch_rad = 0.02 * normal(rng);
+  Eigen::Vector3d gps_bias(1.5 * normal(rng), 1.5 * normal(rng), 3.0 * normal(rng));
+  for (size_t i = 0; i < submap.keyframes.size(); ++i) {
+    Keyframe& kf = submap.keyframes[i];
+    kf.observations.clear();
+    kf.contours.clear();
+    const double step_m = i == 0 ? 0.0 : 6.0 + 1.5 * unit(rng);
+    const double turn_rad = i == 0 ? 0.0 : 0.004 * step_m * std::sin(0.1 * static_cast<double>(i));
+    position += step_m * Eigen::Vector3d(std::cos(yaw_rad + 0.5 * turn_rad) * std::cos(pitch_rad),
+                                         std::sin(yaw_rad + 0.5 * turn_rad) * std::cos(pitch_rad), std::sin(pitch_rad));
+    yaw_rad += turn_rad;
+    pitch_rad += 0.002 * normal(rng);
+    kf.stamp_ns = submap.anchor.stamp_ns + static_cast<int64_t>(i) * 500'000'000;
+    kf.anchor_from_vehicle.translation = position + 0.003 * Eigen::Vector3d(normal(rng), normal(rng), normal(rng));
+    kf.anchor_from_vehicle.rotation = Eigen::AngleAxisd(yaw_rad + 0.001 * normal(rng), Eigen::Vector3d::UnitZ()) *
+                                      Eigen::AngleAxisd(-pitch_rad, Eigen::Vector3d::UnitY()) *
+                                      Eigen::AngleAxisd(0.002 * normal(rng), Eigen::Vector3d::UnitX());
+    kf.odometry.distance_m = step_m * (1.01 + 0.002 * normal(rng));
+    kf.odometry.yaw_change_rad = turn_rad + 0.001 * normal(rng);
+    gps_bias = 0.99 * gps_bias + 0.2 * Eigen::Vector3d(normal(rng), normal(rng), 2.0 * normal(rng));
+    const geo::Wgs84 gps = frame.ToWgs84(submap.anchor.enu_from_anchor * position + gps_bias);
+    kf.gps = GpsFix{gps.latitude_deg, gps.longitude_deg, gps.altitude_m, Eigen::Vector3d(1.5, 1.5, 3.0)};
+  }
+  v1::Submap message = *ToProto(submap);
+  EXPECT_TRUE(UnpackStreams(CodecOptions(), &message).ok());
+  return message;
+}
+
+// Version 5's keyframe values against their predictions: on drives whose odometry agrees with
+// their poses, the keyframes take much less than the same values coded as version 4 codes them.
+TEST(Streams, Version5PredictsTheKeyframesFromTheirOdometry) {
+  size_t bytes4 = 0;
+  size_t bytes5 = 0;
+  for (uint64_t seed = 1; seed <= 10; ++seed) {
+    v1::Submap message = Drive(seed);
+    v1::Submap as_version4 = message;
+    as_version4.set_format_version(v1::FORMAT_VERSION_4);
+    ASSERT_TRUE(PackStreams(&message).ok());
+    ASSERT_TRUE(PackStreams(&as_version4).ok());
+    bytes5 += message.keyframe_stream().size();
+    bytes4 += as_version4.keyframe_stream().size();
+  }
+  EXPECT_LT(bytes5, 0.8 * bytes4) << bytes5 << " against " << bytes4;
+}
+
+// The extremes of every predicted value come back, whatever the predictions make of them.
+TEST(Streams, Version5ExtremeValuesComeBack) {
+  v1::Submap unpacked = Unpacked(1, 5);
+  v1::Keyframe* kf = unpacked.mutable_keyframes(1);
+  kf->set_position_delta_x_mm(-2147483647 - 1);
+  kf->set_position_delta_y_mm(2147483647);
+  kf->mutable_odometry()->set_distance_mm(4294967295u);
+  kf->mutable_odometry()->set_yaw_change_urad(-2147483647 - 1);
+  kf->mutable_gps()->set_latitude_offset_e7deg(-2147483647 - 1);
+  kf->mutable_gps()->set_longitude_offset_e7deg(2147483647);
+  // The rotation to the largest whole step an int32 holds, then back by the largest step.
+  int64_t rotation = 0;
+  for (int i = 0; i <= 2; ++i) rotation += unpacked.keyframes(i).rotation_delta_rx_urad();
+  unpacked.mutable_keyframes(2)->set_rotation_delta_rx_urad(
+      static_cast<int32_t>(unpacked.keyframes(2).rotation_delta_rx_urad() + 2147483640 - rotation));
+  unpacked.mutable_keyframes(3)->set_rotation_delta_rx_urad(-2147483640);
+  unpacked.mutable_keyframes(4)->set_rotation_delta_rx_urad(0);
+  unpacked.mutable_keyframes(4)->clear_gps();
+  unpacked.mutable_keyframes(5)->mutable_odometry()->set_distance_mm(0);
+  v1::Submap message = unpacked;
+  ASSERT_TRUE(PackStreams(&message).ok()) << PackStreams(&message);
+  ASSERT_TRUE(UnpackStreams(CodecOptions(), &message).ok());
+  EXPECT_TRUE(MessageDifferencer::Equals(message, unpacked));
+}
+
 TEST(Streams, PackRefusesWhatTheStreamsCannotHold) {
   v1::Submap message = Unpacked();
   message.mutable_keyframes(2)->set_stamp_delta_us(uint64_t{1} << 33);
   EXPECT_EQ(PackStreams(&message).message(),
             "keyframes[2].stamp_ns: 8589934592 us after the previous keyframe, format version 3 takes at most 4294967295");
+  // Version 5 sends a keyframe's rotation in whole steps of 10 urad.
+  message = Unpacked(1, 5);
+  message.mutable_keyframes(3)->set_rotation_delta_ry_urad(message.keyframes(3).rotation_delta_ry_urad() + 3);
+  int64_t ry = 0;
+  for (int i = 0; i <= 3; ++i) ry += message.keyframes(i).rotation_delta_ry_urad();
+  EXPECT_EQ(PackStreams(&message).message(),
+            absl::StrCat("keyframes[3].rotation_delta_ry_urad: the rotation comes to ", ry,
+                         " urad, format version 5 sends whole steps of 10 within an int32"));
   message = Unpacked();
   message.mutable_landmarks(3)->set_orb_descriptor("short");
   EXPECT_EQ(PackStreams(&message).message(), "landmarks[3].orb_descriptor: 5 bytes, need 32");

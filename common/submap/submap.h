@@ -18,7 +18,7 @@ namespace semedge::submap {
 // the frames). Codec: EncodeCompressed / DecodeCompressed in common/submap/codec.h.
 
 // The format version encoders write, and the oldest one decoders still read.
-inline constexpr int kFormatVersion = 4;
+inline constexpr int kFormatVersion = 5;
 inline constexpr int kOldestFormatVersion = 1;
 inline constexpr int kDescriptorBytes = 32;
 // A submap may send only the first bits of each descriptor (Submap::descriptor_bits): a

@@ -25,7 +25,7 @@ const double kInf = std::numeric_limits<double>::infinity();
 
 std::vector<Rule> Rules() {
   return {
-      {"format_version_future", [](Submap& s) { s.format_version = 5; }, "format_version: 5 is not supported"},
+      {"format_version_future", [](Submap& s) { s.format_version = kFormatVersion + 1; }, "format_version: 6 is not supported"},
       {"format_version_zero", [](Submap& s) { s.format_version = 0; }, "format_version: 0 is not supported"},
       {"submap_id_empty", [](Submap& s) { s.submap_id.clear(); }, "submap_id: empty"},
       {"submap_id_long", [](Submap& s) { s.submap_id = std::string(129, 'a'); }, "submap_id: 129 characters, at most 128"},
