@@ -86,6 +86,12 @@ fetch_map "http://127.0.0.1:$SEMEDGE_TILES_PORT" "$(map_bbox)" "$WORK/compose.ge
 edges_db="$(pg "SELECT count(*) FROM edges")"
 edges_http="$(python3 tests/compose/geojson.py count "$WORK/compose.geojson")"
 [ "$edges_db" = "$edges_http" ] || fail "PostGIS holds $edges_db edges, the tiles service served $edges_http"
+# The same edges and vertices, and confidences within 1e-6: the containers' merge solves
+# agree with the host's only to about 1e-14 in the poses (same programs and library versions;
+# two runs in either place agree exactly), which the refinement carries to 1e-8 in the
+# residuals and confidences. fault_test and partition_test compare within one environment,
+# exactly.
 say "comparing with the native map"
-compare_maps "$WORK/native.geojson" "$WORK/compose.geojson" || fail "the compose map differs from the native one"
+compare_maps "$WORK/native.geojson" "$WORK/compose.geojson" --tol_confidence 1e-6 ||
+  fail "the compose map differs from the native one"
 say "1 passed, 0 failed"

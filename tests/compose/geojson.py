@@ -3,11 +3,11 @@
 
   geojson.py fetch URL BBOX OUT     all edges of BBOX (/edges.geojson, every page) into OUT
   geojson.py count FILE             number of edges
-  geojson.py compare A B [--tol_deg 1e-9] [--tol_m 0.001]
+  geojson.py compare A B [--tol_deg 1e-9] [--tol_m 0.001] [--tol_confidence 1e-9]
                                     exit 0 when both maps hold the same edges: same class,
-                                    type, counts and vertices (within the tolerances; the
-                                    defaults are the GeoJSON's printed precision); edge ids
-                                    and publication order do not matter
+                                    type, counts, vertices and confidences (within the
+                                    tolerances; the defaults are the GeoJSON's printed
+                                    precision); edge ids and publication order do not matter
 """
 
 import json
@@ -50,19 +50,20 @@ def key(feature):
             tuple(round(c, 6) for c in v[0][:2]), tuple(round(c, 6) for c in v[-1][:2]))
 
 
-def compare(a_path, b_path, tol_deg, tol_m):
+def compare(a_path, b_path, tol_deg, tol_m, tol_confidence):
     a = sorted(load(a_path), key=key)
     b = sorted(load(b_path), key=key)
     print(f"{a_path}: {len(a)} edges; {b_path}: {len(b)} edges")
     if len(a) != len(b):
         print("FAIL: edge counts differ")
         return 1
-    max_deg = max_m = 0.0
+    max_deg = max_m = max_confidence = 0.0
     mismatches = 0
     for fa, fb in zip(a, b):
         pa, pb = fa["properties"], fb["properties"]
         va, vb = vertices(fa), vertices(fb)
-        same = (key(fa)[:6] == key(fb)[:6] and abs(pa["confidence"] - pb["confidence"]) <= 1e-9 and
+        max_confidence = max(max_confidence, abs(pa["confidence"] - pb["confidence"]))
+        same = (key(fa)[:6] == key(fb)[:6] and abs(pa["confidence"] - pb["confidence"]) <= tol_confidence and
                 abs(pa["height_m"] - pb["height_m"]) <= tol_m)
         for ca, cb in zip(va, vb):
             max_deg = max(max_deg, abs(ca[0] - cb[0]), abs(ca[1] - cb[1]))
@@ -73,7 +74,8 @@ def compare(a_path, b_path, tol_deg, tol_m):
             mismatches += 1
             if mismatches <= 3:
                 print(f"differs: {pa['class']}/{pa['type']} edge {pa['edge_id']} vs {pb['edge_id']}")
-    print(f"largest vertex difference: {max_deg:.2e} deg, {max_m:.3f} m; {mismatches} edges differ")
+    print(f"largest vertex difference: {max_deg:.2e} deg, {max_m:.3f} m; largest confidence difference "
+          f"{max_confidence:.1e}; {mismatches} edges differ")
     return 0 if mismatches == 0 else 1
 
 
@@ -85,17 +87,16 @@ def main(argv):
         print(len(load(argv[2])))
         return 0
     if len(argv) >= 4 and argv[1] == "compare":
-        tol_deg, tol_m = 1e-9, 0.001
+        tolerances = {"--tol_deg": 1e-9, "--tol_m": 0.001, "--tol_confidence": 1e-9}
         rest = argv[4:]
         while rest:
-            if rest[0] == "--tol_deg" and len(rest) > 1:
-                tol_deg = float(rest[1])
-            elif rest[0] == "--tol_m" and len(rest) > 1:
-                tol_m = float(rest[1])
-            else:
-                break
+            if rest[0] not in tolerances or len(rest) < 2:
+                print(f"compare: unknown option or missing value: {' '.join(rest)}", file=sys.stderr)
+                return 2
+            tolerances[rest[0]] = float(rest[1])
             rest = rest[2:]
-        return compare(argv[2], argv[3], tol_deg, tol_m)
+        return compare(argv[2], argv[3], tolerances["--tol_deg"], tolerances["--tol_m"],
+                       tolerances["--tol_confidence"])
     print(__doc__, file=sys.stderr)
     return 2
 

@@ -16,7 +16,8 @@
 #                              down after): the fleet uploads REC, two workers of each kind
 #                              merge and reconstruct it, OUT = GeoJSON from its tiles service
 #   fetch_map URL BBOX OUT     all edges of BBOX from a tiles HTTP service (all pages)
-#   compare_maps A B           the two GeoJSON maps are equal (edge ids aside)
+#   compare_maps A B [OPT..]   the two GeoJSON maps are equal (edge ids aside; OPT: geojson.py
+#                              compare's tolerances)
 #   map_bbox                   lon0,lat0,lon1,lat1 of the stack's tiles
 #   running_job KIND T         "job_id lease_owner" of the first running job of KIND (waits T s)
 #   container_of SVC WORKER    the container of a worker id
@@ -251,7 +252,7 @@ fetch_map() {
 }
 
 compare_maps() {
-  python3 "$REPO_ROOT/tests/compose/geojson.py" compare "$1" "$2" | sed "s/^/$TEST_NAME:   /"
+  python3 "$REPO_ROOT/tests/compose/geojson.py" compare "$@" | sed "s/^/$TEST_NAME:   /"
   [ "${PIPESTATUS[0]}" -eq 0 ]
 }
 
