@@ -100,7 +100,7 @@ void Low(Recorder::Options* o) {
 
 std::vector<Knob> Knobs() {
   return {
-      {"defaults", "keyframes every 6 m, contours to 20 m at 1.5 px of segments >= 200 px, landmarks of 5+ observations",
+      {"defaults", "keyframes every 6 m, contours to 16.5 m (to 20 m for the ground scale) at 1.5 px of segments >= 200 px, landmarks of 5+ observations",
        [](Recorder::Options*) {}},
       {"keyframes_3m", "keyframe_spacing_m = 3", [](Recorder::Options* o) { o->keyframe_spacing_m = 3.0; }},
       {"keyframes_1.5m", "keyframe_spacing_m = 1.5", [](Recorder::Options* o) { o->keyframe_spacing_m = 1.5; }},
