@@ -242,6 +242,19 @@ int Main() {
   std::printf("  growth: seconds ~ sessions^%.2f from %d to %d sessions (target: near 1); "
               "%.0f keyframes/s per core at %d sessions (target >= 500)\n",
               growth, base.sessions, last.sessions, last.keyframes / last.seconds, last.sessions);
+  // The same growth against the keyframes merged (the sessions cross the tile over different
+  // lengths), and from the first merge of several sessions on, where every keyframe is also
+  // matched against the other sessions'.
+  const double growth_keyframes =
+      std::log(last.seconds / base.seconds) / std::log(double(last.keyframes) / std::max(base.keyframes, 1));
+  double growth_from_second = NAN;
+  if (runs.size() >= 3) {
+    const Run& second = runs[1];
+    growth_from_second = std::log(last.seconds / second.seconds) / std::log(double(last.sessions) / second.sessions);
+    std::printf("          seconds ~ keyframes^%.2f from %d to %d keyframes; seconds ~ sessions^%.2f from %d to %d "
+                "sessions\n",
+                growth_keyframes, base.keyframes, last.keyframes, growth_from_second, second.sessions, last.sessions);
+  }
   if (absl::GetFlag(FLAGS_compare_ordering)) {
     std::printf("  ordering at %d sessions: nested dissection %.3f s (bundle %.3f s, %.0f MiB), Ceres's default "
                 "minimum degree %.3f s (bundle %.3f s, %.0f MiB): %.2fx the time, %.2fx the bundle adjustment%s\n",
@@ -285,6 +298,8 @@ int Main() {
   report.AddString("tile", tile.ToString());
   report.AddRaw("runs", "[" + absl::StrJoin(rows, ", ") + "]");
   report.Add("growth_exponent", growth);
+  report.Add("growth_exponent_keyframes", growth_keyframes);
+  if (!std::isnan(growth_from_second)) report.Add("growth_exponent_from_second_count", growth_from_second);
   report.Add("keyframes_per_second_at_most_sessions", last.keyframes / last.seconds);
   report.Add("incremental_seconds", incremental.seconds);
   report.Add("incremental_vs_full", incremental.seconds / last.seconds);
