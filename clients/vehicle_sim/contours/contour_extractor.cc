@@ -130,6 +130,17 @@ double SignedArea(const std::vector<CrackEdge>& edges) {
   return 0.5 * twice_area;
 }
 
+submap::Contour OpenContour(submap::SemanticClass semantic_class, bool start_cut, bool end_cut,
+                            std::vector<Point> points) {
+  submap::Contour contour;
+  contour.semantic_class = semantic_class;
+  contour.closed = false;
+  contour.start_cut = start_cut;
+  contour.end_cut = end_cut;
+  contour.points_px = std::move(points);
+  return contour;
+}
+
 // An outline point and whether it must be dropped (image border or occluder beside it).
 struct OutlinePoint {
   Point position;
@@ -301,14 +312,8 @@ absl::StatusOr<ContourSet> ContourExtractor::Extract(const cv::Mat& labels) cons
           ++set.num_short_pieces;
           return;
         }
-        submap::Contour contour;
-        contour.semantic_class = spec.semantic_class;
-        contour.closed = false;
-        contour.start_cut = true;
-        contour.end_cut = true;
-        contour.points_px = std::move(simple);
-        for (Point& p : contour.points_px) p.y() += first_row;
-        set.contours.push_back(std::move(contour));
+        for (Point& p : simple) p.y() += first_row;
+        set.contours.push_back(OpenContour(spec.semantic_class, true, true, std::move(simple)));
         ++set.num_open;
       };
       for (size_t k = 0; k < n; ++k) {
@@ -348,13 +353,7 @@ std::vector<submap::Contour> KeepBelowRow(const std::vector<submap::Contour>& co
     bool piece_start_cut = true;
     auto flush = [&](bool end_cut) {
       if (piece.size() >= 2 && PolylineLength(piece) >= min_open_length_px) {
-        submap::Contour out;
-        out.semantic_class = contour.semantic_class;
-        out.closed = false;
-        out.start_cut = piece_start_cut;
-        out.end_cut = end_cut;
-        out.points_px = std::move(piece);
-        kept.push_back(std::move(out));
+        kept.push_back(OpenContour(contour.semantic_class, piece_start_cut, end_cut, std::move(piece)));
       }
       piece.clear();
       piece_start_cut = true;
