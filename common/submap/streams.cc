@@ -615,9 +615,10 @@ absl::Status UnpackKeyframes(const CodecOptions& options, v1::Submap* message) {
       }
       for (size_t axis = 0; axis < 3; ++axis) {
         const FieldPath field = where.Field(kKeyframeFields[kRotation + axis].name);
-        SEMEDGE_ASSIGN_OR_RETURN(const int64_t steps, keyframes_in.Read(&km.values[kRotation + axis],
-                                                                         kInt32Min / rotation_step,
-                                                                         kInt32Max / rotation_step, field));
+        // The change between two int32 values, in steps.
+        const int64_t max_steps = (kInt32Max - kInt32Min) / rotation_step;
+        SEMEDGE_ASSIGN_OR_RETURN(const int64_t steps,
+                                 keyframes_in.Read(&km.values[kRotation + axis], -max_steps, max_steps, field));
         const int64_t value = rotation_prediction[axis] + steps * rotation_step;
         const int64_t delta = value - rotation[axis];
         if (value < kInt32Min || value > kInt32Max || delta < kInt32Min || delta > kInt32Max) {

@@ -315,27 +315,30 @@ TEST(Streams, Version5PredictsTheKeyframesFromTheirOdometry) {
 
 // The extremes of every predicted value come back, whatever the predictions make of them.
 TEST(Streams, Version5ExtremeValuesComeBack) {
-  v1::Submap unpacked = Unpacked(1, 5);
-  v1::Keyframe* kf = unpacked.mutable_keyframes(1);
-  kf->set_position_delta_x_mm(-2147483647 - 1);
-  kf->set_position_delta_y_mm(2147483647);
-  kf->mutable_odometry()->set_distance_mm(4294967295u);
-  kf->mutable_odometry()->set_yaw_change_urad(-2147483647 - 1);
-  kf->mutable_gps()->set_latitude_offset_e7deg(-2147483647 - 1);
-  kf->mutable_gps()->set_longitude_offset_e7deg(2147483647);
-  // The rotation to the largest whole step an int32 holds, then back by the largest step.
-  int64_t rotation = 0;
-  for (int i = 0; i <= 2; ++i) rotation += unpacked.keyframes(i).rotation_delta_rx_urad();
-  unpacked.mutable_keyframes(2)->set_rotation_delta_rx_urad(
-      static_cast<int32_t>(unpacked.keyframes(2).rotation_delta_rx_urad() + 2147483640 - rotation));
-  unpacked.mutable_keyframes(3)->set_rotation_delta_rx_urad(-2147483640);
-  unpacked.mutable_keyframes(4)->set_rotation_delta_rx_urad(0);
-  unpacked.mutable_keyframes(4)->clear_gps();
-  unpacked.mutable_keyframes(5)->mutable_odometry()->set_distance_mm(0);
-  v1::Submap message = unpacked;
-  ASSERT_TRUE(PackStreams(&message).ok()) << PackStreams(&message);
-  ASSERT_TRUE(UnpackStreams(CodecOptions(), &message).ok());
-  EXPECT_TRUE(MessageDifferencer::Equals(message, unpacked));
+  for (const int64_t extreme : {2147483640, -2147483640}) {
+    SCOPED_TRACE(extreme);
+    v1::Submap unpacked = Unpacked(1, 5);
+    v1::Keyframe* kf = unpacked.mutable_keyframes(1);
+    kf->set_position_delta_x_mm(-2147483647 - 1);
+    kf->set_position_delta_y_mm(2147483647);
+    kf->mutable_odometry()->set_distance_mm(4294967295u);
+    kf->mutable_odometry()->set_yaw_change_urad(-2147483647 - 1);
+    kf->mutable_gps()->set_latitude_offset_e7deg(-2147483647 - 1);
+    kf->mutable_gps()->set_longitude_offset_e7deg(2147483647);
+    // The rotation (about z, where the predictions are not zero) to the largest whole step an
+    // int32 holds either way, then back by the largest step.
+    unpacked.mutable_keyframes(0)->set_rotation_delta_rz_urad(0);
+    unpacked.mutable_keyframes(1)->set_rotation_delta_rz_urad(0);
+    unpacked.mutable_keyframes(2)->set_rotation_delta_rz_urad(static_cast<int32_t>(extreme));
+    unpacked.mutable_keyframes(3)->set_rotation_delta_rz_urad(static_cast<int32_t>(-extreme));
+    unpacked.mutable_keyframes(4)->set_rotation_delta_rz_urad(0);
+    unpacked.mutable_keyframes(4)->clear_gps();
+    unpacked.mutable_keyframes(5)->mutable_odometry()->set_distance_mm(0);
+    v1::Submap message = unpacked;
+    ASSERT_TRUE(PackStreams(&message).ok()) << PackStreams(&message);
+    ASSERT_TRUE(UnpackStreams(CodecOptions(), &message).ok()) << UnpackStreams(CodecOptions(), &message);
+    EXPECT_TRUE(MessageDifferencer::Equals(message, unpacked));
+  }
 }
 
 TEST(Streams, PackRefusesWhatTheStreamsCannotHold) {
