@@ -109,7 +109,8 @@ absl::Status EncodeRotationVector(const Eigen::Quaterniond& q,
   const Eigen::Vector3d rv = geo::RotationVectorFromQuaternion(q);
   int32_t* const out[3] = {rx, ry, rz};
   for (int axis = 0; axis < 3; ++axis) {
-    SEMEDGE_ASSIGN_OR_RETURN(const int64_t value, QuantizeInSteps(rv[axis], kUrad, step_urad, kInt32Min, kInt32Max, path));
+    SEMEDGE_ASSIGN_OR_RETURN(const int64_t value,
+                             QuantizeInSteps(rv[axis], kUrad, step_urad, kInt32Min, kInt32Max, path));
     *out[axis] = static_cast<int32_t>(value);
   }
   return absl::OkStatus();

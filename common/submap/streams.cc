@@ -179,8 +179,8 @@ class KeyframePredictor {
   // the previous fix (or since the anchor) that the last accepted keyframe's motion predicts.
   std::array<int64_t, 3> FixChange() const {
     const Eigen::Vector3d enu = enu_from_anchor_ * (position_m_ - position_at_fix_m_);
-    return {RoundWithin(enu.y() / metres_per_lat_unit_, kInt32Max), RoundWithin(enu.x() / metres_per_lon_unit_, kInt32Max),
-            RoundWithin(enu.z() * 1e3, kInt32Max)};
+    return {RoundWithin(enu.y() / metres_per_lat_unit_, kInt32Max),
+            RoundWithin(enu.x() / metres_per_lon_unit_, kInt32Max), RoundWithin(enu.z() * 1e3, kInt32Max)};
   }
   void AcceptFix() { position_at_fix_m_ = position_m_; }
 

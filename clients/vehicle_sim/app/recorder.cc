@@ -175,10 +175,10 @@ class SessionRecorder {
     if (!observer.ok()) return observer.status();
     ContourExtractor::Options contour_options = options_.contours;
     // Extracted to the farther of the two ranges; uploaded from upload_row on.
-    const int upload_row = std::max(contour_options.first_row_px, FlatGroundRow(options_.calibration, options_.contour_range_m));
-    contour_options.first_row_px =
-        std::max(contour_options.first_row_px,
-                 std::min(FlatGroundRow(options_.calibration, options_.contour_range_m), FlatGroundRow(options_.calibration, options_.ground_contour_range_m)));
+    const int range_row = FlatGroundRow(options_.calibration, options_.contour_range_m);
+    const int ground_row = FlatGroundRow(options_.calibration, options_.ground_contour_range_m);
+    const int upload_row = std::max(contour_options.first_row_px, range_row);
+    contour_options.first_row_px = std::max(contour_options.first_row_px, std::min(range_row, ground_row));
     absl::StatusOr<ContourExtractor> extractor = ContourExtractor::Create(contour_options);
     if (!extractor.ok()) return extractor.status();
     const geo::Rigid3d vehicle_from_camera = options_.calibration.camera_from_vehicle.Inverse();
