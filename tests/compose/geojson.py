@@ -62,8 +62,9 @@ def compare(a_path, b_path, tol_deg, tol_m, tol_confidence):
     for fa, fb in zip(a, b):
         pa, pb = fa["properties"], fb["properties"]
         va, vb = vertices(fa), vertices(fb)
-        max_confidence = max(max_confidence, abs(pa["confidence"] - pb["confidence"]))
-        same = (key(fa)[:6] == key(fb)[:6] and abs(pa["confidence"] - pb["confidence"]) <= tol_confidence and
+        confidence_difference = abs(pa["confidence"] - pb["confidence"])
+        max_confidence = max(max_confidence, confidence_difference)
+        same = (key(fa)[:6] == key(fb)[:6] and confidence_difference <= tol_confidence and
                 abs(pa["height_m"] - pb["height_m"]) <= tol_m)
         for ca, cb in zip(va, vb):
             max_deg = max(max_deg, abs(ca[0] - cb[0]), abs(ca[1] - cb[1]))

@@ -219,13 +219,16 @@ int Main() {
               tile.ToString().c_str());
   std::printf("  %8s %9s %9s %10s %12s %12s %9s %10s   %s\n", "sessions", "keyframes", "seconds", "kf/s",
               "cost/kf vs 1", "exponent", "closures", "peak MiB", "s: prepare/matching/pose graph/bundle (iterations)");
+  // seconds ~ sessions^exponent between two runs.
+  const auto exponent_between = [](const Run& from, const Run& to) {
+    return std::log(to.seconds / from.seconds) / std::log(double(to.sessions) / from.sessions);
+  };
   bench::JsonReport report;
   std::vector<std::string> rows;
   for (size_t i = 0; i < runs.size(); ++i) {
     const Run& r = runs[i];
     const double per_kf_ratio = (r.seconds / std::max(r.keyframes, 1)) / base_s_per_kf;
-    const double exponent =
-        i == 0 ? NAN : std::log(r.seconds / runs[i - 1].seconds) / std::log(double(r.sessions) / runs[i - 1].sessions);
+    const double exponent = i == 0 ? NAN : exponent_between(runs[i - 1], r);
     std::printf("  %8d %9d %9.3f %10.0f %12.2f %12.2f %9d %10.0f   %.2f/%.2f/%.2f/%.2f (%d)%s\n", r.sessions, r.keyframes,
                 r.seconds, r.keyframes / r.seconds, per_kf_ratio, exponent, r.closures, r.peak_mib, r.prepare_s,
                 r.matching_s, r.pose_graph_s, r.bundle_s, r.bundle_iterations, r.success ? "" : "  FAILED");
@@ -238,7 +241,7 @@ int Main() {
         r.closures, r.prepare_s, r.matching_s, r.pose_graph_s, r.bundle_s, r.bundle_iterations, r.success ? "true" : "false"));
   }
   const Run& last = runs.back();
-  const double growth = std::log(last.seconds / base.seconds) / std::log(double(last.sessions) / base.sessions);
+  const double growth = exponent_between(base, last);
   std::printf("  growth: seconds ~ sessions^%.2f from %d to %d sessions (target: near 1); "
               "%.0f keyframes/s per core at %d sessions (target >= 500)\n",
               growth, base.sessions, last.sessions, last.keyframes / last.seconds, last.sessions);
@@ -250,7 +253,7 @@ int Main() {
   double growth_from_second = NAN;
   if (runs.size() >= 3) {
     const Run& second = runs[1];
-    growth_from_second = std::log(last.seconds / second.seconds) / std::log(double(last.sessions) / second.sessions);
+    growth_from_second = exponent_between(second, last);
     std::printf("          seconds ~ keyframes^%.2f from %d to %d keyframes; seconds ~ sessions^%.2f from %d to %d "
                 "sessions\n",
                 growth_keyframes, base.keyframes, last.keyframes, growth_from_second, second.sessions, last.sessions);
