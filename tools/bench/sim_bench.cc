@@ -6,7 +6,7 @@
 //     the bytes it saves and what it costs in local accuracy,
 //   - submap-local accuracy (after aligning the anchor; over 100 m), the frontend's drift
 //     without GPS, and the odometer's scale error per drive, beside the same drives with the
-//     scale from GPS alone,
+//     scale from GPS alone and with the bodies pitched against the road (load),
 //   - keyframes per second per core by stage, beside a baseline measured in the same run:
 //     OpenCV's findContours alone over the same kind of label images (one pass per
 //     transmitted class), the least that contour extraction costs.
@@ -46,6 +46,10 @@ namespace {
 
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
+
+// Sigma of the static body pitch of the bench's pitched drives, rad: what a change of load
+// does to a car (a few mrad), taken small.
+constexpr double kBenchBodyPitchSigmaRad = 1e-3;
 
 std::string DefaultOsmPath() {
   const char* env = std::getenv("SEMEDGE_SHARED_DIR");
@@ -233,9 +237,28 @@ int Main() {
     return 1;
   }
   std::printf("  baseline, scale from GPS alone: scale error mean %.3f %%, max %.3f %%; error over 100 m mean %.3f m "
-              "(%.2fx of it with the ground's)\n\n",
+              "(%.2fx of it with the ground's)\n",
               100 * gps_run->mean_odometry_scale_error, 100 * gps_run->max_odometry_scale_error,
               gps_run->mean_error_100m_m, r.mean_error_100m_m / std::max(gps_run->mean_error_100m_m, 1e-9));
+
+  // The same drives with the body pitched against the road (load; 1 mrad sigma per drive):
+  // the ground takes the vehicle's z = 0 plane for the road, so the scale it gives is only as
+  // good as that assumption.
+  Recorder::Options pitched = options;
+  pitched.drive.body_pitch_sigma_rad = kBenchBodyPitchSigmaRad;
+  pitched.measure_drift = false;
+  pitched.progress = false;
+  absl::StatusOr<RecordSummary> pitched_run = Recorder(pitched).Record(spec, *world, (scratch / "pitched").string());
+  if (!pitched_run.ok()) {
+    std::fprintf(stderr, "bench-sim: %s\n", std::string(pitched_run.status().message()).c_str());
+    return 1;
+  }
+  std::printf("  bodies pitched against the road (sigma %.1f mrad per drive), scale from the ground: scale error mean "
+              "%.3f %%, max %.3f %%; error over 100 m mean %.3f m (%.2fx of it level, %.2fx of GPS alone's)\n\n",
+              1e3 * kBenchBodyPitchSigmaRad, 100 * pitched_run->mean_odometry_scale_error,
+              100 * pitched_run->max_odometry_scale_error, pitched_run->mean_error_100m_m,
+              pitched_run->mean_error_100m_m / std::max(r.mean_error_100m_m, 1e-9),
+              pitched_run->mean_error_100m_m / std::max(gps_run->mean_error_100m_m, 1e-9));
 
   bench::JsonReport json;
   json.AddString("world", spec.kind);
@@ -271,6 +294,10 @@ int Main() {
   json.Add("gps_scale_odometry_scale_error_mean", gps_run->mean_odometry_scale_error);
   json.Add("gps_scale_odometry_scale_error_max", gps_run->max_odometry_scale_error);
   json.Add("gps_scale_error_100m_mean_m", gps_run->mean_error_100m_m);
+  json.Add("pitched_body_pitch_sigma_rad", kBenchBodyPitchSigmaRad);
+  json.Add("pitched_odometry_scale_error_mean", pitched_run->mean_odometry_scale_error);
+  json.Add("pitched_odometry_scale_error_max", pitched_run->max_odometry_scale_error);
+  json.Add("pitched_error_100m_mean_m", pitched_run->mean_error_100m_m);
 
   std::printf("knobs (one %.1f km drive each)       KB/km   error over 100 m (mean)   contour tolerance\n",
               absl::GetFlag(FLAGS_knob_km));

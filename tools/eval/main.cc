@@ -49,6 +49,10 @@ ABSL_FLAG(int, threads, 2, "drives recorded in parallel");
 ABSL_FLAG(int, descriptor_bits, 256, "bits of each landmark descriptor the vehicles upload (64, 128, 192 or 256)");
 ABSL_FLAG(double, contour_range_m, -1,
           "contours the vehicles upload, of ground up to this far ahead, m (0: all; default: the recorder's)");
+ABSL_FLAG(bool, ground_scale, true,
+          "the vehicles take the odometer's scale from the markings' ground motion (else from GPS alone)");
+ABSL_FLAG(double, body_pitch_sigma_mrad, 0.0,
+          "sigma of each drive's static body pitch against the road (load), mrad (0: none)");
 ABSL_FLAG(int, merge_workers, 2, "semedge-merge processes (services mode; attached mode starts none)");
 ABSL_FLAG(int, reconstruct_workers, 2, "semedge-reconstruct processes (services mode; attached mode starts none)");
 ABSL_FLAG(double, merge_margin_m, 40.0,
@@ -95,6 +99,8 @@ int Main(const char* argv0) {
   options.record.threads = absl::GetFlag(FLAGS_threads);
   options.record.descriptor_bits = absl::GetFlag(FLAGS_descriptor_bits);
   if (absl::GetFlag(FLAGS_contour_range_m) >= 0) options.record.contour_range_m = absl::GetFlag(FLAGS_contour_range_m);
+  options.record.ground_scale = absl::GetFlag(FLAGS_ground_scale);
+  options.record.drive.body_pitch_sigma_rad = 1e-3 * absl::GetFlag(FLAGS_body_pitch_sigma_mrad);
   options.inproc = absl::GetFlag(FLAGS_inproc);
   absl::StatusOr<TruthForMap> truth_for_map =
       ParseTruthForMap(absl::GetFlag(FLAGS_reconstruct_from_truth));

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <random>
 
 #include "absl/strings/str_cat.h"
 
@@ -98,6 +99,9 @@ absl::Status DriveSimulator::Options::Validate() const {
     return absl::InvalidArgumentError("accelerations must be positive");
   }
   if (!(lane_change_length_m > 5.0)) return absl::InvalidArgumentError("lane_change_length_m: must exceed 5");
+  if (!(body_pitch_sigma_rad >= 0.0 && body_pitch_sigma_rad <= 0.05)) {
+    return absl::InvalidArgumentError("body_pitch_sigma_rad: must be in [0, 0.05]");
+  }
   return absl::OkStatus();
 }
 
@@ -272,6 +276,15 @@ absl::StatusOr<Drive> DriveSimulator::Simulate(const World& world, std::mt19937_
     s += stretch_m;
   }
 
+  if (options_.body_pitch_sigma_rad > 0.0) {
+    // A copy of the generator, reseeded, so that `rng` goes on as without the option.
+    std::mt19937_64 body_rng = rng;
+    body_rng.seed(body_rng() ^ 0x9e3779b97f4a7c15ULL);
+    drive.body_pitch_rad = options_.body_pitch_sigma_rad * std::normal_distribution<double>(0.0, 1.0)(body_rng);
+  }
+  // Nose up is a negative turn about the vehicle's y axis (left).
+  const Eigen::Quaterniond body_from_road(Eigen::AngleAxisd(-drive.body_pitch_rad, Eigen::Vector3d::UnitY()));
+
   // Time stepping.
   const double dt_s = 1.0 / options_.frame_rate_hz;
   double s_m = 0.0;
@@ -283,6 +296,9 @@ absl::StatusOr<Drive> DriveSimulator::Simulate(const World& world, std::mt19937_
     const Eigen::Vector2d xy = driven_at(s_m);
     const Eigen::Vector2d heading = heading_at(s_m);
     truth.enu_from_vehicle = PoseOnGround(world, xy, heading);
+    if (drive.body_pitch_rad != 0.0) {
+      truth.enu_from_vehicle.rotation = (truth.enu_from_vehicle.rotation * body_from_road).normalized();
+    }
     truth.speed_mps = speed_at(s_m);
     const double yaw = std::atan2(heading.y(), heading.x());
     truth.yaw_rate_radps = frame == 0 ? 0.0 : std::remainder(yaw - previous_yaw, 2 * M_PI) / dt_s;

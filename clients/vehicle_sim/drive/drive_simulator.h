@@ -25,6 +25,9 @@ struct Drive {
   std::vector<FrameTruth> frames;
   // Distance driven, metres (the route's length).
   double length_m = 0.0;
+  // The body's pitch against the road over this drive, nose up, rad
+  // (Options::body_pitch_sigma_rad).
+  double body_pitch_rad = 0.0;
 };
 
 class DriveSimulator {
@@ -60,6 +63,14 @@ class DriveSimulator {
     double parked_cars_per_km = 15.0;
     // Other cars farther than this are not reported, metres.
     double other_car_range_m = 70.0;
+    // Standard deviation of the body's static pitch against the road, drawn once per drive,
+    // rad (nose up positive). A car's load and tyre pressures pitch its body, and the camera
+    // with it, by a few mrad against the attitude its extrinsic was calibrated at; the
+    // frontend takes the ground ahead as the vehicle's z = 0 plane, so this is the error of
+    // that assumption. 0 (the default): the body stands as calibrated and nothing is drawn,
+    // so that the drive is the same as before the option. Drawn from a generator of its own,
+    // so that every other draw of the drive (and of the sensors after it) stays the same.
+    double body_pitch_sigma_rad = 0.0;
 
     absl::Status Validate() const;
   };

@@ -12,9 +12,10 @@ const World& Town() {
   return *world;
 }
 
-Drive Simulate(uint64_t seed, double length_m = 1500.0) {
+Drive Simulate(uint64_t seed, double length_m = 1500.0, double body_pitch_sigma_rad = 0.0) {
   DriveSimulator::Options options;
   options.length_m = length_m;
+  options.body_pitch_sigma_rad = body_pitch_sigma_rad;
   std::mt19937_64 rng(seed);
   absl::StatusOr<Drive> drive = DriveSimulator(options).Simulate(Town(), rng);
   EXPECT_TRUE(drive.ok()) << drive.status();
@@ -58,6 +59,37 @@ TEST(DriveSimulator, DrivesTheRouteOnTheGroundAtSaneSpeeds) {
   EXPECT_NEAR(driven_m, 1500.0, 40.0);
 }
 
+TEST(DriveSimulator, PitchesTheBodyAgainstTheRoadAndChangesNothingElse) {
+  const Drive level = Simulate(5, 600.0);
+  EXPECT_EQ(level.body_pitch_rad, 0.0);
+  // Seeds 5 and 6 draw pitches of both signs (checked below), each within 4 sigma.
+  std::vector<double> pitches;
+  for (const uint64_t seed : {5, 6}) {
+    const Drive plain = Simulate(seed, 600.0);
+    const Drive pitched = Simulate(seed, 600.0, 0.003);
+    SCOPED_TRACE(seed);
+    EXPECT_NE(pitched.body_pitch_rad, 0.0);
+    EXPECT_LT(std::abs(pitched.body_pitch_rad), 4 * 0.003);
+    pitches.push_back(pitched.body_pitch_rad);
+    ASSERT_EQ(plain.frames.size(), pitched.frames.size());
+    // The same rng draws as without the option: the same route, positions and other cars.
+    EXPECT_EQ(plain.route.lanes.size(), pitched.route.lanes.size());
+    for (size_t i = 0; i < plain.frames.size(); ++i) {
+      const geo::Rigid3d& a = plain.frames[i].enu_from_vehicle;
+      const geo::Rigid3d& b = pitched.frames[i].enu_from_vehicle;
+      ASSERT_EQ(a.translation, b.translation) << "frame " << i;
+      ASSERT_EQ(plain.frames[i].other_cars.size(), pitched.frames[i].other_cars.size());
+      // The body turned about its own y axis by the drive's pitch: the nose up where it is positive.
+      const Eigen::AngleAxisd turn(a.rotation.conjugate() * b.rotation);
+      EXPECT_NEAR(turn.angle(), std::abs(pitched.body_pitch_rad), 1e-9) << "frame " << i;
+      EXPECT_NEAR(std::abs(turn.axis().y()), 1.0, 1e-6) << "frame " << i;
+      const double nose_rise = (b.rotation * Eigen::Vector3d::UnitX()).z() - (a.rotation * Eigen::Vector3d::UnitX()).z();
+      EXPECT_GT(nose_rise * pitched.body_pitch_rad, 0.0) << "frame " << i;
+    }
+  }
+  EXPECT_LT(pitches[0] * pitches[1], 0.0) << pitches[0] << " " << pitches[1];
+}
+
 TEST(DriveSimulator, RespectsTheLateralAccelerationLimit) {
   const Drive drive = Simulate(6);
   for (size_t i = 1; i + 1 < drive.frames.size(); ++i) {
@@ -84,6 +116,13 @@ TEST(DriveSimulator, RejectsBadOptions) {
   options.frame_rate_hz = 0.0;
   std::mt19937_64 rng(1);
   EXPECT_EQ(DriveSimulator(options).Simulate(Town(), rng).status().code(), absl::StatusCode::kInvalidArgument);
+  for (const double sigma : {-0.001, 0.06, std::nan("")}) {
+    DriveSimulator::Options pitched;
+    pitched.body_pitch_sigma_rad = sigma;
+    const absl::Status status = DriveSimulator(pitched).Simulate(Town(), rng).status();
+    EXPECT_EQ(status.code(), absl::StatusCode::kInvalidArgument) << sigma;
+    EXPECT_NE(status.message().find("body_pitch_sigma_rad"), std::string::npos) << status;
+  }
 }
 
 }  // namespace
