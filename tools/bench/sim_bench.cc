@@ -16,6 +16,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <functional>
 #include <random>
 #include <string>
 #include <vector>
@@ -226,33 +227,30 @@ int Main() {
               "pairs)\n",
               100 * r.mean_odometry_scale_error, 100 * r.max_odometry_scale_error, r.ground_scaled_sessions, r.sessions,
               r.ground_scale_pairs);
-  // The same drives with the odometer's scale from GPS alone: what the ground's scale gains.
-  Recorder::Options gps_only = options;
-  gps_only.ground_scale = false;
-  gps_only.measure_drift = false;
-  gps_only.progress = false;
-  absl::StatusOr<RecordSummary> gps_run = Recorder(gps_only).Record(spec, *world, (scratch / "gps_scale").string());
-  if (!gps_run.ok()) {
-    std::fprintf(stderr, "bench-sim: %s\n", std::string(gps_run.status().message()).c_str());
-    return 1;
-  }
+  // The same drives again with one thing changed, quietly and without the drift run.
+  auto record_variant = [&](const char* name, const std::function<void(Recorder::Options*)>& change) {
+    Recorder::Options variant = options;
+    variant.measure_drift = false;
+    variant.progress = false;
+    change(&variant);
+    absl::StatusOr<RecordSummary> summary = Recorder(variant).Record(spec, *world, (scratch / name).string());
+    if (!summary.ok()) std::fprintf(stderr, "bench-sim: %s\n", std::string(summary.status().message()).c_str());
+    return summary;
+  };
+  // The odometer's scale from GPS alone: what the ground's scale gains.
+  const absl::StatusOr<RecordSummary> gps_run =
+      record_variant("gps_scale", [](Recorder::Options* o) { o->ground_scale = false; });
+  if (!gps_run.ok()) return 1;
   std::printf("  baseline, scale from GPS alone: scale error mean %.3f %%, max %.3f %%; error over 100 m mean %.3f m "
               "(%.2fx of it with the ground's)\n",
               100 * gps_run->mean_odometry_scale_error, 100 * gps_run->max_odometry_scale_error,
               gps_run->mean_error_100m_m, r.mean_error_100m_m / std::max(gps_run->mean_error_100m_m, 1e-9));
 
-  // The same drives with the body pitched against the road (load; 1 mrad sigma per drive):
-  // the ground takes the vehicle's z = 0 plane for the road, so the scale it gives is only as
-  // good as that assumption.
-  Recorder::Options pitched = options;
-  pitched.drive.body_pitch_sigma_rad = kBenchBodyPitchSigmaRad;
-  pitched.measure_drift = false;
-  pitched.progress = false;
-  absl::StatusOr<RecordSummary> pitched_run = Recorder(pitched).Record(spec, *world, (scratch / "pitched").string());
-  if (!pitched_run.ok()) {
-    std::fprintf(stderr, "bench-sim: %s\n", std::string(pitched_run.status().message()).c_str());
-    return 1;
-  }
+  // The bodies pitched against the road (load; 1 mrad sigma per drive): the ground takes the
+  // vehicle's z = 0 plane for the road, so the scale it gives is only as good as that.
+  const absl::StatusOr<RecordSummary> pitched_run = record_variant(
+      "pitched", [](Recorder::Options* o) { o->drive.body_pitch_sigma_rad = kBenchBodyPitchSigmaRad; });
+  if (!pitched_run.ok()) return 1;
   std::printf("  bodies pitched against the road (sigma %.1f mrad per drive), scale from the ground: scale error mean "
               "%.3f %%, max %.3f %%; error over 100 m mean %.3f m (%.2fx of it level, %.2fx of GPS alone's)\n\n",
               1e3 * kBenchBodyPitchSigmaRad, 100 * pitched_run->mean_odometry_scale_error,
