@@ -7,6 +7,7 @@
 #pragma once
 
 #include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <vector>
 
@@ -42,7 +43,9 @@ inline void ExpectSameJacobians(const ceres::CostFunction& analytic,
   ASSERT_TRUE(analytic.Evaluate(parameters.data(), analytic_residuals.data(), analytic_pointers.data()));
   ASSERT_TRUE(numeric.Evaluate(parameters.data(), numeric_residuals.data(), numeric_pointers.data()));
   for (int r = 0; r < num_residuals; ++r) {
-    EXPECT_NEAR(analytic_residuals[r], numeric_residuals[r], 1e-12);
+    // The same expression in doubles and in Jets rounds alike but for the last bits.
+    EXPECT_NEAR(analytic_residuals[r], numeric_residuals[r],
+                1e-12 * std::max(1.0, std::abs(numeric_residuals[r])));
   }
   for (size_t i = 0; i < sizes.size(); ++i) {
     const Eigen::Map<const Eigen::MatrixXd> a(analytic_jacobians[i].data(), num_residuals, sizes[i]);

@@ -163,10 +163,12 @@ struct WheelOdometrySigmas {
 // change, in the x-y plane of frame a as far as its heading goes and, over grade changes, up
 // or down along half the change of pitch (the vehicle drives along its x axis on the road);
 // sideways slip, vertical motion off that arc and roll/pitch change are softly held at
-// zero. Parameters: world_from_a rotation (4), translation (3), world_from_b rotation (4),
-// translation (3), odometry calibration (2):
+// zero. A body pitched against the road (by its load: nose up by p) drives along a
+// direction p below its own x axis. Parameters: world_from_a rotation (4), translation (3),
+// world_from_b rotation (4), translation (3), odometry calibration (3):
 // [distance scale (true = scale * measured), yaw-rate bias (rad/s, measured = true +
-// bias * duration)]; hold the calibration block constant at {1, 0} to trust the odometer.
+// bias * duration), body pitch (rad, nose up above the direction of travel)]; hold the
+// calibration block constant at {1, 0, 0} to trust the odometer and a level body.
 // Residual (6): [along-arc, lateral, vertical, roll, pitch, yaw] / sigmas.
 //
 // The translation residuals are taken in odometer units (the motion divided by the scale),
@@ -181,7 +183,7 @@ class WheelOdometryCostFunctor {
 
   static ceres::CostFunction* Create(const WheelOdometryMeasurement& measurement,
                                      const WheelOdometrySigmas& sigmas) {
-    return new ceres::AutoDiffCostFunction<WheelOdometryCostFunctor, 6, 4, 3, 4, 3, 2>(
+    return new ceres::AutoDiffCostFunction<WheelOdometryCostFunctor, 6, 4, 3, 4, 3, 3>(
         new WheelOdometryCostFunctor(measurement, sigmas));
   }
 
@@ -225,9 +227,10 @@ class WheelOdometryCostFunctor {
     residuals[0] = (along - chord) / T(sigmas_.distance_m);
     residuals[1] = lateral / T(sigmas_.lateral_m);
     // Vertically the chord points along half the pitch change too: up by half the angle
-    // that b's forward axis rises above a's.
+    // that b's forward axis rises above a's, less the body's pitch against the road.
     const T b_forward_rise = (a_from_b_q * Eigen::Matrix<T, 3, 1>::UnitX())[2];
-    residuals[2] = (b_in_a[2] - T(0.5) * along * b_forward_rise) / T(sigmas_.vertical_m);
+    residuals[2] = (b_in_a[2] - along * (T(0.5) * b_forward_rise - odometry_calibration[2])) /
+                   T(sigmas_.vertical_m);
     residuals[3] = T(2.0) * error_q.x() / T(sigmas_.roll_pitch_rad);
     residuals[4] = T(2.0) * error_q.y() / T(sigmas_.roll_pitch_rad);
     residuals[5] = T(2.0) * error_q.z() / T(sigmas_.yaw_rad);

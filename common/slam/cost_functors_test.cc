@@ -123,10 +123,11 @@ TEST(WheelOdometryCostFunctor, JacobiansMatchNumericDerivatives) {
     // Also at a straight-line measurement, where the arc model takes its series branch.
     const WheelOdometryMeasurement measurement{
         random.Uniform(0.5, 3.0), trial % 4 == 0 ? 0.0 : random.Uniform(-0.3, 0.3), 0.15};
-    double calibration[2] = {random.Uniform(0.97, 1.03), random.Uniform(-0.01, 0.01)};
+    double calibration[3] = {random.Uniform(0.97, 1.03), random.Uniform(-0.01, 0.01),
+                             random.Uniform(-0.01, 0.01)};
     std::unique_ptr<ceres::CostFunction> analytic(
         WheelOdometryCostFunctor::Create(measurement, sigmas));
-    ceres::NumericDiffCostFunction<WheelOdometryCostFunctor, ceres::CENTRAL, 6, 4, 3, 4, 3, 2>
+    ceres::NumericDiffCostFunction<WheelOdometryCostFunctor, ceres::CENTRAL, 6, 4, 3, 4, 3, 3>
         numeric(new WheelOdometryCostFunctor(measurement, sigmas));
     ExpectSameJacobians(*analytic, numeric,
                         {world_from_a.rotation(), world_from_a.translation(),
@@ -152,14 +153,14 @@ TEST(WheelOdometryCostFunctor, ZeroOnAnArcAndAccountsForCalibration) {
   const WheelOdometryMeasurement measurement{true_distance_m / scale,
                                              true_yaw_rad + bias_radps * 0.5, 0.5};
   const WheelOdometryCostFunctor functor(measurement, WheelOdometrySigmas());
-  double calibration[2] = {scale, bias_radps};
+  double calibration[3] = {scale, bias_radps, 0.0};
   double residuals[6];
   ASSERT_TRUE(
       functor(a.rotation(), a.translation(), b.rotation(), b.translation(), calibration,
               residuals));
   for (double residual : residuals) EXPECT_NEAR(residual, 0.0, 1e-9);
   // An uncalibrated odometer sees the distance 4 cm short: 2 sigmas of 2 cm.
-  double identity[2] = {1.0, bias_radps};
+  double identity[3] = {1.0, bias_radps, 0.0};
   ASSERT_TRUE(
       functor(a.rotation(), a.translation(), b.rotation(), b.translation(), identity, residuals));
   EXPECT_NEAR(residuals[0], 0.04 * std::sin(0.1) / 0.1 / 0.02, 1e-6);
@@ -182,7 +183,7 @@ TEST(WheelOdometryCostFunctor, FollowsHalfThePitchChangeThroughASag) {
   PoseParameters b = PoseParameters::FromRigid(world_from_a * a_from_b);
   const WheelOdometrySigmas sigmas{0.02, 0.003, 0.02, 0.001, 0.01};
   const WheelOdometryCostFunctor functor(WheelOdometryMeasurement{distance_m, 0.0, 0.5}, sigmas);
-  double calibration[2] = {1.0, 0.0};
+  double calibration[3] = {1.0, 0.0, 0.0};
   double residuals[6];
   ASSERT_TRUE(functor(a.rotation(), a.translation(), b.rotation(), b.translation(), calibration,
                       residuals));
@@ -195,6 +196,38 @@ TEST(WheelOdometryCostFunctor, FollowsHalfThePitchChangeThroughASag) {
   ASSERT_TRUE(functor(a.rotation(), a.translation(), b.rotation(), b.translation(), calibration,
                       residuals));
   EXPECT_NEAR(std::abs(residuals[2]), 1.0, 0.05);
+}
+
+TEST(WheelOdometryCostFunctor, DrivesBelowTheAxisOfABodyPitchedNoseUp) {
+  // A body pitched 4 mrad nose up on a level road: its x axis points 4 mrad above the
+  // direction it drives in, so that after 3 m b lies 12 mm below a's x axis. Only the
+  // calibration's pitch explains that.
+  const double distance_m = 3.0;
+  const double body_pitch_rad = 0.004;
+  const Eigen::Quaterniond road_from_body(
+      Eigen::AngleAxisd(-body_pitch_rad, Eigen::Vector3d::UnitY()));
+  const geo::Rigid3d world_from_a(
+      Eigen::Quaterniond(Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitZ())) * road_from_body,
+      {1.0, 2.0, 0.5});
+  // Level in the world: 3 m along a's x axis and down by the pitch.
+  const geo::Rigid3d world_from_b(
+      world_from_a.rotation,
+      world_from_a * Eigen::Vector3d(distance_m, 0.0, -distance_m * std::tan(body_pitch_rad)));
+  ASSERT_NEAR(world_from_b.translation.z(), world_from_a.translation.z(), 1e-12);
+  PoseParameters a = PoseParameters::FromRigid(world_from_a);
+  PoseParameters b = PoseParameters::FromRigid(world_from_b);
+  const WheelOdometrySigmas sigmas{0.02, 0.003, 0.02, 0.002, 0.01};
+  const WheelOdometryCostFunctor functor(WheelOdometryMeasurement{distance_m, 0.0, 0.5}, sigmas);
+  double pitched[3] = {1.0, 0.0, body_pitch_rad};
+  double residuals[6];
+  ASSERT_TRUE(
+      functor(a.rotation(), a.translation(), b.rotation(), b.translation(), pitched, residuals));
+  // The factor takes the pitch as small: off by p^3 / 3 per metre driven, 6e-8 m here.
+  for (int i = 0; i < 6; ++i) EXPECT_NEAR(residuals[i], 0.0, 1e-4) << i;
+  double level[3] = {1.0, 0.0, 0.0};
+  ASSERT_TRUE(
+      functor(a.rotation(), a.translation(), b.rotation(), b.translation(), level, residuals));
+  EXPECT_NEAR(residuals[2], -distance_m * body_pitch_rad / 0.002, 1e-3);
 }
 
 TEST(WheelOdometryCostFunctor, IsInvariantToScalingTrajectoryAndOdometerScaleTogether) {
@@ -212,7 +245,7 @@ TEST(WheelOdometryCostFunctor, IsInvariantToScalingTrajectoryAndOdometerScaleTog
     double scaled_residuals[6];
     PoseParameters a = PoseParameters::FromRigid(world_from_a);
     PoseParameters b = PoseParameters::FromRigid(world_from_b);
-    double calibration[2] = {1.01, 0.002};
+    double calibration[3] = {1.01, 0.002, 0.003};
     ASSERT_TRUE(functor(a.rotation(), a.translation(), b.rotation(), b.translation(), calibration,
                         residuals));
     const double factor = 0.9;

@@ -610,9 +610,10 @@ int ConsensusVote(const Prepared& prepared,
 struct Variables {
   std::vector<slam::PoseParameters> poses;
   std::vector<std::array<double, 3>> biases;
-  // Wheel odometry calibration, held at {scale 1, yaw-rate bias 0}: the vehicle calibrates
-  // its odometer over whole drives.
-  std::array<double, 2> odometry_calibration = {1.0, 0.0};
+  // Wheel odometry calibration, held at {scale 1, yaw-rate bias 0, body pitch 0}: the
+  // vehicle calibrates its odometer over whole drives. The few links between submaps are
+  // too short for the body's pitch against the road to matter (1 mm over 3 m per mrad).
+  std::array<double, 3> odometry_calibration = {1.0, 0.0, 0.0};
 };
 
 using Matrix6d = slam::RelativePoseCostFunctor::Matrix6d;

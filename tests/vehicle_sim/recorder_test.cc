@@ -165,6 +165,28 @@ TEST_F(RecorderTest, OdometerScaleComesFromTheGround) {
   EXPECT_LT(summary.max_odometry_scale_error, 0.004);
 }
 
+// Bodies pitched by their load: the ground registration takes the road for the plane under
+// the body, so its scale is only as good as the pitch the frontend holds. Estimated over
+// each drive first, the pitch is found to a fraction of a mrad; held level, the scale goes
+// off by about 0.75 % per mrad.
+TEST_F(RecorderTest, FindsEachDrivesBodyPitchBeforeTheGroundScale) {
+  ASSERT_TRUE(summary_->ok()) << summary_->status();
+  Recorder::Options options = Options();
+  options.drive.body_pitch_sigma_rad = 0.003;
+  const absl::StatusOr<RecordSummary> pitched = Recorder(options).Record(*spec_, *world_, (*root_ / "pitched").string());
+  options.estimate_body_pitch = false;
+  const absl::StatusOr<RecordSummary> held = Recorder(options).Record(*spec_, *world_, (*root_ / "held").string());
+  ASSERT_TRUE(pitched.ok()) << pitched.status();
+  ASSERT_TRUE(held.ok()) << held.status();
+  SCOPED_TRACE(absl::StrCat("estimated:\n", pitched->BriefReport(), "\nheld level:\n", held->BriefReport(),
+                            "\nlevel:\n", (*summary_)->BriefReport()));
+  EXPECT_LT(pitched->max_body_pitch_error_rad, 3e-4);
+  EXPECT_LT((*summary_)->max_body_pitch_error_rad, 3e-4);
+  EXPECT_EQ(held->max_body_pitch_error_rad, 0.0);  // not estimated: not reported
+  EXPECT_LT(pitched->max_odometry_scale_error, 0.004);
+  EXPECT_LT(pitched->mean_odometry_scale_error, 0.5 * held->mean_odometry_scale_error);
+}
+
 TEST_F(RecorderTest, SameSeedGivesTheSameBytes) {
   ASSERT_TRUE(summary_->ok());
   Recorder::Options options = Options();

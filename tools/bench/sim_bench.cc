@@ -247,16 +247,28 @@ int Main() {
               gps_run->mean_error_100m_m, r.mean_error_100m_m / std::max(gps_run->mean_error_100m_m, 1e-9));
 
   // The bodies pitched against the road (load; 1 mrad sigma per drive): the ground takes the
-  // vehicle's z = 0 plane for the road, so the scale it gives is only as good as that.
-  const absl::StatusOr<RecordSummary> pitched_run = record_variant(
-      "pitched", [](Recorder::Options* o) { o->drive.body_pitch_sigma_rad = kBenchBodyPitchSigmaRad; });
+  // plane under the body for the road, so the scale it gives is only as good as the pitch
+  // the frontend estimates first; held level instead, as the baseline.
+  const auto pitch_bodies = [](Recorder::Options* o) { o->drive.body_pitch_sigma_rad = kBenchBodyPitchSigmaRad; };
+  const absl::StatusOr<RecordSummary> pitched_run = record_variant("pitched", pitch_bodies);
   if (!pitched_run.ok()) return 1;
-  std::printf("  bodies pitched against the road (sigma %.1f mrad per drive), scale from the ground: scale error mean "
-              "%.3f %%, max %.3f %%; error over 100 m mean %.3f m (%.2fx of it level, %.2fx of GPS alone's)\n\n",
-              1e3 * kBenchBodyPitchSigmaRad, 100 * pitched_run->mean_odometry_scale_error,
-              100 * pitched_run->max_odometry_scale_error, pitched_run->mean_error_100m_m,
-              pitched_run->mean_error_100m_m / std::max(r.mean_error_100m_m, 1e-9),
+  const absl::StatusOr<RecordSummary> held_run = record_variant("pitched_held_level", [&](Recorder::Options* o) {
+    pitch_bodies(o);
+    o->estimate_body_pitch = false;
+  });
+  if (!held_run.ok()) return 1;
+  std::printf("  bodies pitched against the road (sigma %.1f mrad per drive), the pitch estimated (error mean %.3f mrad, "
+              "max %.3f mrad; level bodies: mean %.3f mrad): scale error mean %.3f %%, max %.3f %%; error over 100 m mean "
+              "%.3f m (%.2fx of it level, %.2fx of GPS alone's)\n",
+              1e3 * kBenchBodyPitchSigmaRad, 1e3 * pitched_run->mean_body_pitch_error_rad,
+              1e3 * pitched_run->max_body_pitch_error_rad, 1e3 * r.mean_body_pitch_error_rad,
+              100 * pitched_run->mean_odometry_scale_error, 100 * pitched_run->max_odometry_scale_error,
+              pitched_run->mean_error_100m_m, pitched_run->mean_error_100m_m / std::max(r.mean_error_100m_m, 1e-9),
               pitched_run->mean_error_100m_m / std::max(gps_run->mean_error_100m_m, 1e-9));
+  std::printf("  baseline, the same bodies held level: scale error mean %.3f %%, max %.3f %%; error over 100 m mean %.3f m "
+              "(%.2fx of it with the pitch estimated)\n\n",
+              100 * held_run->mean_odometry_scale_error, 100 * held_run->max_odometry_scale_error,
+              held_run->mean_error_100m_m, pitched_run->mean_error_100m_m / std::max(held_run->mean_error_100m_m, 1e-9));
 
   bench::JsonReport json;
   json.AddString("world", spec.kind);
@@ -296,6 +308,12 @@ int Main() {
   json.Add("pitched_odometry_scale_error_mean", pitched_run->mean_odometry_scale_error);
   json.Add("pitched_odometry_scale_error_max", pitched_run->max_odometry_scale_error);
   json.Add("pitched_error_100m_mean_m", pitched_run->mean_error_100m_m);
+  json.Add("pitched_body_pitch_error_mean_rad", pitched_run->mean_body_pitch_error_rad);
+  json.Add("pitched_body_pitch_error_max_rad", pitched_run->max_body_pitch_error_rad);
+  json.Add("level_body_pitch_error_mean_rad", r.mean_body_pitch_error_rad);
+  json.Add("pitched_held_level_odometry_scale_error_mean", held_run->mean_odometry_scale_error);
+  json.Add("pitched_held_level_odometry_scale_error_max", held_run->max_odometry_scale_error);
+  json.Add("pitched_held_level_error_100m_mean_m", held_run->mean_error_100m_m);
 
   std::printf("knobs (one %.1f km drive each)       KB/km   error over 100 m (mean)   contour tolerance\n",
               absl::GetFlag(FLAGS_knob_km));

@@ -51,6 +51,8 @@ ABSL_FLAG(double, contour_range_m, -1,
           "contours the vehicles upload, of ground up to this far ahead, m (0: all; default: the recorder's)");
 ABSL_FLAG(bool, ground_scale, true,
           "the vehicles take the odometer's scale from the markings' ground motion (else from GPS alone)");
+ABSL_FLAG(bool, estimate_body_pitch, true,
+          "estimate each drive's body pitch against the road before the ground scale and the submaps (else level)");
 ABSL_FLAG(double, body_pitch_sigma_mrad, 0.0,
           "sigma of each drive's static body pitch against the road (load), mrad (0: none)");
 ABSL_FLAG(int, merge_workers, 2, "semedge-merge processes (services mode; attached mode starts none)");
@@ -100,6 +102,7 @@ int Main(const char* argv0) {
   options.record.descriptor_bits = absl::GetFlag(FLAGS_descriptor_bits);
   if (absl::GetFlag(FLAGS_contour_range_m) >= 0) options.record.contour_range_m = absl::GetFlag(FLAGS_contour_range_m);
   options.record.ground_scale = absl::GetFlag(FLAGS_ground_scale);
+  options.record.estimate_body_pitch = absl::GetFlag(FLAGS_estimate_body_pitch);
   options.record.drive.body_pitch_sigma_rad = 1e-3 * absl::GetFlag(FLAGS_body_pitch_sigma_mrad);
   options.inproc = absl::GetFlag(FLAGS_inproc);
   absl::StatusOr<TruthForMap> truth_for_map =

@@ -38,6 +38,8 @@ ABSL_FLAG(int, min_landmark_observations, -1, "record: landmarks with fewer inli
 ABSL_FLAG(int, descriptor_bits, -1, "record: bits of each landmark descriptor uploaded, 64, 128, 192 or 256 (default: the recorder's)");
 ABSL_FLAG(bool, ground_scale, true,
           "record: the odometer's scale from the markings' ground motion between keyframes (else from GPS alone)");
+ABSL_FLAG(bool, estimate_body_pitch, true,
+          "record: estimate each drive's body pitch against the road before the ground scale and the submaps (else level)");
 ABSL_FLAG(double, body_pitch_sigma_mrad, 0.0,
           "record: sigma of each drive's static body pitch against the road (load), mrad (0: none)");
 ABSL_FLAG(int, threads, 2, "record: drives recorded in parallel");
@@ -95,6 +97,7 @@ int Record() {
     options.ground_contour_range_m = absl::GetFlag(FLAGS_ground_contour_range_m);
   }
   options.ground_scale = absl::GetFlag(FLAGS_ground_scale);
+  options.estimate_body_pitch = absl::GetFlag(FLAGS_estimate_body_pitch);
   options.drive.body_pitch_sigma_rad = 1e-3 * absl::GetFlag(FLAGS_body_pitch_sigma_mrad);
   if (absl::GetFlag(FLAGS_min_landmark_observations) >= 0) {
     options.min_landmark_observations = absl::GetFlag(FLAGS_min_landmark_observations);

@@ -62,7 +62,23 @@ struct SessionResult {
   double true_yaw_rate_bias_radps = 0.0;
   // Keyframe pairs whose ground motion set the odometer's scale (0: none did).
   int ground_scale_pairs = 0;
+  // The body's pitch against the road (nose up), rad: as the frontend holds it, and true.
+  double body_pitch_rad = 0.0;
+  double true_body_pitch_rad = 0.0;
 };
+
+// The camera against the road under a body pitched nose up by `body_pitch_rad` about the
+// vehicle's origin on the road: what the ground registration projects with. The camera ahead
+// of the origin rises with the nose (1.5 mm per mrad at 1.5 m, 0.1 % of its height).
+submap::CameraCalibration RoadCalibration(const submap::CameraCalibration& calibration, double body_pitch_rad) {
+  submap::CameraCalibration road = calibration;
+  const geo::Rigid3d body_from_road(Eigen::Quaterniond(Eigen::AngleAxisd(body_pitch_rad, Eigen::Vector3d::UnitY())),
+                                    Eigen::Vector3d::Zero());
+  road.camera_from_vehicle = calibration.camera_from_vehicle * body_from_road;
+  road.camera_height_m += road.camera_from_vehicle.Inverse().translation.z() -
+                          calibration.camera_from_vehicle.Inverse().translation.z();
+  return road;
+}
 
 using Clock = std::chrono::steady_clock;
 double SecondsSince(Clock::time_point start) { return std::chrono::duration<double>(Clock::now() - start).count(); }
@@ -165,6 +181,7 @@ class SessionRecorder {
     if (!drive.ok()) return drive.status();
     result.parts.drive_seconds += SecondsSince(stage_start);
     result.length_m = drive->length_m;
+    result.true_body_pitch_rad = drive->body_pitch_rad;
 
     GpsModel gps(options_.gps, rng());
     OdometryModel odometry(options_.odometry, rng());
@@ -333,11 +350,21 @@ class SessionRecorder {
   // with a prior of its standard error (at least Options::min_ground_scale_sigma).
   absl::Status CalibrateOdometry(std::vector<KeyframeRecord>* keyframes, SessionResult* result) const {
     if (keyframes->size() < 3) return absl::OkStatus();
+    const geo::LocalFrame local(ToWgs84(keyframes->front().gps_in_world));
     double ground_scale = 1.0;
     SubmapEstimator::Options options = options_.estimator;
     options.estimate_odometry_calibration = true;
+    if (options_.estimate_body_pitch) {
+      SubmapEstimator::Options pitch_options = options;
+      pitch_options.estimate_body_pitch = true;
+      absl::StatusOr<SubmapEstimate> estimate = SubmapEstimator::Estimate(
+          options_.calibration, EstimatorInputs(*keyframes, 0, keyframes->size(), local, true), pitch_options);
+      if (!estimate.ok()) return estimate.status();
+      if (estimate->summary.success) result->body_pitch_rad = estimate->summary.body_pitch_rad;
+      options.body_pitch_rad = result->body_pitch_rad;
+    }
     if (options_.ground_scale) {
-      const std::optional<OdometerScale> scale = GroundOdometerScale(*keyframes);
+      const std::optional<OdometerScale> scale = GroundOdometerScale(*keyframes, result->body_pitch_rad);
       if (scale) {
         ground_scale = scale->scale;
         options.odometry_scale_prior_sigma = std::max(scale->sigma, options_.min_ground_scale_sigma);
@@ -345,7 +372,6 @@ class SessionRecorder {
         for (size_t i = 1; i < keyframes->size(); ++i) (*keyframes)[i].odometry.distance_m *= ground_scale;
       }
     }
-    const geo::LocalFrame local(ToWgs84(keyframes->front().gps_in_world));
     absl::StatusOr<SubmapEstimate> estimate = SubmapEstimator::Estimate(
         options_.calibration, EstimatorInputs(*keyframes, 0, keyframes->size(), local, false), options);
     if (!estimate.ok()) return estimate.status();
@@ -373,8 +399,9 @@ class SessionRecorder {
   // The odometer's scale from the ground motion between consecutive uploaded keyframes: per
   // pair, the registered translation projected onto the odometry's; a median and MAD reject
   // pairs that locked onto the wrong dash, and the rest are averaged by their information.
-  std::optional<OdometerScale> GroundOdometerScale(const std::vector<KeyframeRecord>& keyframes) const {
-    const GroundMotion ground(options_.calibration, options_.ground_motion);
+  std::optional<OdometerScale> GroundOdometerScale(const std::vector<KeyframeRecord>& keyframes,
+                                                   double body_pitch_rad) const {
+    const GroundMotion ground(RoadCalibration(options_.calibration, body_pitch_rad), options_.ground_motion);
     struct Pair {
       double scale;
       double sigma;
@@ -442,10 +469,11 @@ class SessionRecorder {
 
   double tracking_spacing_m() const { return std::min(options_.tracking_spacing_m, options_.keyframe_spacing_m); }
 
-  // Per submap, the odometer is already calibrated over the drive.
-  SubmapEstimator::Options SubmapOptions() const {
+  // Per submap, the odometer (and the body's pitch) is already calibrated over the drive.
+  SubmapEstimator::Options SubmapOptions(const SessionResult& result) const {
     SubmapEstimator::Options options = options_.estimator;
     if (options_.calibrate_odometry) options.estimate_odometry_calibration = false;
+    options.body_pitch_rad = result.body_pitch_rad;
     return options;
   }
 
@@ -461,7 +489,7 @@ class SessionRecorder {
 
     const std::vector<KeyframeInput> inputs = EstimatorInputs(all, begin, end, local, /*with_observations=*/true);
     Clock::time_point stage_start = Clock::now();
-    absl::StatusOr<SubmapEstimate> estimate = SubmapEstimator::Estimate(options_.calibration, inputs, SubmapOptions());
+    absl::StatusOr<SubmapEstimate> estimate = SubmapEstimator::Estimate(options_.calibration, inputs, SubmapOptions(*result));
     if (!estimate.ok()) return estimate.status();
     result->parts.frontend_seconds += SecondsSince(stage_start);
     if (!estimate->summary.success) {
@@ -594,7 +622,7 @@ class SessionRecorder {
       std::vector<KeyframeInput> without_gps = inputs;
       for (KeyframeInput& input : without_gps) input.gps.reset();
       absl::StatusOr<SubmapEstimate> drifting =
-          SubmapEstimator::Estimate(options_.calibration, without_gps, SubmapOptions());
+          SubmapEstimator::Estimate(options_.calibration, without_gps, SubmapOptions(*result));
       if (drifting.ok() && drifting->summary.success && distance_m.back() > 0) {
         result->drifts.push_back(EndPointErrorAfterAligningFirst(drifting->enu_from_vehicle, truth_poses).norm() /
                                  distance_m.back());
@@ -658,6 +686,10 @@ std::string RecordSummary::BriefReport() const {
                           "rad/s; scale from the ground in %d of %d drives (%d keyframe pairs)",
                           100 * max_odometry_scale_error, 100 * mean_odometry_scale_error,
                           max_yaw_rate_bias_error_radps, ground_scaled_sessions, sessions, ground_scale_pairs);
+  }
+  if (mean_body_pitch_error_rad > 0) {
+    absl::StrAppendFormat(&report, "\n  body pitch error per drive: mean %.3f mrad, max %.3f mrad",
+                          1e3 * mean_body_pitch_error_rad, 1e3 * max_body_pitch_error_rad);
   }
   if (mean_drift_without_gps > 0) {
     absl::StrAppendFormat(&report, "\n  drift without GPS: mean %.2f %%, max %.2f %% of the submap length",
@@ -799,6 +831,11 @@ absl::StatusOr<RecordSummary> Recorder::Record(const WorldSpec& spec, const Worl
           std::abs(result->odometry_scale - result->true_odometry_scale) / options_.sessions;
       summary.ground_scale_pairs += result->ground_scale_pairs;
       summary.ground_scaled_sessions += result->ground_scale_pairs > 0 ? 1 : 0;
+      if (options_.estimate_body_pitch) {
+        const double pitch_error_rad = std::abs(result->body_pitch_rad - result->true_body_pitch_rad);
+        summary.mean_body_pitch_error_rad += pitch_error_rad / options_.sessions;
+        summary.max_body_pitch_error_rad = std::max(summary.max_body_pitch_error_rad, pitch_error_rad);
+      }
     }
     for (const Eigen::Vector3d& error : result->errors_100m_m) {
       errors_100m.push_back(error.norm());
@@ -845,3 +882,4 @@ absl::StatusOr<RecordSummary> Recorder::Record(const WorldSpec& spec, const Worl
 }
 
 }  // namespace semedge::vehicle_sim
+

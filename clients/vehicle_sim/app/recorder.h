@@ -86,6 +86,9 @@ struct RecordSummary {
   // keyframe pairs that measured it.
   int ground_scaled_sessions = 0;
   int ground_scale_pairs = 0;
+  // With Options::estimate_body_pitch: the error of each drive's body pitch estimate, rad.
+  double mean_body_pitch_error_rad = 0.0;
+  double max_body_pitch_error_rad = 0.0;
 
   // CPU-seconds of the stages per keyframe, inverted: keyframes per second per core.
   double keyframes_per_core_second() const;
@@ -150,6 +153,12 @@ class Recorder {
     // ground plane at the camera's calibrated height), then with GPS; without, from GPS alone
     // (a few tenths of a percent off after 2 km).
     bool ground_scale = true;
+    // Estimate the body's pitch against the road first, from a bundle adjustment over the
+    // whole drive (SubmapEstimator::Options::estimate_body_pitch): the ground registration
+    // takes the road for the plane under the body, where 1 mrad of pitch moves its scale by
+    // about 0.75 %, and the submaps' odometry drives along the road. The estimate then
+    // holds in both.
+    bool estimate_body_pitch = true;
     // How consecutive keyframes' markings are registered on the ground.
     GroundMotion::Options ground_motion;
     // Fewer registered keyframe pairs leave the scale to GPS.

@@ -10,6 +10,7 @@
 #include <utility>
 
 #include <ceres/loss_function.h>
+#include <ceres/manifold.h>
 #include <ceres/normal_prior.h>
 #include <ceres/ordered_groups.h>
 #include <ceres/problem.h>
@@ -59,8 +60,9 @@ struct State {
   std::vector<KeyframeVariables> keyframes;
   // Whether the keyframes' GPS biases are variables.
   bool model_gps_bias = false;
-  // Odometer scale, yaw-rate bias (rad/s).
-  std::array<double, 2> odometry_calibration = {1.0, 0.0};
+  // Odometer scale, yaw-rate bias (rad/s), body pitch (rad), as
+  // slam::WheelOdometryCostFunctor takes them.
+  std::array<double, 3> odometry_calibration = {1.0, 0.0, 0.0};
   std::vector<Eigen::Vector3d> landmarks_in_enu;
 };
 
@@ -156,15 +158,23 @@ void AddMotionFactors(const std::vector<KeyframeInput>& keyframes,
                       ceres::Problem* problem) {
   for (KeyframeVariables& variables : state->keyframes) variables.pose.AddToProblem(problem);
   double* calibration = state->odometry_calibration.data();
-  problem->AddParameterBlock(calibration, 2);
-  if (options.estimate_odometry_calibration) {
-    ceres::Matrix sqrt_information = ceres::Matrix::Zero(2, 2);
-    sqrt_information(0, 0) = 1.0 / options.odometry_scale_prior_sigma;
-    sqrt_information(1, 1) = 1.0 / options.yaw_rate_bias_prior_sigma_radps;
-    ceres::Vector prior_mean(2);
-    prior_mean << 1.0, 0.0;
+  problem->AddParameterBlock(calibration, 3);
+  const bool odometer = options.estimate_odometry_calibration;
+  const bool pitch = options.estimate_body_pitch;
+  if (odometer || pitch) {
+    // A held entry stays at its prior mean: its unit weight adds nothing.
+    ceres::Matrix sqrt_information = ceres::Matrix::Identity(3, 3);
+    if (odometer) {
+      sqrt_information(0, 0) = 1.0 / options.odometry_scale_prior_sigma;
+      sqrt_information(1, 1) = 1.0 / options.yaw_rate_bias_prior_sigma_radps;
+    }
+    if (pitch) sqrt_information(2, 2) = 1.0 / options.body_pitch_prior_sigma_rad;
+    ceres::Vector prior_mean(3);
+    prior_mean << 1.0, 0.0, options.body_pitch_rad;
     problem->AddResidualBlock(new ceres::NormalPrior(sqrt_information, prior_mean), nullptr,
                               calibration);
+    if (!odometer) problem->SetManifold(calibration, new ceres::SubsetManifold(3, {0, 1}));
+    if (!pitch) problem->SetManifold(calibration, new ceres::SubsetManifold(3, {2}));
   } else {
     problem->SetParameterBlockConstant(calibration);
   }
@@ -354,6 +364,11 @@ absl::Status SubmapEstimator::Options::Validate() const {
       estimate_odometry_calibration
           ? positive("yaw_rate_bias_prior_sigma_radps", yaw_rate_bias_prior_sigma_radps)
           : absl::OkStatus(),
+      std::abs(body_pitch_rad) <= 0.05
+          ? absl::OkStatus()
+          : absl::InvalidArgumentError("body_pitch_rad: must be within +-0.05 rad"),
+      estimate_body_pitch ? positive("body_pitch_prior_sigma_rad", body_pitch_prior_sigma_rad)
+                          : absl::OkStatus(),
       gps_antenna_in_vehicle.allFinite()
           ? absl::OkStatus()
           : absl::InvalidArgumentError("gps_antenna_in_vehicle: must be finite"),
@@ -389,7 +404,7 @@ std::string SubmapEstimatorSummary::BriefReport() const {
       "(small_angle=%d behind=%d large_error=%d degenerate=%d) landmarks=%d removed=%d "
       "observations=%d kept=%d removed=%d rejected_in_triangulation=%d restored=%d "
       "cost pose_graph=%.4g->%.4g (%d it) bundle=%.4g->%.4g (%d it) refinement=%.4g->%.4g "
-      "(%d it) rms_px=%.3f odometry_scale=%.5f yaw_rate_bias_radps=%.5f "
+      "(%d it) rms_px=%.3f odometry_scale=%.5f yaw_rate_bias_radps=%.5f body_pitch_rad=%.5f "
       "seconds pose_graph=%.3f triangulation=%.3f bundle=%.3f outliers=%.3f refinement=%.3f "
       "total=%.3f reason=\"%s\"",
       success, num_keyframes, num_gps_fixes, num_tracks, num_tracks_too_short,
@@ -400,7 +415,8 @@ std::string SubmapEstimatorSummary::BriefReport() const {
       pose_graph_initial_cost, pose_graph_final_cost,
       pose_graph_iterations, bundle_initial_cost, bundle_final_cost, bundle_iterations,
       refinement_initial_cost, final_cost, refinement_iterations,
-      final_rms_reprojection_error_px, odometry_scale, yaw_rate_bias_radps, pose_graph_seconds,
+      final_rms_reprojection_error_px, odometry_scale, yaw_rate_bias_radps, body_pitch_rad,
+      pose_graph_seconds,
       triangulation_seconds, bundle_seconds, outlier_removal_seconds, refinement_seconds,
       total_seconds, reason);
 }
@@ -422,6 +438,7 @@ absl::StatusOr<SubmapEstimate> SubmapEstimator::Estimate(
   summary.num_keyframes = num_keyframes;
 
   State state;
+  state.odometry_calibration[2] = options.body_pitch_rad;
   state.keyframes.resize(keyframes.size());
   for (size_t k = 0; k < keyframes.size(); ++k) {
     const KeyframeInput& keyframe = keyframes[k];
@@ -434,6 +451,7 @@ absl::StatusOr<SubmapEstimate> SubmapEstimator::Estimate(
     summary.success = success;
     summary.odometry_scale = state.odometry_calibration[0];
     summary.yaw_rate_bias_radps = state.odometry_calibration[1];
+    summary.body_pitch_rad = state.odometry_calibration[2];
     estimate.enu_from_vehicle.clear();
     estimate.gps_bias_in_enu.clear();
     for (const KeyframeVariables& variables : state.keyframes) {

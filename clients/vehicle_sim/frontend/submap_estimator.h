@@ -113,6 +113,8 @@ struct SubmapEstimatorSummary {
   // true + bias * duration.
   double odometry_scale = 1.0;
   double yaw_rate_bias_radps = 0.0;
+  // The body's pitch against the road (Options::body_pitch_rad, or its estimate), rad.
+  double body_pitch_rad = 0.0;
 
   double pose_graph_seconds = 0.0;
   double triangulation_seconds = 0.0;
@@ -183,6 +185,14 @@ class SubmapEstimator {
     // Prior standard deviation of the odometer scale (unitless) and yaw-rate bias, rad/s.
     double odometry_scale_prior_sigma = 0.05;
     double yaw_rate_bias_prior_sigma_radps = 0.02;
+    // The body's pitch against the road, nose up (its load pitches it), rad: the vehicle
+    // drives along a direction this far below its x axis. Held, unless estimated.
+    double body_pitch_rad = 0.0;
+    // Estimate the body's pitch, with a prior around body_pitch_rad. The camera's view of
+    // the landmarks tells the direction it moves in from the direction it looks in; the
+    // odometry's motion along the road ties the first to the road.
+    bool estimate_body_pitch = false;
+    double body_pitch_prior_sigma_rad = 0.02;
 
     // GPS antenna position in the vehicle frame, m.
     Eigen::Vector3d gps_antenna_in_vehicle = Eigen::Vector3d::Zero();

@@ -58,6 +58,8 @@ struct SceneOptions {
   double gps_bias_sigma_m = 1.5;
   double gps_bias_correlation_s = 60.0;
   double gps_white_sigma_m = 0.3;
+  // The body's static pitch against the road (its load), nose up, rad.
+  double body_pitch_rad = 0.0;
   uint32_t seed = 1;
 };
 
@@ -163,8 +165,9 @@ Scene MakeScene(const SceneOptions& options) {
   for (int k = 0; k < options.num_keyframes; ++k) {
     const double s = options.spacing_m * k;
     const RoadPoint& point = road_at(s);
+    // Nose up is a negative turn about the vehicle's y axis.
     const geo::Rigid3d enu_from_vehicle =
-        YawPitch(point.yaw_rad, -std::atan(grade_at(s)),
+        YawPitch(point.yaw_rad, -std::atan(grade_at(s)) - options.body_pitch_rad,
                  Eigen::Vector3d(point.xy.x(), point.xy.y(), height_at(s)));
     scene.true_enu_from_vehicle.push_back(enu_from_vehicle);
 
@@ -637,6 +640,56 @@ void ExpectPoseGraphAloneWithoutObservations(const SceneOptions& scene_options) 
   EXPECT_NEAR(optimized.scale, GpsTrackScale(scene), 6e-3);
 }
 
+struct BodyPitchResult {
+  double estimated_rad = 0.0;
+  double error_100m_m = 0.0;
+};
+
+BodyPitchResult EstimateWithBodyPitch(const SceneOptions& scene_options, bool estimate_pitch) {
+  const Scene scene = MakeScene(scene_options);
+  SubmapEstimator::Options options = TestOptions();
+  options.estimate_body_pitch = estimate_pitch;
+  absl::StatusOr<SubmapEstimate> estimate =
+      SubmapEstimator::Estimate(scene.calibration, scene.keyframes, options);
+  EXPECT_TRUE(estimate.ok()) << estimate.status();
+  if (!estimate.ok()) return {};
+  EXPECT_TRUE(estimate->summary.success) << estimate->summary.BriefReport();
+  BodyPitchResult result;
+  result.estimated_rad = estimate->summary.body_pitch_rad;
+  result.error_100m_m = RelativePoseErrorsOver100M(estimate->enu_from_vehicle,
+                                                   scene.true_enu_from_vehicle,
+                                                   scene_options.spacing_m)
+                            .scale_free_max_m;
+  return result;
+}
+
+// A body pitched nose up by its load drives along a direction below its own axis; the
+// camera sees the landmarks move that way, the odometry drives along the road.
+void ExpectFindsTheBodyPitch(SceneOptions scene_options) {
+  scene_options.body_pitch_rad = 0.003;
+  const BodyPitchResult pitched = EstimateWithBodyPitch(scene_options, true);
+  const BodyPitchResult held_level = EstimateWithBodyPitch(scene_options, false);
+  scene_options.body_pitch_rad = 0.0;
+  const BodyPitchResult level = EstimateWithBodyPitch(scene_options, true);
+  std::printf(
+      "body pitched 3 mrad: estimated %.3f mrad, error over 100 m %.3f m (held level: %.3f "
+      "m); level body: estimated %.3f mrad, %.3f m\n",
+      1e3 * pitched.estimated_rad, pitched.error_100m_m, held_level.error_100m_m,
+      1e3 * level.estimated_rad, level.error_100m_m);
+  // Over 300 m (seen over seeds 1-8, straight and curved: within 0.23 mrad; held level,
+  // 0.22-0.25 m over 100 m against 0.06-0.10 m).
+  EXPECT_NEAR(pitched.estimated_rad, 0.003, 4e-4);
+  EXPECT_NEAR(level.estimated_rad, 0.0, 4e-4);
+  EXPECT_LT(pitched.error_100m_m, held_level.error_100m_m);
+}
+
+TEST(SubmapEstimator, FindsTheBodyPitch) {
+  SceneOptions scene_options;
+  scene_options.curvature_per_m = 1.0 / 150.0;
+  scene_options.seed = 2;
+  ExpectFindsTheBodyPitch(scene_options);
+}
+
 TEST(SubmapEstimator, RunsThePoseGraphAloneWithoutObservations) {
   SceneOptions scene_options;
   ExpectPoseGraphAloneWithoutObservations(scene_options);
@@ -757,6 +810,7 @@ TEST(SubmapEstimator, DISABLED_ThresholdsHoldOverSeeds1To8) {
       ExpectRemovesOutliers(scene_options);
       ExpectPoseGraphAloneWithoutObservations(scene_options);
       ExpectIndependentGpsFixesPinTheScaleToTheGpsTrack(scene_options);
+      ExpectFindsTheBodyPitch(scene_options);
     }
     SCOPED_TRACE(testing::Message() << "seed " << seed);
     ExpectCalibratesTheOdometerOverADrive(seed);
@@ -817,6 +871,12 @@ TEST(SubmapEstimator, RejectsInvalidInputNamingTheField) {
          o->gps_bias_correlation_s = std::numeric_limits<double>::infinity();
        }},
       {"options.gps_white_sigma_m", [](auto*, auto*, auto* o) { o->gps_white_sigma_m = kNan; }},
+      {"options.body_pitch_rad", [](auto*, auto*, auto* o) { o->body_pitch_rad = kNan; }},
+      {"options.body_pitch_prior_sigma_rad",
+       [](auto*, auto*, auto* o) {
+         o->estimate_body_pitch = true;
+         o->body_pitch_prior_sigma_rad = 0.0;
+       }},
       {"options.initial_trust_region_radius",
        [](auto*, auto*, auto* o) { o->initial_trust_region_radius = -1.0; }},
   };
