@@ -344,10 +344,13 @@ class SessionRecorder {
   // bias wanders too slowly to be told from them within one submap, not over kilometres),
   // and the keyframes' odometry is corrected with them.
   //
-  // With Options::ground_scale, the odometer's scale comes first from the ground: the
-  // markings of consecutive keyframes registered on the ground plane (GroundMotion) measure
-  // the distance between them in metres, and the GPS pose graph then starts from that scale
-  // with a prior of its standard error (at least Options::min_ground_scale_sigma).
+  // With Options::estimate_body_pitch, first the body's pitch against the road: a bundle
+  // adjustment over all tracked frames with the pitch free (unless it fails: then level).
+  // With Options::ground_scale, the odometer's scale comes next from the ground: the
+  // markings of consecutive keyframes registered on the road plane under the pitched body
+  // (GroundMotion) measure the distance between them in metres, and the GPS pose graph then
+  // starts from that scale with a prior of its standard error (at least
+  // Options::min_ground_scale_sigma).
   absl::Status CalibrateOdometry(std::vector<KeyframeRecord>* keyframes, SessionResult* result) const {
     if (keyframes->size() < 3) return absl::OkStatus();
     const geo::LocalFrame local(ToWgs84(keyframes->front().gps_in_world));
@@ -882,4 +885,3 @@ absl::StatusOr<RecordSummary> Recorder::Record(const WorldSpec& spec, const Worl
 }
 
 }  // namespace semedge::vehicle_sim
-
