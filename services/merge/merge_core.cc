@@ -611,8 +611,10 @@ struct Variables {
   std::vector<slam::PoseParameters> poses;
   std::vector<std::array<double, 3>> biases;
   // Wheel odometry calibration, held at {scale 1, yaw-rate bias 0, body pitch 0}: the
-  // vehicle calibrates its odometer over whole drives. The few links between submaps are
-  // too short for the body's pitch against the road to matter (1 mm over 3 m per mrad).
+  // vehicle calibrates its odometer over whole drives. Submaps do not carry the body's
+  // pitch that the vehicle estimated, so a pitched body's link between two submaps (about
+  // 6 m) is off vertically by about 6 mm per mrad, two of its vertical sigmas, on one factor
+  // at each submap boundary.
   std::array<double, 3> odometry_calibration = {1.0, 0.0, 0.0};
 };
 
