@@ -111,13 +111,29 @@ class RelativePoseCostFunctor {
                   const T* world_from_b_rotation,
                   const T* world_from_b_translation,
                   T* residuals) const {
+    return Evaluate(world_from_a_rotation, world_from_a_translation, world_from_b_rotation,
+                    world_from_b_translation, T(1.0), residuals);
+  }
+
+  // The residual of a measurement taken in units of 1 / scale metres: the estimated
+  // translation is divided by `scale` before it is compared (as WheelOdometryCostFunctor
+  // takes its translation residuals in odometer units), so that scaling the trajectory and
+  // the scale together leaves the residual unchanged.
+  template <typename T>
+  bool Evaluate(const T* world_from_a_rotation,
+                const T* world_from_a_translation,
+                const T* world_from_b_rotation,
+                const T* world_from_b_translation,
+                const T& scale,
+                T* residuals) const {
     const Eigen::Map<const Eigen::Quaternion<T>> world_from_a_q(world_from_a_rotation);
     const Eigen::Map<const Eigen::Matrix<T, 3, 1>> world_from_a_t(world_from_a_translation);
     const Eigen::Map<const Eigen::Quaternion<T>> world_from_b_q(world_from_b_rotation);
     const Eigen::Map<const Eigen::Matrix<T, 3, 1>> world_from_b_t(world_from_b_translation);
     const Eigen::Quaternion<T> a_from_world_q = world_from_a_q.conjugate();
     const Eigen::Quaternion<T> a_from_b_q = a_from_world_q * world_from_b_q;
-    const Eigen::Matrix<T, 3, 1> b_in_a = a_from_world_q * (world_from_b_t - world_from_a_t);
+    const Eigen::Matrix<T, 3, 1> b_in_a =
+        a_from_world_q * (world_from_b_t - world_from_a_t) / scale;
     const Eigen::Quaternion<T> error_q = measured_b_from_a_rotation_.cast<T>() * a_from_b_q;
     Eigen::Matrix<T, 6, 1> error;
     error.template head<3>() = b_in_a - measured_b_in_a_.cast<T>();

@@ -12,6 +12,7 @@
 #include <tuple>
 
 #include <ceres/loss_function.h>
+#include <ceres/manifold.h>
 #include <ceres/normal_prior.h>
 #include <ceres/problem.h>
 #include <ceres/solver.h>
@@ -610,12 +611,13 @@ int ConsensusVote(const Prepared& prepared,
 struct Variables {
   std::vector<slam::PoseParameters> poses;
   std::vector<std::array<double, 3>> biases;
-  // Wheel odometry calibration, held at {scale 1, yaw-rate bias 0, body pitch 0}: the
-  // vehicle calibrates its odometer over whole drives. Submaps do not carry the body's
-  // pitch that the vehicle estimated, so a pitched body's link between two submaps (about
-  // 6 m) is off vertically by about 6 mm per mrad, two of its vertical sigmas, on one factor
-  // at each submap boundary.
-  std::array<double, 3> odometry_calibration = {1.0, 0.0, 0.0};
+  // Wheel odometry calibration per session, {scale, yaw-rate bias 0, body pitch 0}: the
+  // vehicle calibrated its odometer over the whole drive, and the merge estimates only the
+  // scale (Options::session_scale_sigma), which also stretches the session's submap steps.
+  // Submaps do not carry the body's pitch that the vehicle estimated, so a pitched body's
+  // link between two submaps (about 6 m) is off vertically by about 6 mm per mrad, two of its
+  // vertical sigmas, on one factor at each submap boundary.
+  std::vector<std::array<double, 3>> odometry_calibration;
 };
 
 using Matrix6d = slam::RelativePoseCostFunctor::Matrix6d;
@@ -648,6 +650,7 @@ Variables InitialVariables(const Prepared& prepared) {
   for (const Node& node : prepared.nodes)
     variables.poses.push_back(slam::PoseParameters::FromRigid(node.rough));
   variables.biases.assign(prepared.nodes.size(), {0.0, 0.0, 0.0});
+  variables.odometry_calibration.assign(prepared.sessions.size(), {1.0, 0.0, 0.0});
   return variables;
 }
 
@@ -672,8 +675,7 @@ void AddWheelOdometryFactor(const Prepared& prepared,
                             variables->poses[previous].translation(),
                             variables->poses[node].rotation(),
                             variables->poses[node].translation(),
-                            variables->odometry_calibration.data());
-  problem->SetParameterBlockConstant(variables->odometry_calibration.data());
+                            variables->odometry_calibration[prepared.nodes[node].session].data());
 }
 
 // The (last keyframe, first keyframe) node pairs of consecutive submaps of a session that
@@ -746,13 +748,14 @@ void AddTrajectoryFactors(const Prepared& prepared,
         const geo::Rigid3d a_from_b = prepared.KeyframeOf(previous).anchor_from_vehicle.Inverse() *
                                       prepared.KeyframeOf(node).anchor_from_vehicle;
         problem->AddResidualBlock(
-            slam::RelativePoseCostFunctor::Create(
+            ScaledRelativePoseCostFunctor::Create(
                 a_from_b, SubmapSqrtInformation(options, a_from_b.translation.norm())),
             nullptr,
             variables->poses[previous].rotation(),
             variables->poses[previous].translation(),
             variables->poses[node].rotation(),
-            variables->poses[node].translation());
+            variables->poses[node].translation(),
+            variables->odometry_calibration[data.session].data());
       }
       previous = node;
     }
@@ -761,6 +764,20 @@ void AddTrajectoryFactors(const Prepared& prepared,
   // Wheel odometry across a submap boundary.
   for (const auto& [previous, node] : prepared.submap_links) {
     AddWheelOdometryFactor(prepared, options, previous, node, variables, problem);
+  }
+
+  // Each session's scale near 1; the yaw-rate bias and body pitch held.
+  for (std::array<double, 3>& calibration : variables->odometry_calibration) {
+    if (!problem->HasParameterBlock(calibration.data())) continue;
+    if (options.session_scale_sigma <= 0.0) {
+      problem->SetParameterBlockConstant(calibration.data());
+      continue;
+    }
+    Eigen::Matrix<double, 1, 3> whitening = Eigen::Matrix<double, 1, 3>::Zero();
+    whitening(0, 0) = 1.0 / options.session_scale_sigma;
+    problem->AddResidualBlock(
+        new ceres::NormalPrior(whitening, Eigen::Vector3d(1.0, 0.0, 0.0)), nullptr, calibration.data());
+    problem->SetManifold(calibration.data(), new ceres::SubsetManifold(3, {1, 2}));
   }
 
   if (options.gravity_prior_sigma_rad > 0.0) {
@@ -1450,6 +1467,9 @@ absl::Status MergeCore::Options::Validate() const {
   }
   if (!(gravity_prior_sigma_rad >= 0.0))
     return absl::InvalidArgumentError("gravity_prior_sigma_rad: must not be negative");
+  if (!(session_scale_sigma >= 0.0 && session_scale_sigma <= 0.1)) {
+    return absl::InvalidArgumentError("session_scale_sigma: must lie in [0, 0.1]");
+  }
   if (!positive(gps_bias_sigma_m))
     return absl::InvalidArgumentError("gps_bias_sigma_m: must be positive");
   if (!positive(gps_vertical_factor))
@@ -1496,7 +1516,8 @@ std::string MergeSummary::BriefReport() const {
       "accepted "
       "(after the pose graph: rms %.3f m, %.4f rad)\n"
       "  pose graph: %d submap links (%d left out), %d rounds, %d iterations, cost %.1f -> %.1f; "
-      "keyframes in %d groups joined by GPS alone (the largest %d; nearest %.1f m apart)\n"
+      "keyframes in %d groups joined by GPS alone (the largest %d; nearest %.1f m apart); "
+      "session scales within %.3f %% of 1\n"
       "  bundle: %d landmarks (%d merged, %d merges refused), %d observations (%d across sessions, "
       "%d removed), "
       "%d iterations, cost %.1f -> %.1f, rms %.3f px\n"
@@ -1526,6 +1547,7 @@ std::string MergeSummary::BriefReport() const {
       num_joined_groups,
       largest_group_keyframes,
       nearest_group_gap_m,
+      100.0 * max_session_scale_change,
       num_landmarks,
       num_landmarks_merged,
       num_landmark_merges_refused,
@@ -1747,6 +1769,11 @@ absl::StatusOr<MergeResult> MergeCore::Optimize(const MergeRequest& request,
   }
   summary.success = relaxed && bundled;
   summary.nearest_group_gap_m = NearestGroupGapM(groups, variables);
+  for (size_t s = 0; s < prepared.sessions.size(); ++s) {
+    const double scale = variables.odometry_calibration[s][0];
+    summary.session_scales[prepared.sessions[s]] = scale;
+    summary.max_session_scale_change = std::max(summary.max_session_scale_change, std::abs(scale - 1.0));
+  }
 
   for (size_t n = 0; n < prepared.nodes.size(); ++n) {
     AlignedKeyframe keyframe;

@@ -181,6 +181,11 @@ struct MergeSummary {
   // and rotation error, rad.
   double closure_rms_translation_m = 0.0;
   double closure_rms_rotation_rad = 0.0;
+  // Each session's odometer scale after the final solve (Options::session_scale_sigma):
+  // how much longer the merge makes its drive than the submaps and odometry say (1: as
+  // uploaded), and the largest change over the sessions, |scale - 1|.
+  std::map<std::string, double> session_scales;
+  double max_session_scale_change = 0.0;
 
   // Bundle adjustment.
   int num_landmarks = 0;
@@ -365,6 +370,18 @@ class MergeCore {
     // residual scale error).
     slam::WheelOdometrySigmas odometry_sigmas = DefaultOdometrySigmas();
     double odometry_distance_sigma_per_m = 0.003;
+    // Each session's odometer scale is a state of the merge, shared by its submaps' own
+    // steps and its wheel odometry, under a prior of 1 with this standard deviation (0: held
+    // at 1, the submaps' steps taken as the frontend scaled them). The frontend knows each
+    // drive's scale to about 0.1 % (clients/vehicle_sim: the ground's scale, scattered by
+    // 0.07-0.15 % per drive); where sessions share a road, the closures between them then
+    // stretch a session as a whole instead of bending its chain of steps against the others.
+    // On the standard scenario (semedge-eval, seeds 1, 2, 3) relative F1@0.1 0.821, 0.703,
+    // 0.716 against 0.798, 0.696, 0.714 held at 1, the merged keyframes' error per tile on
+    // seed 1 0.068 against 0.082 m. Other sigmas were better on one seed and worse on
+    // another: 0.001 gave 0.823, 0.658, 0.751; 0.003 0.819, 0.720, 0.683; 0.01, where the
+    // GPS of a tile's sessions decides, 0.812, 0.704, 0.583.
+    double session_scale_sigma = 0.002;
     // Weak prior on each keyframe's tilt against the submap's own estimate, rad (0: none).
     // Every keyframe adds its own, so it is loose: on the standard scenario (semedge-eval)
     // 0.1 against 0.02 brings the mean absolute roll error from 3.3 to 2.5 mrad and the map's

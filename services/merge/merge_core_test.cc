@@ -410,6 +410,59 @@ TEST_F(MergeCoreSimTest, JoinsASessionsSubmapsByTheirOdometry) {
   EXPECT_EQ(num_links, 0);
 }
 
+TEST_F(MergeCoreSimTest, StretchesASessionWhoseOdometerReadsLong) {
+  // Session B as a frontend that took its odometer for 0.5 % longer than it is: every
+  // submap's keyframes, landmarks and odometry scaled about its anchor (the images, and so
+  // the keypoints, stay as they were). Its GPS still says how far it drove.
+  constexpr double kStretch = 1.005;
+  std::vector<submap::Submap> stretched;
+  for (const submap::Submap* original : testing::SubmapsOf(*recording_, {kSessionB})) {
+    submap::Submap submap = *original;
+    for (submap::Keyframe& keyframe : submap.keyframes) {
+      keyframe.anchor_from_vehicle.translation *= kStretch;
+      keyframe.odometry.distance_m *= kStretch;
+    }
+    for (submap::Landmark& landmark : submap.landmarks) landmark.position_in_anchor *= kStretch;
+    stretched.push_back(std::move(submap));
+  }
+  std::vector<const submap::Submap*> submaps = testing::SubmapsOf(*recording_, {kSessionA});
+  for (const submap::Submap& submap : stretched) submaps.push_back(&submap);
+
+  struct Outcome {
+    double scale_ratio = 0.0;  // B's scale over A's
+    testing::ErrorStats relative;
+  };
+  auto merge = [&](const MergeRequest& request, double session_scale_sigma) {
+    MergeCore::Options options;
+    options.session_scale_sigma = session_scale_sigma;
+    absl::StatusOr<MergeResult> result = MergeCore(options).Merge(request);
+    EXPECT_TRUE(result.ok()) << result.status();
+    if (!result.ok()) return Outcome{};
+    EXPECT_TRUE(result->summary.success) << result->summary.reason;
+    const std::map<std::string, double>& scales = result->summary.session_scales;
+    EXPECT_EQ(scales.size(), 2u);
+    if (scales.size() != 2u) return Outcome{};
+    return Outcome{scales.at(kSessionB) / scales.at(kSessionA),
+                   Relative(*result, testing::AlignedPoses(*result), kSessionA, kSessionB, false)};
+  };
+  const Outcome as_recorded = merge(SessionsRequest({kSessionA, kSessionB}), 0.003);
+  const Outcome estimated = merge(Request(submaps), 0.003);
+  const Outcome held = merge(Request(submaps), 0.0);
+  std::printf(
+      "B's scale over A's: as recorded %.5f, stretched %.5f (expected %.5f)\n"
+      "relative error B vs A, stretched: scale estimated %s\n  held at 1 %s\n",
+      as_recorded.scale_ratio, estimated.scale_ratio, as_recorded.scale_ratio / kStretch,
+      estimated.relative.ToString().c_str(), held.relative.ToString().c_str());
+  // The closures along the shared road find the stretch beside the drives' own scale errors
+  // (measured: 0.99366 against 0.99363), and B lies on A where held scales bend B's chain
+  // of steps against A's (mean 1.9 against 3.0 cm).
+  EXPECT_NEAR(estimated.scale_ratio / as_recorded.scale_ratio, 1.0 / kStretch, 0.0005);
+  EXPECT_DOUBLE_EQ(held.scale_ratio, 1.0) << "held at 1: both scales stay as uploaded";
+  ASSERT_GE(estimated.relative.count, 60);
+  EXPECT_LT(estimated.relative.mean_m, 0.025);
+  EXPECT_LT(estimated.relative.mean_m, 0.8 * held.relative.mean_m);
+}
+
 TEST_F(MergeCoreSimTest, CountsTheGroupsThatOnlyGpsPlaces) {
   const MergeRequest request = SessionsRequest({kSessionA, kSessionB});
   const MergeCore core(MergeCore::Options{});
@@ -806,6 +859,9 @@ TEST(MergeCore, RejectsInvalidOptions) {
   options = MergeCore::Options();
   options.opposite_candidate_ahead_m = -1.0;
   EXPECT_FALSE(options.Validate().ok());
+  options = MergeCore::Options();
+  options.session_scale_sigma = -0.001;
+  EXPECT_NE(options.Validate().message().find("session_scale_sigma"), std::string::npos);
   options = MergeCore::Options();
   options.later_rounds_function_tolerance = 0.0;
   EXPECT_NE(options.Validate().message().find("later_rounds_function_tolerance"), std::string::npos);

@@ -8,6 +8,9 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
+#include "common/geo/rigid3.h"
+#include "common/slam/cost_functors.h"
+
 namespace semedge::merge {
 
 // Keeps the vehicle's tilt near a measured one: the measured direction of the world's up
@@ -39,6 +42,44 @@ class GravityPriorCostFunctor {
  private:
   Eigen::Vector3d up_in_vehicle_;
   double inverse_sigma_rad_;
+};
+
+// A submap's own relative pose between two of its keyframes, taken in its session's odometer
+// units: the frontend scaled the whole drive by one odometer scale, so the merge gives each
+// session one scale for its submaps' steps and for its wheel odometry alike. The scale is the
+// first entry of the session's slam::WheelOdometryCostFunctor calibration block (true =
+// scale * measured); the residual is slam::RelativePoseCostFunctor's with the estimated
+// translation divided by it. Parameters: world_from_a rotation (4), translation (3),
+// world_from_b rotation (4), translation (3), odometry calibration (3; only the scale is
+// read). Residual (6): as slam::RelativePoseCostFunctor's.
+class ScaledRelativePoseCostFunctor {
+ public:
+  using Matrix6d = slam::RelativePoseCostFunctor::Matrix6d;
+
+  ScaledRelativePoseCostFunctor(const geo::Rigid3d& measured_a_from_b,
+                                const Matrix6d& sqrt_information)
+      : relative_pose_(measured_a_from_b, sqrt_information) {}
+
+  static ceres::CostFunction* Create(const geo::Rigid3d& measured_a_from_b,
+                                     const Matrix6d& sqrt_information) {
+    return new ceres::AutoDiffCostFunction<ScaledRelativePoseCostFunctor, 6, 4, 3, 4, 3, 3>(
+        new ScaledRelativePoseCostFunctor(measured_a_from_b, sqrt_information));
+  }
+
+  template <typename T>
+  bool operator()(const T* world_from_a_rotation,
+                  const T* world_from_a_translation,
+                  const T* world_from_b_rotation,
+                  const T* world_from_b_translation,
+                  const T* odometry_calibration,
+                  T* residuals) const {
+    return relative_pose_.Evaluate(world_from_a_rotation, world_from_a_translation,
+                                   world_from_b_rotation, world_from_b_translation,
+                                   odometry_calibration[0], residuals);
+  }
+
+ private:
+  slam::RelativePoseCostFunctor relative_pose_;
 };
 
 }  // namespace semedge::merge
