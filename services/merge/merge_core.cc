@@ -611,12 +611,12 @@ int ConsensusVote(const Prepared& prepared,
 struct Variables {
   std::vector<slam::PoseParameters> poses;
   std::vector<std::array<double, 3>> biases;
-  // Wheel odometry calibration per session, {scale, yaw-rate bias 0, body pitch 0}: the
-  // vehicle calibrated its odometer over the whole drive, and the merge estimates only the
-  // scale (Options::session_scale_sigma), which also stretches the session's submap steps.
-  // Submaps do not carry the body's pitch that the vehicle estimated, so a pitched body's
-  // link between two submaps (about 6 m) is off vertically by about 6 mm per mrad, two of its
-  // vertical sigmas, on one factor at each submap boundary.
+  // Wheel odometry calibration per session, {scale, yaw-rate bias, body pitch}: the vehicle
+  // calibrated its odometer over the whole drive, and the merge estimates the scale
+  // (Options::session_scale_sigma), which also stretches the session's submap steps, and the
+  // body's pitch against the road (Options::session_body_pitch_sigma_rad), which the submaps
+  // do not carry: held level, a body pitched by 1 mrad puts every odometry step of about 6 m
+  // off vertically by 6 mm, two of its vertical sigmas. The yaw-rate bias stays 0.
   std::vector<std::array<double, 3>> odometry_calibration;
 };
 
@@ -766,18 +766,31 @@ void AddTrajectoryFactors(const Prepared& prepared,
     AddWheelOdometryFactor(prepared, options, previous, node, variables, problem);
   }
 
-  // Each session's scale near 1; the yaw-rate bias and body pitch held.
+  // Each session's scale near 1 and its body's pitch near level, either held where its
+  // sigma is 0; the yaw-rate bias held.
+  const double pitch_sigma_rad = options.session_body_pitch_sigma_rad;
   for (std::array<double, 3>& calibration : variables->odometry_calibration) {
     if (!problem->HasParameterBlock(calibration.data())) continue;
-    if (options.session_scale_sigma <= 0.0) {
+    std::vector<int> held;
+    Eigen::Matrix3d whitening = Eigen::Matrix3d::Zero();
+    if (options.session_scale_sigma > 0.0) {
+      whitening(0, 0) = 1.0 / options.session_scale_sigma;
+    } else {
+      held.push_back(0);
+    }
+    held.push_back(1);
+    if (pitch_sigma_rad > 0.0) {
+      whitening(2, 2) = 1.0 / pitch_sigma_rad;
+    } else {
+      held.push_back(2);
+    }
+    if (held.size() == 3) {
       problem->SetParameterBlockConstant(calibration.data());
       continue;
     }
-    Eigen::Matrix<double, 1, 3> whitening = Eigen::Matrix<double, 1, 3>::Zero();
-    whitening(0, 0) = 1.0 / options.session_scale_sigma;
     problem->AddResidualBlock(
         new ceres::NormalPrior(whitening, Eigen::Vector3d(1.0, 0.0, 0.0)), nullptr, calibration.data());
-    problem->SetManifold(calibration.data(), new ceres::SubsetManifold(3, {1, 2}));
+    problem->SetManifold(calibration.data(), new ceres::SubsetManifold(3, held));
   }
 
   if (options.gravity_prior_sigma_rad > 0.0) {
@@ -1470,6 +1483,9 @@ absl::Status MergeCore::Options::Validate() const {
   if (!(session_scale_sigma >= 0.0 && session_scale_sigma <= 0.1)) {
     return absl::InvalidArgumentError("session_scale_sigma: must lie in [0, 0.1]");
   }
+  if (!(session_body_pitch_sigma_rad >= 0.0 && session_body_pitch_sigma_rad <= 0.1)) {
+    return absl::InvalidArgumentError("session_body_pitch_sigma_rad: must lie in [0, 0.1]");
+  }
   if (!positive(gps_bias_sigma_m))
     return absl::InvalidArgumentError("gps_bias_sigma_m: must be positive");
   if (!positive(gps_vertical_factor))
@@ -1772,6 +1788,7 @@ absl::StatusOr<MergeResult> MergeCore::Optimize(const MergeRequest& request,
   for (size_t s = 0; s < prepared.sessions.size(); ++s) {
     const double scale = variables.odometry_calibration[s][0];
     summary.session_scales[prepared.sessions[s]] = scale;
+    summary.session_body_pitches_rad[prepared.sessions[s]] = variables.odometry_calibration[s][2];
     summary.max_session_scale_change = std::max(summary.max_session_scale_change, std::abs(scale - 1.0));
   }
 

@@ -181,10 +181,13 @@ struct MergeSummary {
   // and rotation error, rad.
   double closure_rms_translation_m = 0.0;
   double closure_rms_rotation_rad = 0.0;
-  // Each session's odometer scale after the final solve (Options::session_scale_sigma):
-  // how much longer the merge makes its drive than the submaps and odometry say (1: as
-  // uploaded), and the largest change over the sessions, |scale - 1|.
+  // Each session's odometry calibration after the final solve: its odometer scale
+  // (Options::session_scale_sigma), how much longer the merge makes its drive than the
+  // submaps and odometry say (1: as uploaded); its body's pitch against the road, nose up,
+  // rad (Options::session_body_pitch_sigma_rad; 0: level); and the largest |scale - 1| over
+  // the sessions.
   std::map<std::string, double> session_scales;
+  std::map<std::string, double> session_body_pitches_rad;
   double max_session_scale_change = 0.0;
 
   // Bundle adjustment.
@@ -376,12 +379,20 @@ class MergeCore {
     // drive's scale to about 0.1 % (clients/vehicle_sim: the ground's scale, scattered by
     // 0.07-0.15 % per drive); where sessions share a road, the closures between them then
     // stretch a session as a whole instead of bending its chain of steps against the others.
-    // On the standard scenario (semedge-eval, seeds 1, 2, 3) relative F1@0.1 0.821, 0.703,
-    // 0.716 against 0.798, 0.696, 0.714 held at 1, the merged keyframes' error per tile on
-    // seed 1 0.068 against 0.082 m. Other sigmas were better on one seed and worse on
-    // another: 0.001 gave 0.823, 0.658, 0.751; 0.003 0.819, 0.720, 0.683; 0.01, where the
-    // GPS of a tile's sessions decides, 0.812, 0.704, 0.583.
+    // On the standard scenario (semedge-eval, seeds 1, 2, 3) relative F1@0.1 0.818, 0.744,
+    // 0.751 against 0.798, 0.696, 0.714 held at 1, the merged keyframes' error per tile
+    // 0.067, 0.109, 0.148 m against 0.082, 0.137, 0.163 m. Other sigmas were better on one
+    // seed and worse on another: 0.001 gave F1 0.824, 0.685, 0.761; 0.003 0.809, 0.753, 0.732.
     double session_scale_sigma = 0.002;
+    // Each session's body pitch against the road (nose up, slam::WheelOdometryCostFunctor's
+    // third calibration entry) is a state too, under a prior of level with this standard
+    // deviation, rad (0: held level). A car's load pitches its body by a few mrad; the
+    // frontend estimated it, but submaps do not carry it, and held level every odometry step
+    // of a pitched body pulls its keyframes' pitch towards the direction it drives in. With
+    // bodies pitched by 1 mrad (sigma; semedge-eval --body_pitch_sigma_mrad 1, seeds 1, 2, 3)
+    // relative F1@0.1 0.807, 0.722, 0.759 against 0.800, 0.702, 0.745 held level; level
+    // bodies 0.817, 0.741, 0.751 against 0.818, 0.744, 0.751.
+    double session_body_pitch_sigma_rad = 0.01;
     // Weak prior on each keyframe's tilt against the submap's own estimate, rad (0: none).
     // Every keyframe adds its own, so it is loose: on the standard scenario (semedge-eval)
     // 0.1 against 0.02 brings the mean absolute roll error from 3.3 to 2.5 mrad and the map's

@@ -6,6 +6,7 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -463,6 +464,65 @@ TEST_F(MergeCoreSimTest, StretchesASessionWhoseOdometerReadsLong) {
   EXPECT_LT(estimated.relative.mean_m, 0.8 * held.relative.mean_m);
 }
 
+TEST_F(MergeCoreSimTest, FindsTheBodyPitchOfALoadedCar) {
+  // Session B's body pitched nose up by 3 mrad against the road, as a load pitches it: each
+  // keyframe's vehicle frame turned about its y axis and the camera's mounting turned back,
+  // so that the camera, its images and the odometry stay as they were. The body then drives
+  // along a direction 3 mrad below its x axis.
+  constexpr double kPitchRad = 0.003;
+  const geo::Rigid3d nose_up(Eigen::Quaterniond(Eigen::AngleAxisd(-kPitchRad, Eigen::Vector3d::UnitY())),
+                             Eigen::Vector3d::Zero());
+  std::vector<submap::Submap> pitched;
+  for (const submap::Submap* original : testing::SubmapsOf(*recording_, {kSessionB})) {
+    submap::Submap submap = *original;
+    submap.calibration.camera_from_vehicle = submap.calibration.camera_from_vehicle * nose_up;
+    for (submap::Keyframe& keyframe : submap.keyframes) {
+      keyframe.anchor_from_vehicle = keyframe.anchor_from_vehicle * nose_up;
+    }
+    pitched.push_back(std::move(submap));
+  }
+  std::vector<const submap::Submap*> submaps = testing::SubmapsOf(*recording_, {kSessionA});
+  for (const submap::Submap& submap : pitched) submaps.push_back(&submap);
+
+  struct Outcome {
+    double pitch_difference_rad = 0.0;  // B's body pitch less A's
+    double mean_camera_error_rad = 0.0;  // of B's keyframes against the truth
+  };
+  auto merge = [&](double session_body_pitch_sigma_rad) {
+    MergeCore::Options options;
+    options.session_body_pitch_sigma_rad = session_body_pitch_sigma_rad;
+    absl::StatusOr<MergeResult> result = MergeCore(options).Merge(Request(submaps));
+    EXPECT_TRUE(result.ok()) << result.status();
+    if (!result.ok()) return Outcome{};
+    EXPECT_TRUE(result->summary.success) << result->summary.reason;
+    const std::map<std::string, double>& pitches = result->summary.session_body_pitches_rad;
+    EXPECT_EQ(pitches.size(), 2u);
+    if (pitches.size() != 2u) return Outcome{};
+    Outcome outcome{pitches.at(kSessionB) - pitches.at(kSessionA), 0.0};
+    // The camera's orientation is the vehicle's turned by the same mounting in truth and
+    // in the merge, so the body's error less the pitch is the camera's.
+    int count = 0;
+    for (const AlignedKeyframe& keyframe : result->keyframes) {
+      if (keyframe.session_id != kSessionB) continue;
+      const Eigen::Quaterniond merged = keyframe.tile_from_vehicle.rotation * nose_up.rotation.conjugate();
+      outcome.mean_camera_error_rad += merged.angularDistance(truth_->at(keyframe.id).rotation);
+      ++count;
+    }
+    EXPECT_GT(count, 100);
+    outcome.mean_camera_error_rad /= std::max(count, 1);
+    return outcome;
+  };
+  const Outcome estimated = merge(MergeCore::Options().session_body_pitch_sigma_rad);
+  const Outcome held = merge(0.0);
+  std::printf("B's body pitch less A's: %.2f mrad (true %.2f); B's camera orientation error: pitch "
+              "estimated %.2f mrad, held level %.2f mrad\n",
+              1e3 * estimated.pitch_difference_rad, 1e3 * kPitchRad, 1e3 * estimated.mean_camera_error_rad,
+              1e3 * held.mean_camera_error_rad);
+  EXPECT_NEAR(estimated.pitch_difference_rad, kPitchRad, 0.0005);
+  EXPECT_EQ(held.pitch_difference_rad, 0.0);
+  EXPECT_LT(estimated.mean_camera_error_rad, held.mean_camera_error_rad);
+}
+
 TEST_F(MergeCoreSimTest, CountsTheGroupsThatOnlyGpsPlaces) {
   const MergeRequest request = SessionsRequest({kSessionA, kSessionB});
   const MergeCore core(MergeCore::Options{});
@@ -862,6 +922,9 @@ TEST(MergeCore, RejectsInvalidOptions) {
   options = MergeCore::Options();
   options.session_scale_sigma = -0.001;
   EXPECT_NE(options.Validate().message().find("session_scale_sigma"), std::string::npos);
+  options = MergeCore::Options();
+  options.session_body_pitch_sigma_rad = 0.5;
+  EXPECT_NE(options.Validate().message().find("session_body_pitch_sigma_rad"), std::string::npos);
   options = MergeCore::Options();
   options.later_rounds_function_tolerance = 0.0;
   EXPECT_NE(options.Validate().message().find("later_rounds_function_tolerance"), std::string::npos);
