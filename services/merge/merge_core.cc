@@ -768,7 +768,6 @@ void AddTrajectoryFactors(const Prepared& prepared,
 
   // Each session's scale near 1 and its body's pitch near level, either held where its
   // sigma is 0; the yaw-rate bias held.
-  const double pitch_sigma_rad = options.session_body_pitch_sigma_rad;
   for (std::array<double, 3>& calibration : variables->odometry_calibration) {
     if (!problem->HasParameterBlock(calibration.data())) continue;
     std::vector<int> held;
@@ -779,8 +778,8 @@ void AddTrajectoryFactors(const Prepared& prepared,
       held.push_back(0);
     }
     held.push_back(1);
-    if (pitch_sigma_rad > 0.0) {
-      whitening(2, 2) = 1.0 / pitch_sigma_rad;
+    if (options.session_body_pitch_sigma_rad > 0.0) {
+      whitening(2, 2) = 1.0 / options.session_body_pitch_sigma_rad;
     } else {
       held.push_back(2);
     }
