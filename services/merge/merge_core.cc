@@ -1523,6 +1523,12 @@ absl::Status MergeCore::Options::Validate() const {
   return absl::OkStatus();
 }
 
+double MergeSummary::max_session_scale_change() const {
+  double largest = 0.0;
+  for (const auto& [session, scale] : session_scales) largest = std::max(largest, std::abs(scale - 1.0));
+  return largest;
+}
+
 std::string MergeSummary::BriefReport() const {
   std::string report = absl::StrFormat(
       "merge %s: %d sessions, %d submaps, %d keyframes (%d outside the region, %d warm) in %.2f s "
@@ -1562,7 +1568,7 @@ std::string MergeSummary::BriefReport() const {
       num_joined_groups,
       largest_group_keyframes,
       nearest_group_gap_m,
-      100.0 * max_session_scale_change,
+      100.0 * max_session_scale_change(),
       num_landmarks,
       num_landmarks_merged,
       num_landmark_merges_refused,
@@ -1785,10 +1791,8 @@ absl::StatusOr<MergeResult> MergeCore::Optimize(const MergeRequest& request,
   summary.success = relaxed && bundled;
   summary.nearest_group_gap_m = NearestGroupGapM(groups, variables);
   for (size_t s = 0; s < prepared.sessions.size(); ++s) {
-    const double scale = variables.odometry_calibration[s][0];
-    summary.session_scales[prepared.sessions[s]] = scale;
+    summary.session_scales[prepared.sessions[s]] = variables.odometry_calibration[s][0];
     summary.session_body_pitches_rad[prepared.sessions[s]] = variables.odometry_calibration[s][2];
-    summary.max_session_scale_change = std::max(summary.max_session_scale_change, std::abs(scale - 1.0));
   }
 
   for (size_t n = 0; n < prepared.nodes.size(); ++n) {

@@ -184,11 +184,9 @@ struct MergeSummary {
   // Each session's odometry calibration after the final solve: its odometer scale
   // (Options::session_scale_sigma), how much longer the merge makes its drive than the
   // submaps and odometry say (1: as uploaded); its body's pitch against the road, nose up,
-  // rad (Options::session_body_pitch_sigma_rad; 0: level); and the largest |scale - 1| over
-  // the sessions.
+  // rad (Options::session_body_pitch_sigma_rad; 0: level).
   std::map<std::string, double> session_scales;
   std::map<std::string, double> session_body_pitches_rad;
-  double max_session_scale_change = 0.0;
 
   // Bundle adjustment.
   int num_landmarks = 0;
@@ -213,6 +211,8 @@ struct MergeSummary {
   double bundle_seconds = 0.0;
   double total_seconds = 0.0;
 
+  // The largest |scale - 1| of session_scales (0 without sessions).
+  double max_session_scale_change() const;
   // Keyframes per second over the whole merge.
   double keyframes_per_second() const {
     return total_seconds > 0 ? num_keyframes / total_seconds : 0.0;

@@ -58,7 +58,7 @@ std::string TileMerger::Outcome::StatsJson() const {
       {"joined_groups", summary.num_joined_groups},
       {"largest_group_keyframes", summary.largest_group_keyframes},
       {"nearest_group_gap_m", summary.nearest_group_gap_m},
-      {"max_session_scale_change", summary.max_session_scale_change},
+      {"max_session_scale_change", summary.max_session_scale_change()},
       {"inter_session_pairs_tried", inter_tried},
       {"inter_session_pairs_covered", inter_covered},
       {"inter_session_closures_accepted", inter_accepted},
@@ -128,7 +128,7 @@ absl::StatusOr<jobs::JobResult> TileMerger::Run(const jobs::Job& job, const jobs
       "kf_per_s={:.0f}",
       job.tile.ToString(), job.job_id, job.attempt, outcome.num_submaps, s.num_sessions, s.num_keyframes,
       s.num_keyframes_warm_started, s.num_closures_accepted, s.num_closures_verified, s.num_joined_groups,
-      s.max_session_scale_change, s.num_landmarks_merged,
+      s.max_session_scale_change(), s.num_landmarks_merged,
       s.rms_reprojection_error_px, outcome.load_seconds, s.total_seconds, s.keyframes_per_second());
   jobs::JobResult result;
   const geo::TileKey tile = job.tile;

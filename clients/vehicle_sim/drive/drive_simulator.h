@@ -67,9 +67,10 @@ class DriveSimulator {
     // rad (nose up positive). A car's load and tyre pressures pitch its body, and the camera
     // with it, by a few mrad against the attitude its extrinsic was calibrated at; the
     // frontend's ground registration takes the road for the plane under the body, so it
-    // estimates this per drive (Recorder::Options::estimate_body_pitch). 0 (the default): the body stands as calibrated and nothing is drawn,
-    // so that the drive is the same as before the option. Drawn from a generator of its own,
-    // so that every other draw of the drive (and of the sensors after it) stays the same.
+    // estimates this per drive (Recorder::Options::estimate_body_pitch). 0 (the default):
+    // the body stands as calibrated and nothing is drawn, so that the drive is the same as
+    // before the option. Drawn from a generator of its own, so that every other draw of the
+    // drive (and of the sensors after it) stays the same.
     double body_pitch_sigma_rad = 0.0;
 
     absl::Status Validate() const;
