@@ -26,3 +26,5 @@ semedge_add_test(
   LINK
     semedge::sim_sensors
 )
+# The renderer is checked on the shared OSM extract too (skipped where it is absent).
+target_compile_definitions(sim_sensors_test PRIVATE SEMEDGE_SHARED_DIR_DEFAULT="${SEMEDGE_SHARED_DIR}")

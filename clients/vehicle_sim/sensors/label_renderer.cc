@@ -24,7 +24,25 @@ struct LabelRenderer::Pose {
   }
 };
 
+// One side of the part of the ground whose drivable-area rings are drawn: the half-space
+// {p : normal . p >= offset}, in the frame of the points it is used with.
+struct LabelRenderer::ClipPlane {
+  Eigen::Vector3d normal;
+  double offset = 0.0;
+
+  double Distance(const Eigen::Vector3d& p) const { return normal.dot(p) - offset; }
+};
+
 namespace {
+
+// The vertices where clipping joins pieces of a ring lie this close to a clip plane, m.
+constexpr double kOnClipPlaneTolerance_m = 1e-6;
+// Vertices inserted along the joins of clipped pieces, m apart.
+constexpr double kJoinSpacing_m = 1.0;
+// The drivable area is drawn from this far ahead of the camera (horizontally), m: a camera
+// 1.2 m high with a vertical field of view of 90 degrees, pitched down by 5 degrees, sees
+// the ground from 1.2 m / tan(50 deg) = 1.0 m ahead.
+constexpr double kNearestGround_m = 1.0;
 
 // Order in which marking classes are painted; later ones win where they overlap.
 constexpr std::array<EdgeClass, 5> kMarkingPaintOrder = {
@@ -192,7 +210,65 @@ Ring3 LabelRenderer::DensifyOnGround(const Polyline3& ring_in_enu,
   return dense;
 }
 
-Ring2 LabelRenderer::ProjectRing(const Ring3& ring_in_camera, bool far_clip, std::mt19937_64& rng) const {
+Ring3 LabelRenderer::ClipToGroundWindow(const Ring3& ring_in_enu,
+                                        const std::vector<ClipPlane>& window) const {
+  Ring3 clipped = ring_in_enu;
+  for (const ClipPlane& plane : window) {
+    if (clipped.empty()) return clipped;
+    clipped = ClipRingToHalfSpace(clipped, plane.normal, plane.offset);
+  }
+  if (clipped.size() < 3) return {};
+  // Where clipping cut the ring, its vertices go onto the ground (from the chord of the edge
+  // it cut), as the joins' vertices below do.
+  for (Eigen::Vector3d& p : clipped) {
+    for (const ClipPlane& plane : window) {
+      if (std::abs(plane.Distance(p)) <= kOnClipPlaneTolerance_m) {
+        p.z() = world_->GroundHeight(p.head<2>());
+        break;
+      }
+    }
+  }
+  // An edge whose two ends lie on one clip plane joins two pieces of the ring. It follows
+  // the ground through vertices at fixed places along the plane's line, so that the joins
+  // of one plane, which overlap pairwise in the plane, coincide on the ground too and
+  // enclose no area for the even-odd fill.
+  Ring3 joined;
+  joined.reserve(clipped.size());
+  const size_t n = clipped.size();
+  for (size_t i = 0; i < n; ++i) {
+    const Eigen::Vector3d& a = clipped[i];
+    const Eigen::Vector3d& b = clipped[(i + 1) % n];
+    joined.push_back(a);
+    for (const ClipPlane& plane : window) {
+      if (std::abs(plane.Distance(a)) > kOnClipPlaneTolerance_m ||
+          std::abs(plane.Distance(b)) > kOnClipPlaneTolerance_m) {
+        continue;
+      }
+      const Eigen::Vector2d normal = plane.normal.head<2>();
+      const Eigen::Vector2d along(-normal.y(), normal.x());
+      const Eigen::Vector2d base = plane.offset * normal;
+      const double from = along.dot(a.head<2>());
+      const double to = along.dot(b.head<2>());
+      const auto insert = [&](double k) {
+        const Eigen::Vector2d xy = base + k * kJoinSpacing_m * along;
+        joined.emplace_back(xy.x(), xy.y(), world_->GroundHeight(xy));
+      };
+      // The multiples of the spacing strictly between the two ends, in the edge's direction.
+      if (to > from) {
+        const double last = std::ceil(to / kJoinSpacing_m);
+        for (double k = std::floor(from / kJoinSpacing_m) + 1.0; k < last; k += 1.0) insert(k);
+      } else {
+        const double last = std::floor(to / kJoinSpacing_m);
+        for (double k = std::ceil(from / kJoinSpacing_m) - 1.0; k > last; k -= 1.0) insert(k);
+      }
+      break;
+    }
+  }
+  return joined;
+}
+
+Ring2 LabelRenderer::ProjectRing(const Ring3& ring_in_camera, bool far_clip, std::mt19937_64& rng,
+                                 const std::vector<ClipPlane>& pinned) const {
   Ring3 clipped = ClipRingToHalfSpace(ring_in_camera, Eigen::Vector3d::UnitZ(), options_.near_plane_m);
   if (far_clip && !clipped.empty()) {
     clipped = ClipRingToHalfSpace(clipped, -Eigen::Vector3d::UnitZ(), -options_.max_range_m);
@@ -207,7 +283,6 @@ Ring2 LabelRenderer::ProjectRing(const Ring3& ring_in_camera, bool far_clip, std
   // correlation exp(-d / correlation). Vertices made by clipping stay put, so the edges
   // that join clipped pieces along a clip plane keep coinciding and enclose no area.
   std::normal_distribution<double> normal(0.0, 1.0);
-  constexpr double kOnPlaneTolerance_m = 1e-6;
   Eigen::Vector2d offset_px(normal(rng), normal(rng));
   offset_px *= options_.jitter_sigma_px;
   for (size_t i = 0; i < ring_px.size(); ++i) {
@@ -220,8 +295,11 @@ Ring2 LabelRenderer::ProjectRing(const Ring3& ring_in_camera, bool far_clip, std
       offset_px = rho * offset_px + innovation * Eigen::Vector2d(du, dv);
     }
     const double depth_m = clipped[i].z();
-    const bool on_clip_plane = std::abs(depth_m - options_.near_plane_m) < kOnPlaneTolerance_m ||
-                               (far_clip && std::abs(depth_m - options_.max_range_m) < kOnPlaneTolerance_m);
+    bool on_clip_plane = std::abs(depth_m - options_.near_plane_m) < kOnClipPlaneTolerance_m ||
+                         (far_clip && std::abs(depth_m - options_.max_range_m) < kOnClipPlaneTolerance_m);
+    for (const ClipPlane& plane : pinned) {
+      on_clip_plane = on_clip_plane || std::abs(plane.Distance(clipped[i])) < kOnClipPlaneTolerance_m;
+    }
     if (!on_clip_plane) ring_px[i] += offset_px;
   }
   return ring_px;
@@ -250,7 +328,40 @@ LabelImage LabelRenderer::Render(const geo::Rigid3d& enu_from_camera,
   };
 
   // Drivable area: all boundary rings at once with the even-odd rule, so holes (and
-  // anything nested in them) come out right.
+  // anything nested in them) come out right. Each ring is first cut to the ground in front
+  // of the camera within the range (vertical planes: from kNearestGround_m to max_range_m
+  // ahead, query_radius_m to either side), with the joins of its pieces on the ground.
+  // Clipped against the camera's near and far planes alone, a ring of a hilly world (the
+  // roads of a town around a valley's slopes) would be joined by straight chords through
+  // the air: they image across the view, and the even-odd fill would swap road and
+  // background (the sky too) in the region between them.
+  std::vector<ClipPlane> window_in_enu;
+  // Keeps the points whose horizontal offset from the camera along `direction` (a unit
+  // vector) is at least `min_m`.
+  auto bound = [&](const Eigen::Vector2d& direction, double min_m) {
+    window_in_enu.push_back(
+        {Eigen::Vector3d(direction.x(), direction.y(), 0.0), direction.dot(camera_xy) + min_m});
+  };
+  const Eigen::Vector2d ahead = (enu_from_camera.rotation * Eigen::Vector3d::UnitZ()).head<2>();
+  if (ahead.norm() > 1e-3) {
+    const Eigen::Vector2d forward = ahead.normalized();
+    const Eigen::Vector2d left(-forward.y(), forward.x());
+    bound(forward, kNearestGround_m);
+    bound(-forward, -options_.max_range_m);
+    bound(left, -query_radius_m);
+    bound(-left, -query_radius_m);
+  } else {
+    // Looking straight down or up: a square around the camera.
+    for (const Eigen::Vector2d& axis : {Eigen::Vector2d(1.0, 0.0), Eigen::Vector2d(0.0, 1.0)}) {
+      bound(axis, -query_radius_m);
+      bound(-axis, -query_radius_m);
+    }
+  }
+  std::vector<ClipPlane> window_in_camera;
+  for (const ClipPlane& plane : window_in_enu) {
+    window_in_camera.push_back({pose.camera_from_enu_rotation * plane.normal,
+                                plane.offset - plane.normal.dot(pose.camera_in_enu)});
+  }
   std::vector<BoundaryId> boundary_ids = world_->BoundariesNear(camera_xy, query_radius_m);
   std::sort(boundary_ids.begin(), boundary_ids.end());
   // A ring that stays beyond the query radius either misses the view or encloses all of
@@ -281,7 +392,9 @@ LabelImage LabelRenderer::Render(const geo::Rigid3d& enu_from_camera,
     const Ring3 dense = DensifyOnGround(boundary.points_in_enu, RingKind::kBoundary,
                                         static_cast<uint32_t>(id.value), camera_xy,
                                         &candidate_edges);
-    Ring2 ring_px = ProjectRing(to_camera(dense), /*far_clip=*/true, rng);
+    const Ring3 local = ClipToGroundWindow(dense, window_in_enu);
+    if (local.empty()) continue;
+    Ring2 ring_px = ProjectRing(to_camera(local), /*far_clip=*/false, rng, window_in_camera);
     if (!ring_px.empty()) drivable_rings_px.push_back(std::move(ring_px));
   }
   image.num_boundary_rings = static_cast<int>(drivable_rings_px.size());
@@ -299,7 +412,7 @@ LabelImage LabelRenderer::Render(const geo::Rigid3d& enu_from_camera,
       const Ring3 dense = DensifyOnGround(marking.outline_in_enu, RingKind::kMarking,
                                           static_cast<uint32_t>(id.value), camera_xy,
                                           /*candidate_edges=*/nullptr);
-      Ring2 ring_px = ProjectRing(to_camera(dense), /*far_clip=*/true, rng);
+      Ring2 ring_px = ProjectRing(to_camera(dense), /*far_clip=*/true, rng, {});
       if (ring_px.empty()) continue;
       if (options_.miss_probability > 0.0 && missed(rng)) {
         ++image.num_markings_missed;
@@ -358,7 +471,7 @@ void LabelRenderer::DrawCar(const Pose& pose,
     if (face.sign * camera_in_car[face.axis] <= half_size_m[face.axis]) continue;
     Ring3 face_in_camera;
     for (int k : face.corners) face_in_camera.push_back(corners_in_camera[k]);
-    Ring2 face_px = ProjectRing(face_in_camera, /*far_clip=*/false, rng);
+    Ring2 face_px = ProjectRing(face_in_camera, /*far_clip=*/false, rng, {});
     if (face_px.empty()) continue;
     FillRingsEvenOdd({face_px}, static_cast<uint8_t>(LabelClass::kVehicle), &image->labels);
     drawn = true;

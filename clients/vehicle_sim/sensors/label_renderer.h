@@ -8,12 +8,16 @@
 // GroundHeight() near the camera, clipped against the near plane and the range limit
 // in the camera frame (Sutherland-Hodgman), projected and scan converted with the
 // pixel-centre rule of polygon_raster.h, so with noise off a pixel is labelled by the
-// world surface seen through its centre.
+// world surface seen through its centre. The drivable area's rings, which may span the
+// whole world and its hills, are first cut to the ground in front of the camera (vertical
+// planes, the joins of the cut pieces following the ground), so that no chord through the
+// air between distant pieces images across the view.
 //
-// Nothing deeper than Options::max_range_m (camera z) is drawn: the drivable area and
-// markings that reach beyond it end along the image line of that depth, which is not a
-// world boundary. Consumers of contours should ignore points farther than the range.
-// The painter's order ignores the ground hiding itself behind a crest.
+// Nothing farther than Options::max_range_m is drawn (markings: deeper in camera z; the
+// drivable area: farther ahead, horizontally): the drivable area and markings that reach
+// beyond it end along the image line of that range, which is not a world boundary.
+// Consumers of contours should ignore points farther than the range. The painter's order
+// ignores the ground hiding itself behind a crest.
 //
 // The ground-following vertices of an edge are computed once and kept: Render() fills that
 // cache, so a renderer must not be used by two threads at once (make one per thread).
@@ -128,6 +132,7 @@ class LabelRenderer {
 
  private:
   struct Pose;
+  struct ClipPlane;
 
   LabelRenderer(const World& world, const PinholeCamera& camera, const Options& options);
 
@@ -142,9 +147,16 @@ class LabelRenderer {
                         uint32_t index,
                         const Eigen::Vector2d& camera_xy,
                         const std::vector<int>* candidate_edges) const;
+  // Clips a drivable-area ring given in the ENU frame to the ground in front of the camera
+  // (the half-spaces of `window`, vertical planes), the joins of its pieces following the
+  // ground; empty if nothing is left.
+  Ring3 ClipToGroundWindow(const Ring3& ring_in_enu, const std::vector<ClipPlane>& window) const;
   // Clips a ring given in the camera frame to [near, max_range] (or [near, inf) when
-  // `far_clip` is false), projects it and applies the jitter noise; empty if nothing is left.
-  Ring2 ProjectRing(const Ring3& ring_in_camera, bool far_clip, std::mt19937_64& rng) const;
+  // `far_clip` is false), projects it and applies the jitter noise, which leaves the vertices
+  // on a clip plane (and on those of `pinned`, in the camera frame) where they are; empty if
+  // nothing is left.
+  Ring2 ProjectRing(const Ring3& ring_in_camera, bool far_clip, std::mt19937_64& rng,
+                    const std::vector<ClipPlane>& pinned) const;
   void DrawCar(const Pose& pose, const CarBox& car, std::mt19937_64& rng, LabelImage* image) const;
   void DrawFalseBlobs(std::mt19937_64& rng, LabelImage* image) const;
 

@@ -3,8 +3,11 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstdlib>
+#include <filesystem>
 #include <optional>
 #include <random>
+#include <string>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -12,6 +15,7 @@
 #include "clients/vehicle_sim/sensors/landmark_observer.h"
 #include "clients/vehicle_sim/sensors/sensors_test_util.h"
 #include "clients/vehicle_sim/world/geometry.h"
+#include "clients/vehicle_sim/world/osm_world.h"
 
 namespace semedge::vehicle_sim {
 namespace {
@@ -115,12 +119,14 @@ struct TruthComparison {
 };
 
 // Compares every `stride`-th pixel with the surface its centre sees within `max_depth_m`.
+// With `report`, the first wrong pixels are test failures.
 TruthComparison CompareWithTruth(const World& world,
                                  const LabelRenderer& renderer,
                                  const geo::Rigid3d& enu_from_camera,
                                  const LabelImage& image,
                                  int stride,
-                                 double max_depth_m) {
+                                 double max_depth_m,
+                                 bool report = true) {
   TruthComparison result;
   const PinholeCamera& camera = renderer.camera();
   for (int row = stride / 2; row < camera.height_px(); row += stride) {
@@ -141,7 +147,7 @@ TruthComparison CompareWithTruth(const World& world,
         near_edge |= nearby && TruthAt(world, nearby->head<2>()) == rendered;
       }
       ++(near_edge ? result.near_edge : result.wrong);
-      if (!near_edge && result.wrong <= 10) {
+      if (report && !near_edge && result.wrong <= 10) {
         ADD_FAILURE() << "pixel (" << col << ", " << row << ") rendered " << static_cast<int>(rendered)
                       << ", ground at " << hit->transpose() << " is "
                       << static_cast<int>(TruthAt(world, hit->head<2>()));
@@ -213,6 +219,62 @@ TEST(LabelRenderer, ExactImageMatchesTheSurfaceSeenThroughEachPixel) {
   ExpectExactImageMatchesTruth(flat, CameraOnLane(flat, main_street, 10.0), 8);
   const Lane& edge_street = LaneNear(flat, {100.0, -150.0}, RoadClass::kResidential, 50.0);
   ExpectExactImageMatchesTruth(flat, CameraOnLane(flat, edge_street, 10.0), 8);
+}
+
+// The shared extract, from SEMEDGE_SHARED_DIR or the build's default.
+std::string VaduzExtract() {
+  const char* env = std::getenv("SEMEDGE_SHARED_DIR");
+  const std::string shared = env != nullptr ? env : SEMEDGE_SHARED_DIR_DEFAULT;
+  return shared + "/data/osm/liechtenstein-2013-08-03.osm.pbf";
+}
+
+TEST(LabelRenderer, VaduzBetweenItsSlopesLooksAsTheSurfaceDoes) {
+  // Vaduz lies in a valley: its drivable-area rings reach up the slopes to either side, so
+  // that the pieces of a ring clipped to the view are far apart in height. Joined by
+  // straight chords instead of along the ground, they swapped road and background (and the
+  // sky) in about one image in a hundred of the standard scenario's seed 2.
+  const std::string path = VaduzExtract();
+  if (!std::filesystem::exists(path)) {
+    GTEST_SKIP() << "OSM extract not found at " << path << " (set SEMEDGE_SHARED_DIR)";
+  }
+  absl::StatusOr<World> world = OsmWorld(path, GeoBox{9.51, 47.13, 9.53, 47.15}, OsmWorldLoader::Options(), /*seed=*/2);
+  ASSERT_TRUE(world.ok()) << world.status();
+  const LabelRenderer renderer = MakeRenderer(*world, LabelRenderer::ExactOptions());
+  const PinholeCamera& camera = renderer.camera();
+  int views = 0;
+  int views_wrong = 0;
+  int64_t compared = 0;
+  int64_t wrong = 0;
+  for (const Lane& lane : world->lanes()) {
+    if (lane.id.value % 3 != 0 || PolylineLength(lane.centerline_in_enu) < 30.0) continue;
+    const geo::Rigid3d pose = CameraOnLane(*world, lane, 15.0);
+    std::mt19937_64 rng(1);
+    const LabelImage image = renderer.Render(pose, {}, rng);
+    const TruthComparison comparison = CompareWithTruth(*world, renderer, pose, image, 16, 40.0, /*report=*/false);
+    // What no ray meets within the range (the sky above all) is background.
+    int sky_wrong = 0;
+    for (int row = 0; row < camera.height_px(); row += 16) {
+      for (int col = 0; col < camera.width_px(); col += 16) {
+        const Eigen::Vector2d center_px = PinholeCamera::PixelCenter(col, row);
+        if (GroundHit(*world, camera, pose, center_px, 2.0 * renderer.options().max_range_m)) continue;
+        sky_wrong += LabelAt(image, col, row) != LabelClass::kBackground ? 1 : 0;
+      }
+    }
+    ++views;
+    compared += comparison.compared;
+    wrong += comparison.wrong + sky_wrong;
+    // A few pixels may differ where a crest hides the ground behind it.
+    if (sky_wrong > 0 || comparison.wrong > comparison.compared / 50) {
+      ++views_wrong;
+      ADD_FAILURE() << "lane " << lane.id.value << ": " << comparison.wrong << " of " << comparison.compared
+                    << " ground samples and " << sky_wrong << " sky samples wrong";
+    }
+  }
+  RecordProperty("views", views);
+  RecordProperty("wrong_samples", static_cast<int>(wrong));
+  EXPECT_GT(views, 100);
+  EXPECT_GT(compared, views * 100);
+  EXPECT_EQ(views_wrong, 0);
 }
 
 TEST(LabelRenderer, GroundStraightAheadOnTheLaneIsDrivable) {
@@ -422,9 +484,15 @@ TEST(LabelRenderer, JitterMovesOnlyBoundaries) {
   EXPECT_EQ(jittered.num_markings_drawn, exact.num_markings_drawn);
   const cv::Mat changed = jittered.labels != exact.labels;
   EXPECT_GT(cv::countNonZero(changed), 50);
-  // A changed pixel has a pixel of another label within 3 px (6 sigma) in the exact image.
+  // A changed pixel has a pixel of another label within 3 px (6 sigma) in the exact image;
+  // except on the horizon (level camera: the row through cy), where the ground ahead is
+  // seen edge on (the hills rise to the camera's height near the range): boundaries there
+  // run nearly along the rows, and a fraction of a pixel moves their row crossings sideways
+  // by many pixels.
+  const int horizon_row = static_cast<int>(std::floor(MakeRenderer(world, options).camera().cy_px()));
   int far_from_edge = 0;
   for (int row = 0; row < changed.rows; ++row) {
+    if (std::abs(row - horizon_row) <= 1) continue;
     for (int col = 0; col < changed.cols; ++col) {
       if (!changed.at<uint8_t>(row, col)) continue;
       const uint8_t label = exact.labels.at<uint8_t>(row, col);
