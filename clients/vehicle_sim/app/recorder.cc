@@ -185,6 +185,9 @@ class SessionRecorder {
 
     GpsModel gps(options_.gps, rng());
     OdometryModel odometry(options_.odometry, rng());
+    // The label images draw their noise from a generator of their own, so that how many
+    // draws an image takes (with its rings' vertices) leaves the landmarks' noise as it is.
+    std::mt19937_64 render_rng(rng());
     absl::StatusOr<LabelRenderer> renderer = LabelRenderer::Create(world_, options_.calibration, options_.renderer);
     if (!renderer.ok()) return renderer.status();
     absl::StatusOr<LandmarkObserver> observer =
@@ -242,7 +245,7 @@ class SessionRecorder {
       since_upload = submap::Odometry();
       ++result.keyframes;
       stage_start = Clock::now();
-      const LabelImage labels = renderer->Render(enu_from_camera, frame.other_cars, rng);
+      const LabelImage labels = renderer->Render(enu_from_camera, frame.other_cars, render_rng);
       result.parts.render_seconds += SecondsSince(stage_start);
       stage_start = Clock::now();
       absl::StatusOr<ContourSet> contours = extractor->Extract(labels.labels);
