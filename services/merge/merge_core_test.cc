@@ -412,10 +412,10 @@ TEST_F(MergeCoreSimTest, JoinsASessionsSubmapsByTheirOdometry) {
 }
 
 TEST_F(MergeCoreSimTest, StretchesASessionWhoseOdometerReadsLong) {
-  // Session B as a frontend that took its odometer for 0.5 % longer than it is: every
+  // Session B as a frontend that took its odometer for 1 % longer than it is: every
   // submap's keyframes, landmarks and odometry scaled about its anchor (the images, and so
   // the keypoints, stay as they were). Its GPS still says how far it drove.
-  constexpr double kStretch = 1.005;
+  constexpr double kStretch = 1.01;
   std::vector<submap::Submap> stretched;
   for (const submap::Submap* original : testing::SubmapsOf(*recording_, {kSessionB})) {
     submap::Submap submap = *original;
@@ -451,16 +451,18 @@ TEST_F(MergeCoreSimTest, StretchesASessionWhoseOdometerReadsLong) {
   const Outcome held = merge(Request(submaps), 0.0);
   std::printf(
       "B's scale over A's: as recorded %.5f, stretched %.5f (expected %.5f)\n"
-      "relative error B vs A, stretched: scale estimated %s\n  held at 1 %s\n",
+      "relative error B vs A: as recorded %s\n  stretched, scale estimated %s\n"
+      "  stretched, held at 1 %s\n",
       as_recorded.scale_ratio, estimated.scale_ratio, as_recorded.scale_ratio / kStretch,
-      estimated.relative.ToString().c_str(), held.relative.ToString().c_str());
+      as_recorded.relative.ToString().c_str(), estimated.relative.ToString().c_str(),
+      held.relative.ToString().c_str());
   // The closures along the shared road find the stretch beside the drives' own scale errors
-  // (measured: 0.99366 against 0.99363), and B lies on A where held scales bend B's chain
-  // of steps against A's (mean 1.9 against 3.0 cm).
+  // (measured: 0.99318 against 0.99312), and B then lies on A about as well as unstretched
+  // (mean 2.5 cm against 2.5), where held scales bend B's chain of steps against A's (3.6 cm).
   EXPECT_NEAR(estimated.scale_ratio / as_recorded.scale_ratio, 1.0 / kStretch, 0.0005);
   EXPECT_DOUBLE_EQ(held.scale_ratio, 1.0) << "held at 1: both scales stay as uploaded";
   ASSERT_GE(estimated.relative.count, 60);
-  EXPECT_LT(estimated.relative.mean_m, 0.025);
+  EXPECT_LT(estimated.relative.mean_m, 1.1 * as_recorded.relative.mean_m);
   EXPECT_LT(estimated.relative.mean_m, 0.8 * held.relative.mean_m);
 }
 
