@@ -3,6 +3,7 @@
 
 #include <unistd.h>
 
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -163,6 +164,9 @@ TEST_F(RecorderTest, OdometerScaleComesFromTheGround) {
   EXPECT_EQ(summary.ground_scaled_sessions, summary.sessions);
   EXPECT_GT(summary.ground_scale_pairs, 50 * summary.sessions);
   EXPECT_LT(summary.max_odometry_scale_error, 0.004);
+  // The bias all drives share is at most their mean error, and nonzero on noisy drives.
+  EXPECT_LE(std::abs(summary.mean_signed_odometry_scale_error), summary.mean_odometry_scale_error + 1e-12);
+  EXPECT_NE(summary.mean_signed_odometry_scale_error, 0.0);
 }
 
 // Bodies pitched by their load: the ground registration takes the road for the plane under

@@ -223,10 +223,10 @@ int Main() {
               r.mean_forward_error_100m_m, r.mean_lateral_error_100m_m, r.mean_vertical_error_100m_m);
   std::printf("  drift without GPS: mean %.2f %%, max %.2f %% of the submap length   target < 1 %%\n",
               100 * r.mean_drift_without_gps, 100 * r.max_drift_without_gps);
-  std::printf("  odometer scale error per drive: mean %.3f %%, max %.3f %% (from the ground in %d of %d drives, %d keyframe "
-              "pairs)\n",
-              100 * r.mean_odometry_scale_error, 100 * r.max_odometry_scale_error, r.ground_scaled_sessions, r.sessions,
-              r.ground_scale_pairs);
+  std::printf("  odometer scale error per drive: mean %.3f %%, max %.3f %%, signed mean %+.3f %% (from the ground in %d "
+              "of %d drives, %d keyframe pairs)\n",
+              100 * r.mean_odometry_scale_error, 100 * r.max_odometry_scale_error,
+              100 * r.mean_signed_odometry_scale_error, r.ground_scaled_sessions, r.sessions, r.ground_scale_pairs);
   // The same drives again with one thing changed, quietly and without the drift run.
   auto record_variant = [&](const char* name, const std::function<void(Recorder::Options*)>& change) {
     Recorder::Options variant = options;
@@ -300,6 +300,7 @@ int Main() {
   json.Add("drift_without_gps_max", r.max_drift_without_gps);
   json.Add("odometry_scale_error_mean", r.mean_odometry_scale_error);
   json.Add("odometry_scale_error_max", r.max_odometry_scale_error);
+  json.Add("odometry_scale_error_mean_signed", r.mean_signed_odometry_scale_error);
   json.Add("ground_scale_pairs", r.ground_scale_pairs);
   json.Add("gps_scale_odometry_scale_error_mean", gps_run->mean_odometry_scale_error);
   json.Add("gps_scale_odometry_scale_error_max", gps_run->max_odometry_scale_error);

@@ -688,9 +688,10 @@ std::string RecordSummary::BriefReport() const {
       num_100m_pairs, mean_forward_error_100m_m, mean_lateral_error_100m_m, mean_vertical_error_100m_m);
   if (max_odometry_scale_error > 0) {
     absl::StrAppendFormat(&report,
-                          "\n  odometry calibration error per drive: scale %.3f %% (mean %.3f %%), yaw-rate bias %.5f "
-                          "rad/s; scale from the ground in %d of %d drives (%d keyframe pairs)",
+                          "\n  odometry calibration error per drive: scale %.3f %% (mean %.3f %%, signed %+.3f %%), yaw-rate "
+                          "bias %.5f rad/s; scale from the ground in %d of %d drives (%d keyframe pairs)",
                           100 * max_odometry_scale_error, 100 * mean_odometry_scale_error,
+                          100 * mean_signed_odometry_scale_error,
                           max_yaw_rate_bias_error_radps, ground_scaled_sessions, sessions, ground_scale_pairs);
   }
   if (mean_body_pitch_error_rad > 0) {
@@ -835,6 +836,8 @@ absl::StatusOr<RecordSummary> Recorder::Record(const WorldSpec& spec, const Worl
                    std::abs(result->yaw_rate_bias_radps - result->true_yaw_rate_bias_radps));
       summary.mean_odometry_scale_error +=
           std::abs(result->odometry_scale - result->true_odometry_scale) / options_.sessions;
+      summary.mean_signed_odometry_scale_error +=
+          (result->odometry_scale - result->true_odometry_scale) / options_.sessions;
       summary.ground_scale_pairs += result->ground_scale_pairs;
       summary.ground_scaled_sessions += result->ground_scale_pairs > 0 ? 1 : 0;
       if (options_.estimate_body_pitch) {

@@ -80,8 +80,11 @@ struct RecordSummary {
   // Largest error of the per-drive odometry calibration: scale (unitless), yaw-rate bias.
   double max_odometry_scale_error = 0.0;
   double max_yaw_rate_bias_error_radps = 0.0;
-  // ... and the mean over the drives of the scale's error (unitless).
+  // ... and the mean over the drives of the scale's error (unitless), and of its signed
+  // value (estimated less true): what all drives share, which closures between sessions
+  // cannot take out of the map.
   double mean_odometry_scale_error = 0.0;
+  double mean_signed_odometry_scale_error = 0.0;
   // Drives whose odometer scale came from the ground (Options::ground_scale), and the
   // keyframe pairs that measured it.
   int ground_scaled_sessions = 0;
