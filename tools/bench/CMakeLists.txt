@@ -15,10 +15,10 @@ if(TARGET semedge_sim_app)
     SRCS sim_bench.cc
     LINK
       semedge::sim_app
+      semedge::sim_shared_extract
       absl::flags
       absl::flags_parse
   )
-  target_compile_definitions(semedge-bench-sim PRIVATE SEMEDGE_SHARED_DIR_DEFAULT="${SEMEDGE_SHARED_DIR}")
 
   semedge_add_executable(NAME semedge-bench-merge
     SRCS merge_bench.cc

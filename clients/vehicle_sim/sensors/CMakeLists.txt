@@ -25,6 +25,6 @@ semedge_add_test(
     polygon_raster_test.cc
   LINK
     semedge::sim_sensors
+    # The renderer is checked on the shared OSM extract too (skipped where it is absent).
+    semedge::sim_shared_extract
 )
-# The renderer is checked on the shared OSM extract too (skipped where it is absent).
-target_compile_definitions(sim_sensors_test PRIVATE SEMEDGE_SHARED_DIR_DEFAULT="${SEMEDGE_SHARED_DIR}")

@@ -269,9 +269,15 @@ Ring3 LabelRenderer::ClipToGroundWindow(const Ring3& ring_in_enu,
 
 Ring2 LabelRenderer::ProjectRing(const Ring3& ring_in_camera, bool far_clip, std::mt19937_64& rng,
                                  const std::vector<ClipPlane>& pinned) const {
-  Ring3 clipped = ClipRingToHalfSpace(ring_in_camera, Eigen::Vector3d::UnitZ(), options_.near_plane_m);
-  if (far_clip && !clipped.empty()) {
-    clipped = ClipRingToHalfSpace(clipped, -Eigen::Vector3d::UnitZ(), -options_.max_range_m);
+  // The camera's near plane, and its far one where `far_clip` is set.
+  const std::array<ClipPlane, 2> camera_planes = {
+      ClipPlane{Eigen::Vector3d::UnitZ(), options_.near_plane_m},
+      ClipPlane{-Eigen::Vector3d::UnitZ(), -options_.max_range_m},
+  };
+  const auto planes_end = camera_planes.begin() + (far_clip ? 2 : 1);
+  Ring3 clipped = ring_in_camera;
+  for (auto plane = camera_planes.begin(); plane != planes_end && !clipped.empty(); ++plane) {
+    clipped = ClipRingToHalfSpace(clipped, plane->normal, plane->offset);
   }
   Ring2 ring_px;
   if (clipped.size() < 3) return ring_px;
@@ -294,12 +300,11 @@ Ring2 LabelRenderer::ProjectRing(const Ring3& ring_in_camera, bool far_clip, std
       const double dv = normal(rng);
       offset_px = rho * offset_px + innovation * Eigen::Vector2d(du, dv);
     }
-    const double depth_m = clipped[i].z();
-    bool on_clip_plane = std::abs(depth_m - options_.near_plane_m) < kOnClipPlaneTolerance_m ||
-                         (far_clip && std::abs(depth_m - options_.max_range_m) < kOnClipPlaneTolerance_m);
-    for (const ClipPlane& plane : pinned) {
-      on_clip_plane = on_clip_plane || std::abs(plane.Distance(clipped[i])) < kOnClipPlaneTolerance_m;
-    }
+    const auto holds_vertex = [&](const ClipPlane& plane) {
+      return std::abs(plane.Distance(clipped[i])) < kOnClipPlaneTolerance_m;
+    };
+    const bool on_clip_plane = std::any_of(camera_planes.begin(), planes_end, holds_vertex) ||
+                               std::any_of(pinned.begin(), pinned.end(), holds_vertex);
     if (!on_clip_plane) ring_px[i] += offset_px;
   }
   return ring_px;

@@ -16,6 +16,7 @@
 #include "clients/vehicle_sim/sensors/sensors_test_util.h"
 #include "clients/vehicle_sim/world/geometry.h"
 #include "clients/vehicle_sim/world/osm_world.h"
+#include "clients/vehicle_sim/world/shared_extract.h"
 
 namespace semedge::vehicle_sim {
 namespace {
@@ -221,23 +222,16 @@ TEST(LabelRenderer, ExactImageMatchesTheSurfaceSeenThroughEachPixel) {
   ExpectExactImageMatchesTruth(flat, CameraOnLane(flat, edge_street, 10.0), 8);
 }
 
-// The shared extract, from SEMEDGE_SHARED_DIR or the build's default.
-std::string VaduzExtract() {
-  const char* env = std::getenv("SEMEDGE_SHARED_DIR");
-  const std::string shared = env != nullptr ? env : SEMEDGE_SHARED_DIR_DEFAULT;
-  return shared + "/data/osm/liechtenstein-2013-08-03.osm.pbf";
-}
-
 TEST(LabelRenderer, VaduzBetweenItsSlopesLooksAsTheSurfaceDoes) {
   // Vaduz lies in a valley: its drivable-area rings reach up the slopes to either side, so
   // that the pieces of a ring clipped to the view are far apart in height. Joined by
   // straight chords instead of along the ground, they swapped road and background (and the
   // sky) in about one image in a hundred of the standard scenario's seed 2.
-  const std::string path = VaduzExtract();
+  const std::string path = VaduzExtractPath();
   if (!std::filesystem::exists(path)) {
     GTEST_SKIP() << "OSM extract not found at " << path << " (set SEMEDGE_SHARED_DIR)";
   }
-  absl::StatusOr<World> world = OsmWorld(path, GeoBox{9.51, 47.13, 9.53, 47.15}, OsmWorldLoader::Options(), /*seed=*/2);
+  absl::StatusOr<World> world = OsmWorld(path, kVaduzBox, OsmWorldLoader::Options(), /*seed=*/2);
   ASSERT_TRUE(world.ok()) << world.status();
   const LabelRenderer renderer = MakeRenderer(*world, LabelRenderer::ExactOptions());
   const PinholeCamera& camera = renderer.camera();

@@ -39,9 +39,15 @@ target_compile_definitions(semedge_sim_world PRIVATE BOOST_ALLOW_DEPRECATED_HEAD
 # SEMEDGE_SHARED_DIR at run time.
 set(SEMEDGE_SHARED_DIR "${PROJECT_SOURCE_DIR}/../shared" CACHE PATH "Shared data directory")
 
+semedge_add_library(NAME sim_shared_extract
+  SRCS shared_extract.cc
+  PUBLIC_LINK semedge::sim_world
+)
+target_compile_definitions(semedge_sim_shared_extract PRIVATE
+  SEMEDGE_SHARED_DIR_DEFAULT="${SEMEDGE_SHARED_DIR}")
+
 semedge_add_test(NAME sim_world_test SRCS world_test.cc LINK semedge::sim_world TIMEOUT 120)
 semedge_add_test(NAME sim_world_geometry_test SRCS geometry_test.cc LINK semedge::sim_world)
 semedge_add_test(NAME sim_world_geojson_test SRCS geojson_test.cc LINK semedge::sim_world)
-semedge_add_test(NAME sim_osm_world_test SRCS osm_world_test.cc LINK semedge::sim_world TIMEOUT 180)
-target_compile_definitions(sim_osm_world_test PRIVATE
-  SEMEDGE_SHARED_DIR_DEFAULT="${SEMEDGE_SHARED_DIR}")
+semedge_add_test(NAME sim_osm_world_test SRCS osm_world_test.cc LINK semedge::sim_shared_extract
+  TIMEOUT 180)

@@ -7,26 +7,19 @@
 
 #include <gtest/gtest.h>
 
+#include "clients/vehicle_sim/world/shared_extract.h"
+
 namespace semedge::vehicle_sim {
 namespace {
 
-// The shared extract, from SEMEDGE_SHARED_DIR or the build's default.
-std::string VaduzExtract() {
-  const char* env = std::getenv("SEMEDGE_SHARED_DIR");
-  const std::string shared = env != nullptr ? env : SEMEDGE_SHARED_DIR_DEFAULT;
-  return shared + "/data/osm/liechtenstein-2013-08-03.osm.pbf";
-}
-
-constexpr GeoBox kVaduz{9.51, 47.13, 9.53, 47.15};
-
 TEST(OsmWorld, VaduzIsAPlausibleNetwork) {
-  const std::string path = VaduzExtract();
+  const std::string path = VaduzExtractPath();
   if (!std::filesystem::exists(path)) {
     GTEST_SKIP() << "OSM extract not found at " << path << " (set SEMEDGE_SHARED_DIR)";
   }
   OsmImportSummary import;
   absl::StatusOr<World> world =
-      OsmWorldLoader::Load(path, kVaduz, OsmWorldLoader::Options(), /*seed=*/1, &import);
+      OsmWorldLoader::Load(path, kVaduzBox, OsmWorldLoader::Options(), /*seed=*/1, &import);
   ASSERT_TRUE(world.ok()) << world.status();
   const WorldSummary& summary = world->summary();
   RecordProperty("summary", summary.BriefReport());
@@ -64,13 +57,13 @@ TEST(OsmWorld, VaduzIsAPlausibleNetwork) {
 
 TEST(OsmWorld, MissingFileIsNotFound) {
   absl::StatusOr<World> world =
-      OsmWorld("/nonexistent/none.osm.pbf", kVaduz, OsmWorldLoader::Options(), 1);
+      OsmWorld("/nonexistent/none.osm.pbf", kVaduzBox, OsmWorldLoader::Options(), 1);
   EXPECT_EQ(world.status().code(), absl::StatusCode::kNotFound);
 }
 
 TEST(OsmWorld, RejectsEmptyBox) {
   const GeoBox box{9.53, 47.13, 9.51, 47.15};
-  EXPECT_EQ(OsmWorld(VaduzExtract(), box, OsmWorldLoader::Options(), 1).status().code(),
+  EXPECT_EQ(OsmWorld(VaduzExtractPath(), box, OsmWorldLoader::Options(), 1).status().code(),
             absl::StatusCode::kInvalidArgument);
 }
 
