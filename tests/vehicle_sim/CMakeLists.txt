@@ -16,3 +16,9 @@ semedge_add_test(NAME recorder_test
     semedge::util
   TIMEOUT 600
 )
+semedge_add_test(NAME ground_scale_study_test
+  SRCS ground_scale_study_test.cc
+  LINK
+    semedge::sim_app
+  TIMEOUT 300
+)

@@ -7,6 +7,7 @@
 //   - submap-local accuracy (after aligning the anchor; over 100 m), the frontend's drift
 //     without GPS, and the odometer's scale error per drive, beside the same drives with the
 //     scale from GPS alone and with the bodies pitched against the road (load),
+//   - the ground scale's error by source on exact markings (ground_scale_study.h),
 //   - keyframes per second per core by stage, beside a baseline measured in the same run:
 //     OpenCV's findContours alone over the same kind of label images (one pass per
 //     transmitted class), the least that contour extraction costs.
@@ -27,10 +28,12 @@
 #include "absl/flags/parse.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "clients/vehicle_sim/app/ground_scale_study.h"
 #include "clients/vehicle_sim/app/recorder.h"
 #include "clients/vehicle_sim/app/world_spec.h"
 #include "clients/vehicle_sim/drive/drive_simulator.h"
 #include "clients/vehicle_sim/sensors/label_renderer.h"
+#include "clients/vehicle_sim/world/shared_extract.h"
 #include "tools/bench/bench_report.h"
 
 ABSL_FLAG(std::string, world, "auto", "auto (Vaduz where the shared extract is, else builtin), builtin or osm");
@@ -51,12 +54,9 @@ using Clock = std::chrono::steady_clock;
 // Sigma of the static body pitch of the bench's pitched drives, rad: what a change of load
 // does to a car (a few mrad), taken small.
 constexpr double kBenchBodyPitchSigmaRad = 1e-3;
-
-std::string DefaultOsmPath() {
-  const char* env = std::getenv("SEMEDGE_SHARED_DIR");
-  const std::string shared = env != nullptr ? env : SEMEDGE_SHARED_DIR_DEFAULT;
-  return shared + "/data/osm/liechtenstein-2013-08-03.osm.pbf";
-}
+// The ground scale's error by source is measured on this many drives of this length, m.
+constexpr int kStudyDrives = 6;
+constexpr double kStudyDriveLengthM = 1000.0;
 
 // Seconds per keyframe of OpenCV's findContours alone, one pass per transmitted class, on
 // label images rendered along a drive.
@@ -149,7 +149,7 @@ int Main() {
   WorldSpec spec;
   spec.seed = absl::GetFlag(FLAGS_seed);
   std::string world_kind = absl::GetFlag(FLAGS_world);
-  const std::string osm = absl::GetFlag(FLAGS_osm).empty() ? DefaultOsmPath() : absl::GetFlag(FLAGS_osm);
+  const std::string osm = absl::GetFlag(FLAGS_osm).empty() ? VaduzExtractPath() : absl::GetFlag(FLAGS_osm);
   if (world_kind == "auto") world_kind = fs::exists(osm) ? "osm" : "builtin";
   if (world_kind == "osm") {
     spec.kind = "osm";
@@ -223,10 +223,11 @@ int Main() {
               r.mean_forward_error_100m_m, r.mean_lateral_error_100m_m, r.mean_vertical_error_100m_m);
   std::printf("  drift without GPS: mean %.2f %%, max %.2f %% of the submap length   target < 1 %%\n",
               100 * r.mean_drift_without_gps, 100 * r.max_drift_without_gps);
-  std::printf("  odometer scale error per drive: mean %.3f %%, max %.3f %%, signed mean %+.3f %% (from the ground in %d "
-              "of %d drives, %d keyframe pairs)\n",
+  std::printf("  odometer scale error per drive: mean %.3f %%, max %.3f %%, signed mean %+.3f %% "
+              "(from the ground in %d of %d drives, %d keyframe pairs)\n",
               100 * r.mean_odometry_scale_error, 100 * r.max_odometry_scale_error,
-              100 * r.mean_signed_odometry_scale_error, r.ground_scaled_sessions, r.sessions, r.ground_scale_pairs);
+              100 * r.mean_signed_odometry_scale_error, r.ground_scaled_sessions, r.sessions,
+              r.ground_scale_pairs);
   // The same drives again with one thing changed, quietly and without the drift run.
   auto record_variant = [&](const char* name, const std::function<void(Recorder::Options*)>& change) {
     Recorder::Options variant = options;
@@ -269,6 +270,22 @@ int Main() {
               "(%.2fx of it with the pitch estimated)\n\n",
               100 * held_run->mean_odometry_scale_error, 100 * held_run->max_odometry_scale_error,
               held_run->mean_error_100m_m, pitched_run->mean_error_100m_m / std::max(held_run->mean_error_100m_m, 1e-9));
+
+  // Where the ground's scale goes wrong, on exact markings of drives of the same world.
+  std::fprintf(stderr, "bench-sim: the ground scale's error by source...\n");
+  const absl::StatusOr<GroundScaleBias> bias =
+      MeasureGroundScaleBias(*world, options, kStudyDrives, kStudyDriveLengthM, options.seed);
+  if (!bias.ok()) {
+    std::fprintf(stderr, "bench-sim: %s\n", std::string(bias.status().message()).c_str());
+    return 1;
+  }
+  std::printf("ground scale error by source (%d drives of %.0f m, %d keyframe pairs registered from all three; weighted\n"
+              "mean, median): the registration on the true ground %+.4f %%, %+.4f %%; the markings projected exactly\n"
+              "onto the plane under the car %+.4f %%, %+.4f %%; exact label images through the contour extractor\n"
+              "%+.4f %%, %+.4f %%\n\n",
+              kStudyDrives, kStudyDriveLengthM, bias->common_pairs, 100 * bias->true_ground.weighted_mean,
+              100 * bias->true_ground.median, 100 * bias->plane.weighted_mean, 100 * bias->plane.median,
+              100 * bias->extracted.weighted_mean, 100 * bias->extracted.median);
 
   bench::JsonReport json;
   json.AddString("world", spec.kind);
@@ -315,6 +332,10 @@ int Main() {
   json.Add("pitched_held_level_odometry_scale_error_mean", held_run->mean_odometry_scale_error);
   json.Add("pitched_held_level_odometry_scale_error_max", held_run->max_odometry_scale_error);
   json.Add("pitched_held_level_error_100m_mean_m", held_run->mean_error_100m_m);
+  json.Add("ground_scale_study_pairs", bias->common_pairs);
+  json.Add("ground_scale_error_true_ground", bias->true_ground.weighted_mean);
+  json.Add("ground_scale_error_plane", bias->plane.weighted_mean);
+  json.Add("ground_scale_error_exact_images", bias->extracted.weighted_mean);
 
   std::printf("knobs (one %.1f km drive each)       KB/km   error over 100 m (mean)   contour tolerance\n",
               absl::GetFlag(FLAGS_knob_km));

@@ -1,5 +1,6 @@
 semedge_add_library(NAME sim_app
   SRCS
+    ground_scale_study.cc
     recorder.cc
     replay.cc
     world_spec.cc

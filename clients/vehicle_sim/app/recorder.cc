@@ -157,6 +157,12 @@ int FlatGroundRow(const submap::CameraCalibration& calibration, double range_m) 
   return std::clamp(static_cast<int>(std::floor(v)), 0, calibration.height_px - 1);
 }
 
+int ContourExtractionRow(const Recorder::Options& options) {
+  const int range_row = FlatGroundRow(options.calibration, options.contour_range_m);
+  const int ground_row = FlatGroundRow(options.calibration, options.ground_contour_range_m);
+  return std::max(options.contours.first_row_px, std::min(range_row, ground_row));
+}
+
 namespace {
 
 class SessionRecorder {
@@ -196,9 +202,8 @@ class SessionRecorder {
     ContourExtractor::Options contour_options = options_.contours;
     // Extracted to the farther of the two ranges; uploaded from upload_row on.
     const int range_row = FlatGroundRow(options_.calibration, options_.contour_range_m);
-    const int ground_row = FlatGroundRow(options_.calibration, options_.ground_contour_range_m);
     const int upload_row = std::max(contour_options.first_row_px, range_row);
-    contour_options.first_row_px = std::max(contour_options.first_row_px, std::min(range_row, ground_row));
+    contour_options.first_row_px = ContourExtractionRow(options_);
     absl::StatusOr<ContourExtractor> extractor = ContourExtractor::Create(contour_options);
     if (!extractor.ok()) return extractor.status();
     const geo::Rigid3d vehicle_from_camera = options_.calibration.camera_from_vehicle.Inverse();
@@ -688,11 +693,12 @@ std::string RecordSummary::BriefReport() const {
       num_100m_pairs, mean_forward_error_100m_m, mean_lateral_error_100m_m, mean_vertical_error_100m_m);
   if (max_odometry_scale_error > 0) {
     absl::StrAppendFormat(&report,
-                          "\n  odometry calibration error per drive: scale %.3f %% (mean %.3f %%, signed %+.3f %%), yaw-rate "
-                          "bias %.5f rad/s; scale from the ground in %d of %d drives (%d keyframe pairs)",
+                          "\n  odometry calibration error per drive: scale %.3f %% (mean %.3f %%, "
+                          "signed %+.3f %%), yaw-rate bias %.5f rad/s; scale from the ground in %d of "
+                          "%d drives (%d keyframe pairs)",
                           100 * max_odometry_scale_error, 100 * mean_odometry_scale_error,
-                          100 * mean_signed_odometry_scale_error,
-                          max_yaw_rate_bias_error_radps, ground_scaled_sessions, sessions, ground_scale_pairs);
+                          100 * mean_signed_odometry_scale_error, max_yaw_rate_bias_error_radps,
+                          ground_scaled_sessions, sessions, ground_scale_pairs);
   }
   if (mean_body_pitch_error_rad > 0) {
     absl::StrAppendFormat(&report, "\n  body pitch error per drive: mean %.3f mrad, max %.3f mrad",

@@ -200,4 +200,9 @@ class Recorder {
 // range of 0: the whole image).
 int FlatGroundRow(const submap::CameraCalibration& calibration, double range_m);
 
+// The first image row the recorder extracts contours from: that of the farther of
+// Options::contour_range_m and Options::ground_contour_range_m, never above
+// Options::contours.first_row_px.
+int ContourExtractionRow(const Recorder::Options& options);
+
 }  // namespace semedge::vehicle_sim

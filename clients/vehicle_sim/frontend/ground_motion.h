@@ -7,13 +7,16 @@
 // 1-2 % off) brings that to about 0.1 % on the Vaduz drives (Recorder's per-drive odometry
 // calibration; scripts/bench.sh sim compares the two).
 //
-// The ground is taken as the plane z = 0 of the vehicle frame: crossfall and a constant grade
-// move points of both keyframes alike and mostly cancel in the motion. Vertical curvature does
-// not: a sag or crest of radius R moves the motion between keyframes by about 3 d^2 / (2 h R)
-// of it at distance d (2 % at 12 m for the built-in town's hills, 8 m over 150 m), which
-// Options::max_range_m only limits; over hilly drives the ground scale is no closer than GPS
-// alone. Lines along the road say nothing about the motion along it; the ends of dashes, stop
-// lines and crosswalk bars do, and the estimate's forward_sigma_m says how well they did.
+// The ground is taken as the plane z = 0 of the vehicle frame. A marking z below it looks
+// nearer by z / h of its distance (h the camera's height) in both keyframes, which shortens
+// the motion between them by z / h: 0.07 % per mm at 1.4 m, so that the plane under the car
+// is what limits the scale (ground_scale_study.h measures it: a tenth of a percent either
+// way on the simulated worlds, where the registration on the true ground is unbiased).
+// Vertical curvature adds to it: a sag or crest of radius R moves the motion between
+// keyframes by about 3 d^2 / (2 h R) of it at distance d (2 % at 12 m for the built-in
+// town's hills, 8 m over 150 m), which Options::max_range_m only limits. Lines along the
+// road say nothing about the motion along it; the ends of dashes, stop lines and crosswalk
+// bars do, and the estimate's forward_sigma_m says how well they did.
 //
 // Example:
 //   const GroundMotion ground(calibration, GroundMotion::Options());
