@@ -1,5 +1,6 @@
 semedge_add_library(NAME slam
   SRCS
+    cost_functors.cc
     nested_dissection.cc
     pose_parameters.cc
     solve.cc

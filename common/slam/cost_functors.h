@@ -2,7 +2,9 @@
 
 // Cost functors for mapping with a pinhole camera, wheel odometry and GPS: the factors of
 // the per-submap optimization and of the multi-session merge (paper III.A and III.B).
-// Every functor is templated for ceres::AutoDiffCostFunction and has a static Create().
+// Every functor is templated for ceres::AutoDiffCostFunction and has a static Create()
+// (ReprojectionCostFunctor's gives ReprojectionCostFunction, the same residual with its
+// Jacobians in closed form).
 // Poses enter as the two blocks of common/slam/pose_parameters.h: the
 // rotation of world_from_vehicle as an Eigen quaternion (x, y, z, w), then its translation
 // in metres. Residuals are whitened (divided by their standard deviations), so robust loss
@@ -18,6 +20,7 @@
 #include <cmath>
 
 #include <ceres/autodiff_cost_function.h>
+#include <ceres/sized_cost_function.h>
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
@@ -45,13 +48,13 @@ class ReprojectionCostFunctor {
         keypoint_px_(keypoint_px),
         inverse_sigma_px_(1.0 / sigma_px) {}
 
+  // A ReprojectionCostFunction: every bundle adjustment evaluates this residual for each of
+  // its observations in every iteration, and automatic differentiation of it costs several
+  // times what its Jacobians in closed form do.
   static ceres::CostFunction* Create(const PinholeIntrinsics& intrinsics,
                                      const geo::Rigid3d& camera_from_vehicle,
                                      const Eigen::Vector2d& keypoint_px,
-                                     double sigma_px) {
-    return new ceres::AutoDiffCostFunction<ReprojectionCostFunctor, 2, 4, 3, 3>(
-        new ReprojectionCostFunctor(intrinsics, camera_from_vehicle, keypoint_px, sigma_px));
-  }
+                                     double sigma_px);
 
   template <typename T>
   bool operator()(const T* world_from_vehicle_rotation,
@@ -78,11 +81,26 @@ class ReprojectionCostFunctor {
   }
 
  private:
+  friend class ReprojectionCostFunction;
+
   PinholeIntrinsics intrinsics_;
   Eigen::Matrix3d camera_from_vehicle_rotation_;
   Eigen::Vector3d camera_from_vehicle_translation_;
   Eigen::Vector2d keypoint_px_;
   double inverse_sigma_px_;
+};
+
+// ReprojectionCostFunctor's residual, with the Jacobians of the same expression derived by
+// hand (the rotation as Eigen applies a quaternion to a vector, exact for the unit
+// quaternions of the manifold). Tests hold it to automatic differentiation of the functor.
+class ReprojectionCostFunction final : public ceres::SizedCostFunction<2, 4, 3, 3> {
+ public:
+  explicit ReprojectionCostFunction(const ReprojectionCostFunctor& functor) : functor_(functor) {}
+
+  bool Evaluate(double const* const* parameters, double* residuals, double** jacobians) const override;
+
+ private:
+  ReprojectionCostFunctor functor_;
 };
 
 // Error of the relative pose of two poses against a measured a_from_b (a loop closure, a

@@ -5,6 +5,7 @@
 #include <random>
 #include <vector>
 
+#include <ceres/autodiff_cost_function.h>
 #include <ceres/numeric_diff_cost_function.h>
 #include <gtest/gtest.h>
 
@@ -59,6 +60,43 @@ TEST(ReprojectionCostFunctor, JacobiansMatchNumericDerivatives) {
     ExpectSameJacobians(*analytic, numeric,
                         {pose.rotation(), pose.translation(), point_in_world.data()});
   }
+}
+
+TEST(ReprojectionCostFunctor, ClosedFormJacobiansMatchAutomaticDifferentiation) {
+  // Create's Jacobians are derived by hand; automatic differentiation of the functor holds
+  // them to rounding, over poses and points in every direction.
+  RandomPoses random(2);
+  const PinholeIntrinsics intrinsics{810.0, 790.0, 641.0, 362.0};
+  for (int trial = 0; trial < 5 * kTrials; ++trial) {
+    const geo::Rigid3d camera_from_vehicle = random.Pose(1.5);
+    PoseParameters pose = PoseParameters::FromRigid(random.Pose(50.0));
+    const geo::Rigid3d world_from_camera = pose.ToRigid() * camera_from_vehicle.Inverse();
+    Eigen::Vector3d point_in_world =
+        world_from_camera * Eigen::Vector3d(random.Uniform(-20, 20), random.Uniform(-10, 10),
+                                            random.Uniform(0.5, 60.0));
+    const Eigen::Vector2d keypoint_px(random.Uniform(0, 1280), random.Uniform(0, 720));
+    const double sigma_px = random.Uniform(0.3, 2.0);
+    std::unique_ptr<ceres::CostFunction> closed_form(
+        ReprojectionCostFunctor::Create(intrinsics, camera_from_vehicle, keypoint_px, sigma_px));
+    ceres::AutoDiffCostFunction<ReprojectionCostFunctor, 2, 4, 3, 3> automatic(
+        new ReprojectionCostFunctor(intrinsics, camera_from_vehicle, keypoint_px, sigma_px));
+    ExpectSameJacobians(*closed_form, automatic,
+                        {pose.rotation(), pose.translation(), point_in_world.data()},
+                        /*tolerance=*/1e-11);
+  }
+}
+
+TEST(ReprojectionCostFunctor, ClosedFormRejectsPointsBehindTheCamera) {
+  const PinholeIntrinsics intrinsics{800.0, 800.0, 640.0, 360.0};
+  const geo::Rigid3d camera_from_vehicle(Eigen::Quaterniond(0.5, 0.5, -0.5, 0.5),
+                                         Eigen::Vector3d(0.0, 1.4, 0.0));
+  PoseParameters pose;
+  Eigen::Vector3d behind(-10.0, 0.0, 1.4);
+  std::unique_ptr<ceres::CostFunction> closed_form(
+      ReprojectionCostFunctor::Create(intrinsics, camera_from_vehicle, {640.0, 360.0}, 0.5));
+  double* parameters[] = {pose.rotation(), pose.translation(), behind.data()};
+  double residuals[2];
+  EXPECT_FALSE(closed_form->Evaluate(parameters, residuals, nullptr));
 }
 
 TEST(ReprojectionCostFunctor, ZeroAtTheTrueProjectionAndScaledBySigma) {

@@ -7,7 +7,9 @@
 // added, and (--compare_ordering) the largest merge again without the nested dissection
 // ordering. Prints seconds per tile, keyframes per second, peak memory per merge and the
 // growth against the one-session merge of the same run: the cost per keyframe relative to it
-// (1.0 is linear growth) and the exponent between neighbouring session counts.
+// (1.0 is linear growth) and the exponent between neighbouring session counts. Also the
+// bundle adjustment's reprojection residual with its Jacobians in closed form (what the merge
+// uses) against automatic differentiation of the same functor, per evaluation.
 // Figures also go to --out as JSON.
 
 #include <unistd.h>
@@ -17,10 +19,16 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <map>
+#include <memory>
+#include <random>
 #include <set>
 #include <string>
+#include <utility>
 #include <vector>
+
+#include <ceres/autodiff_cost_function.h>
 
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
@@ -30,6 +38,8 @@
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "clients/vehicle_sim/app/world_spec.h"
+#include "common/slam/cost_functors.h"
+#include "common/slam/pose_parameters.h"
 #include "common/submap/submap_geometry.h"
 #include "services/merge/merge_test_util.h"
 #include "services/merge/tile_merger.h"
@@ -79,6 +89,7 @@ struct Run {
   // Above the resident set before the merge.
   double added_mib = 0.0;
   int closures = 0;
+  int observations = 0;
   bool success = false;
   // Seconds by stage (MergeSummary).
   double prepare_s = 0.0, matching_s = 0.0, pose_graph_s = 0.0, bundle_s = 0.0;
@@ -107,6 +118,7 @@ Run Merge(const MergeCore& core,
   }
   run.keyframes = result->summary.num_keyframes;
   run.closures = result->summary.num_closures_accepted;
+  run.observations = result->summary.num_observations;
   run.success = result->summary.success;
   run.prepare_s = result->summary.prepare_seconds;
   run.matching_s = result->summary.matching_seconds;
@@ -115,6 +127,63 @@ Run Merge(const MergeCore& core,
   run.bundle_iterations = result->summary.bundle_iterations;
   if (kept != nullptr) *kept = std::move(*result);
   return run;
+}
+
+// Nanoseconds per evaluation of the reprojection residual with all its Jacobians, closed form
+// (slam::ReprojectionCostFunctor::Create) and by automatic differentiation of the functor, at
+// the same camera poses and points (in front of a camera on the vehicle, as the bundle
+// adjustment's): the fastest of a few interleaved passes each.
+std::pair<double, double> ReprojectionNanoseconds() {
+  constexpr int kPoints = 4096;
+  constexpr int kRepeats = 25;
+  constexpr int kPasses = 5;
+  std::mt19937 random(7);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  std::uniform_real_distribution<double> uniform(-1.0, 1.0);
+  const slam::PinholeIntrinsics intrinsics{800.0, 800.0, 640.0, 360.0};
+  const geo::Rigid3d camera_from_vehicle(Eigen::Quaterniond(0.5, 0.5, -0.5, 0.5),
+                                         Eigen::Vector3d(0.0, 1.4, -1.5));
+  std::vector<slam::PoseParameters> poses;
+  std::vector<Eigen::Vector3d> points;
+  for (int i = 0; i < kPoints; ++i) {
+    const geo::Rigid3d world_from_vehicle(
+        Eigen::Quaterniond(Eigen::AngleAxisd(M_PI * uniform(random), Eigen::Vector3d::UnitZ())),
+        Eigen::Vector3d(100 * normal(random), 100 * normal(random), normal(random)));
+    poses.push_back(slam::PoseParameters::FromRigid(world_from_vehicle));
+    const Eigen::Vector3d in_camera(10 * uniform(random), 3 * uniform(random),
+                                    25 + 20 * uniform(random));
+    points.push_back(world_from_vehicle * (camera_from_vehicle.Inverse() * in_camera));
+  }
+  const Eigen::Vector2d keypoint_px(650.0, 350.0);
+  const std::unique_ptr<ceres::CostFunction> closed_form(
+      slam::ReprojectionCostFunctor::Create(intrinsics, camera_from_vehicle, keypoint_px, 0.5));
+  const ceres::AutoDiffCostFunction<slam::ReprojectionCostFunctor, 2, 4, 3, 3> automatic(
+      new slam::ReprojectionCostFunctor(intrinsics, camera_from_vehicle, keypoint_px, 0.5));
+  const auto pass = [&](const ceres::CostFunction& cost) {
+    double residuals[2];
+    double jacobian_rotation[8], jacobian_translation[6], jacobian_point[6];
+    double* jacobians[] = {jacobian_rotation, jacobian_translation, jacobian_point};
+    double checksum = 0.0;
+    const Clock::time_point start = Clock::now();
+    for (int repeat = 0; repeat < kRepeats; ++repeat) {
+      for (int i = 0; i < kPoints; ++i) {
+        double* parameters[] = {poses[i].rotation(), poses[i].translation(), points[i].data()};
+        if (cost.Evaluate(parameters, residuals, jacobians)) {
+          checksum += residuals[0] + jacobian_point[0];
+        }
+      }
+    }
+    const double ns =
+        std::chrono::duration<double, std::nano>(Clock::now() - start).count() / (kRepeats * kPoints);
+    return std::isfinite(checksum) ? ns : std::nan("");
+  };
+  double best_closed = std::numeric_limits<double>::infinity();
+  double best_automatic = std::numeric_limits<double>::infinity();
+  for (int p = 0; p < kPasses; ++p) {
+    best_closed = std::min(best_closed, pass(*closed_form));
+    best_automatic = std::min(best_automatic, pass(automatic));
+  }
+  return {best_closed, best_automatic};
 }
 
 int Main() {
@@ -298,6 +367,15 @@ int Main() {
                 all, all - 1, incremental.seconds, incremental.keyframes / incremental.seconds,
                 incremental.seconds / last.seconds);
   }
+  const auto [closed_form_ns, automatic_ns] = ReprojectionNanoseconds();
+  std::printf("  reprojection residual with its Jacobians: closed form %.0f ns, automatic "
+              "differentiation %.0f ns per evaluation (%.2fx the time); at %d sessions %d "
+              "observations per bundle iteration: %.0f against %.0f ms\n",
+              closed_form_ns, automatic_ns, closed_form_ns / automatic_ns, last.sessions, last.observations,
+              1e-6 * closed_form_ns * last.observations, 1e-6 * automatic_ns * last.observations);
+  report.Add("reprojection_closed_form_ns", closed_form_ns);
+  report.Add("reprojection_automatic_ns", automatic_ns);
+  report.Add("reprojection_closed_form_vs_automatic", closed_form_ns / automatic_ns);
   report.AddString("tile", tile.ToString());
   report.AddRaw("runs", "[" + absl::StrJoin(rows, ", ") + "]");
   report.Add("growth_exponent", growth);
