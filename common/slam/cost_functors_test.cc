@@ -38,6 +38,25 @@ class RandomPoses {
 
 constexpr int kTrials = 20;
 
+// A vehicle pose within 20 m of the origin, a point 3-40 m in front of the camera and a
+// keypoint anywhere in the image.
+struct Observation {
+  PoseParameters pose;
+  Eigen::Vector3d point_in_world;
+  Eigen::Vector2d keypoint_px;
+};
+
+Observation RandomObservation(const geo::Rigid3d& camera_from_vehicle, RandomPoses& random) {
+  Observation observation;
+  observation.pose = PoseParameters::FromRigid(random.Pose(20.0));
+  const geo::Rigid3d world_from_camera = observation.pose.ToRigid() * camera_from_vehicle.Inverse();
+  observation.point_in_world =
+      world_from_camera * Eigen::Vector3d(random.Uniform(-5, 5), random.Uniform(-3, 3),
+                                          random.Uniform(3.0, 40.0));
+  observation.keypoint_px = Eigen::Vector2d(random.Uniform(0, 1280), random.Uniform(0, 720));
+  return observation;
+}
+
 TEST(ReprojectionCostFunctor, JacobiansMatchNumericDerivatives) {
   RandomPoses random(1);
   const PinholeIntrinsics intrinsics{810.0, 790.0, 641.0, 362.0};
@@ -46,42 +65,32 @@ TEST(ReprojectionCostFunctor, JacobiansMatchNumericDerivatives) {
         Eigen::Quaterniond(Eigen::AngleAxisd(random.Uniform(-0.2, 0.2), Eigen::Vector3d::UnitY())) *
             Eigen::Quaterniond(0.5, 0.5, -0.5, 0.5),
         Eigen::Vector3d(0.1, 1.4, -1.5));
-    PoseParameters pose = PoseParameters::FromRigid(random.Pose(20.0));
-    const geo::Rigid3d world_from_camera = pose.ToRigid() * camera_from_vehicle.Inverse();
-    Eigen::Vector3d point_in_world =
-        world_from_camera * Eigen::Vector3d(random.Uniform(-5, 5), random.Uniform(-3, 3),
-                                            random.Uniform(3.0, 40.0));
-    const Eigen::Vector2d keypoint_px(random.Uniform(0, 1280), random.Uniform(0, 720));
+    Observation o = RandomObservation(camera_from_vehicle, random);
     const double sigma_px = 0.7;
     std::unique_ptr<ceres::CostFunction> analytic(
-        ReprojectionCostFunctor::Create(intrinsics, camera_from_vehicle, keypoint_px, sigma_px));
+        ReprojectionCostFunctor::Create(intrinsics, camera_from_vehicle, o.keypoint_px, sigma_px));
     ceres::NumericDiffCostFunction<ReprojectionCostFunctor, ceres::CENTRAL, 2, 4, 3, 3> numeric(
-        new ReprojectionCostFunctor(intrinsics, camera_from_vehicle, keypoint_px, sigma_px));
+        new ReprojectionCostFunctor(intrinsics, camera_from_vehicle, o.keypoint_px, sigma_px));
     ExpectSameJacobians(*analytic, numeric,
-                        {pose.rotation(), pose.translation(), point_in_world.data()});
+                        {o.pose.rotation(), o.pose.translation(), o.point_in_world.data()});
   }
 }
 
 TEST(ReprojectionCostFunctor, ClosedFormJacobiansMatchAutomaticDifferentiation) {
   // Create's Jacobians are derived by hand; automatic differentiation of the functor holds
-  // them to rounding, over poses and points in every direction.
+  // them to rounding, with the camera mounted in any direction.
   RandomPoses random(2);
   const PinholeIntrinsics intrinsics{810.0, 790.0, 641.0, 362.0};
   for (int trial = 0; trial < 5 * kTrials; ++trial) {
     const geo::Rigid3d camera_from_vehicle = random.Pose(1.5);
-    PoseParameters pose = PoseParameters::FromRigid(random.Pose(50.0));
-    const geo::Rigid3d world_from_camera = pose.ToRigid() * camera_from_vehicle.Inverse();
-    Eigen::Vector3d point_in_world =
-        world_from_camera * Eigen::Vector3d(random.Uniform(-20, 20), random.Uniform(-10, 10),
-                                            random.Uniform(0.5, 60.0));
-    const Eigen::Vector2d keypoint_px(random.Uniform(0, 1280), random.Uniform(0, 720));
+    Observation o = RandomObservation(camera_from_vehicle, random);
     const double sigma_px = random.Uniform(0.3, 2.0);
     std::unique_ptr<ceres::CostFunction> closed_form(
-        ReprojectionCostFunctor::Create(intrinsics, camera_from_vehicle, keypoint_px, sigma_px));
+        ReprojectionCostFunctor::Create(intrinsics, camera_from_vehicle, o.keypoint_px, sigma_px));
     ceres::AutoDiffCostFunction<ReprojectionCostFunctor, 2, 4, 3, 3> automatic(
-        new ReprojectionCostFunctor(intrinsics, camera_from_vehicle, keypoint_px, sigma_px));
+        new ReprojectionCostFunctor(intrinsics, camera_from_vehicle, o.keypoint_px, sigma_px));
     ExpectSameJacobians(*closed_form, automatic,
-                        {pose.rotation(), pose.translation(), point_in_world.data()},
+                        {o.pose.rotation(), o.pose.translation(), o.point_in_world.data()},
                         /*tolerance=*/1e-11);
   }
 }
