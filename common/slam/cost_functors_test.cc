@@ -78,12 +78,17 @@ TEST(ReprojectionCostFunctor, JacobiansMatchNumericDerivatives) {
 
 TEST(ReprojectionCostFunctor, ClosedFormJacobiansMatchAutomaticDifferentiation) {
   // Create's Jacobians are derived by hand; automatic differentiation of the functor holds
-  // them to rounding, with the camera mounted in any direction.
+  // them to rounding, with the camera mounted in any direction. Every other trial scales the
+  // quaternion off the unit sphere: the ambient Jacobian must be that of the same formula
+  // there too, not only where the manifold keeps it.
   RandomPoses random(2);
   const PinholeIntrinsics intrinsics{810.0, 790.0, 641.0, 362.0};
   for (int trial = 0; trial < 5 * kTrials; ++trial) {
     const geo::Rigid3d camera_from_vehicle = random.Pose(1.5);
     Observation o = RandomObservation(camera_from_vehicle, random);
+    if (trial % 2 == 1) {
+      Eigen::Map<Eigen::Vector4d>(o.pose.rotation()) *= random.Uniform(0.7, 1.3);
+    }
     const double sigma_px = random.Uniform(0.3, 2.0);
     std::unique_ptr<ceres::CostFunction> closed_form(
         ReprojectionCostFunctor::Create(intrinsics, camera_from_vehicle, o.keypoint_px, sigma_px));
@@ -95,17 +100,52 @@ TEST(ReprojectionCostFunctor, ClosedFormJacobiansMatchAutomaticDifferentiation) 
   }
 }
 
-TEST(ReprojectionCostFunctor, ClosedFormRejectsPointsBehindTheCamera) {
-  const PinholeIntrinsics intrinsics{800.0, 800.0, 640.0, 360.0};
+TEST(ReprojectionCostFunctor, ClosedFormFillsOnlyTheJacobiansAskedFor) {
+  RandomPoses random(3);
+  const PinholeIntrinsics intrinsics{810.0, 790.0, 641.0, 362.0};
   const geo::Rigid3d camera_from_vehicle(Eigen::Quaterniond(0.5, 0.5, -0.5, 0.5),
-                                         Eigen::Vector3d(0.0, 1.4, 0.0));
+                                         Eigen::Vector3d(0.0, 1.4, -1.5));
+  Observation o = RandomObservation(camera_from_vehicle, random);
+  std::unique_ptr<ceres::CostFunction> closed_form(
+      ReprojectionCostFunctor::Create(intrinsics, camera_from_vehicle, o.keypoint_px, 0.5));
+  double* parameters[] = {o.pose.rotation(), o.pose.translation(), o.point_in_world.data()};
+  double residuals[2];
+  double rotation[8], translation[6], point[6];
+  double* all[] = {rotation, translation, point};
+  ASSERT_TRUE(closed_form->Evaluate(parameters, residuals, all));
+  double point_only[6];
+  double* some[] = {nullptr, nullptr, point_only};
+  double residuals_again[2];
+  ASSERT_TRUE(closed_form->Evaluate(parameters, residuals_again, some));
+  for (int i = 0; i < 6; ++i) EXPECT_EQ(point_only[i], point[i]);
+  EXPECT_EQ(residuals_again[0], residuals[0]);
+  EXPECT_EQ(residuals_again[1], residuals[1]);
+}
+
+TEST(ReprojectionCostFunctor, ClosedFormRejectsPointsBehindAndAtTheCamera) {
+  const PinholeIntrinsics intrinsics{800.0, 800.0, 640.0, 360.0};
+  // Camera looking along the vehicle's x axis, at the vehicle's origin.
+  const geo::Rigid3d camera_from_vehicle(Eigen::Quaterniond(0.5, 0.5, -0.5, 0.5),
+                                         Eigen::Vector3d::Zero());
   PoseParameters pose;
-  Eigen::Vector3d behind(-10.0, 0.0, 1.4);
   std::unique_ptr<ceres::CostFunction> closed_form(
       ReprojectionCostFunctor::Create(intrinsics, camera_from_vehicle, {640.0, 360.0}, 0.5));
-  double* parameters[] = {pose.rotation(), pose.translation(), behind.data()};
+  const ReprojectionCostFunctor functor(intrinsics, camera_from_vehicle, {640.0, 360.0}, 0.5);
+  // Behind the camera, and in front of it but nearer than kMinReprojectionDepthM.
+  for (const double depth_m : {-10.0, 0.5 * kMinReprojectionDepthM}) {
+    Eigen::Vector3d point(depth_m, 0.1, 0.0);
+    double* parameters[] = {pose.rotation(), pose.translation(), point.data()};
+    double residuals[2];
+    double rotation[8], translation[6], jacobian_point[6];
+    double* jacobians[] = {rotation, translation, jacobian_point};
+    EXPECT_FALSE(closed_form->Evaluate(parameters, residuals, nullptr)) << depth_m;
+    EXPECT_FALSE(closed_form->Evaluate(parameters, residuals, jacobians)) << depth_m;
+    EXPECT_FALSE(functor(pose.rotation(), pose.translation(), point.data(), residuals)) << depth_m;
+  }
+  Eigen::Vector3d just_beyond(2.0 * kMinReprojectionDepthM, 0.0, 0.0);
+  double* parameters[] = {pose.rotation(), pose.translation(), just_beyond.data()};
   double residuals[2];
-  EXPECT_FALSE(closed_form->Evaluate(parameters, residuals, nullptr));
+  EXPECT_TRUE(closed_form->Evaluate(parameters, residuals, nullptr));
 }
 
 TEST(ReprojectionCostFunctor, ZeroAtTheTrueProjectionAndScaledBySigma) {

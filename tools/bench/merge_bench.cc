@@ -14,6 +14,7 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -369,8 +370,8 @@ int Main() {
   }
   const auto [closed_form_ns, automatic_ns] = ReprojectionNanoseconds();
   std::printf("  reprojection residual with its Jacobians: closed form %.0f ns, automatic "
-              "differentiation %.0f ns per evaluation (%.2fx the time); at %d sessions %d "
-              "observations per bundle iteration: %.0f against %.0f ms\n",
+              "differentiation %.0f ns per evaluation (%.2fx the time); at %d sessions one "
+              "evaluation of the first bundle round's %d observations: %.0f against %.0f ms\n",
               closed_form_ns, automatic_ns, closed_form_ns / automatic_ns, last.sessions, last.observations,
               1e-6 * closed_form_ns * last.observations, 1e-6 * automatic_ns * last.observations);
   report.Add("reprojection_closed_form_ns", closed_form_ns);
