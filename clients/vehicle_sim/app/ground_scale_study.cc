@@ -74,24 +74,6 @@ std::vector<std::pair<std::vector<size_t>, bool>> VisibleRuns(const std::vector<
   return runs;
 }
 
-// The ground polylines of points in the vehicle frame, cut where they leave the range.
-void AddInRange(submap::SemanticClass semantic_class, const std::vector<Eigen::Vector2d>& points, bool closed,
-                const GroundMotion::Options& options, std::vector<GroundPolyline>* out) {
-  GroundPolyline piece;
-  piece.semantic_class = semantic_class;
-  piece.closed = closed;
-  for (const Eigen::Vector2d& p : points) {
-    if (p.x() >= options.min_range_m && p.x() <= options.max_range_m) {
-      piece.points_in_vehicle_m.push_back(p);
-      continue;
-    }
-    piece.closed = false;
-    if (piece.points_in_vehicle_m.size() >= 2) out->push_back(piece);
-    piece.points_in_vehicle_m.clear();
-  }
-  if (piece.points_in_vehicle_m.size() >= 2) out->push_back(std::move(piece));
-}
-
 GroundScaleBias::Source Summarize(const std::vector<double>& errors, const std::vector<double>& sigmas) {
   GroundScaleBias::Source source;
   if (errors.empty()) return source;
@@ -167,7 +149,7 @@ absl::StatusOr<GroundScaleBias> MeasureGroundScaleBias(const World& world, const
         const std::vector<Eigen::Vector3d> outline = OutlineOnGround(world, marking.outline_in_enu);
         std::vector<bool> visible(outline.size());
         std::vector<Eigen::Vector2d> pixels(outline.size());
-        std::vector<Eigen::Vector2d> in_vehicle(outline.size());
+        std::vector<std::optional<Eigen::Vector2d>> in_vehicle(outline.size());
         for (size_t k = 0; k < outline.size(); ++k) {
           in_vehicle[k] = (vehicle_from_enu * outline[k]).head<2>();
           const Eigen::Vector3d in_camera = camera_from_enu * outline[k];
@@ -180,13 +162,15 @@ absl::StatusOr<GroundScaleBias> MeasureGroundScaleBias(const World& world, const
           submap::Contour contour;
           contour.semantic_class = *semantic_class;
           contour.closed = closed;
-          std::vector<Eigen::Vector2d> run_in_vehicle;
+          std::vector<std::optional<Eigen::Vector2d>> run_in_vehicle;
           for (const size_t k : run) {
             contour.points_px.push_back(pixels[k]);
             run_in_vehicle.push_back(in_vehicle[k]);
           }
           projected.push_back(std::move(contour));
-          AddInRange(*semantic_class, run_in_vehicle, closed, options.ground_motion, &views.true_ground);
+          for (GroundPolyline& piece : ground.InRange(*semantic_class, closed, run_in_vehicle)) {
+            views.true_ground.push_back(std::move(piece));
+          }
         }
       }
       views.plane = ground.Project(projected);

@@ -196,47 +196,56 @@ std::vector<GroundPolyline> GroundMotion::Project(const std::vector<submap::Cont
     if (n < 2) continue;
     std::vector<std::optional<Eigen::Vector2d>> ground(n);
     for (size_t i = 0; i < n; ++i) ground[i] = on_ground(contour.points_px[i]);
-
-    // Edges clipped to the range, joined into polylines where they meet.
-    const size_t edges = contour.closed ? n : n - 1;
-    std::vector<GroundPolyline> pieces;
-    bool open_piece = false;
-    bool all_kept = true;
-    for (size_t i = 0; i < edges; ++i) {
-      const std::optional<Eigen::Vector2d>& a = ground[i];
-      const std::optional<Eigen::Vector2d>& b = ground[(i + 1) % n];
-      Eigen::Vector2d begin = a.value_or(Eigen::Vector2d::Zero());
-      Eigen::Vector2d end = b.value_or(Eigen::Vector2d::Zero());
-      if (!a || !b || !ClipX(&begin, &end, options_.min_range_m, options_.max_range_m)) {
-        all_kept = false;
-        open_piece = false;
-        continue;
-      }
-      const bool whole = begin == *a && end == *b;
-      if (!open_piece) {
-        pieces.push_back({contour.semantic_class, false, {begin}});
-      }
-      pieces.back().points_in_vehicle_m.push_back(end);
-      all_kept = all_kept && whole;
-      // A clipped end leaves the range: the next edge starts a new piece.
-      open_piece = end == *b;
+    for (GroundPolyline& piece : InRange(contour.semantic_class, contour.closed, ground)) {
+      out.push_back(std::move(piece));
     }
-    if (contour.closed && all_kept && pieces.size() == 1) {
-      // The whole outline is in range: closed again (its last point is its first).
-      pieces.front().points_in_vehicle_m.pop_back();
-      pieces.front().closed = true;
-    } else if (contour.closed && pieces.size() > 1 && open_piece &&
-               pieces.front().points_in_vehicle_m.front() == *ground[0]) {
-      // The last piece runs into the first across the outline's starting point.
-      GroundPolyline& last = pieces.back();
-      last.points_in_vehicle_m.insert(last.points_in_vehicle_m.end(), pieces.front().points_in_vehicle_m.begin() + 1,
-                                      pieces.front().points_in_vehicle_m.end());
-      pieces.front() = std::move(last);
-      pieces.pop_back();
-    }
-    for (GroundPolyline& piece : pieces) out.push_back(std::move(piece));
   }
   return out;
+}
+
+std::vector<GroundPolyline> GroundMotion::InRange(
+    submap::SemanticClass semantic_class, bool closed,
+    const std::vector<std::optional<Eigen::Vector2d>>& ground) const {
+  const size_t n = ground.size();
+  if (n < 2) return {};
+  // Edges clipped to the range, joined into polylines where they meet.
+  const size_t edges = closed ? n : n - 1;
+  std::vector<GroundPolyline> pieces;
+  bool open_piece = false;
+  bool all_kept = true;
+  for (size_t i = 0; i < edges; ++i) {
+    const std::optional<Eigen::Vector2d>& a = ground[i];
+    const std::optional<Eigen::Vector2d>& b = ground[(i + 1) % n];
+    Eigen::Vector2d begin = a.value_or(Eigen::Vector2d::Zero());
+    Eigen::Vector2d end = b.value_or(Eigen::Vector2d::Zero());
+    if (!a || !b || !ClipX(&begin, &end, options_.min_range_m, options_.max_range_m)) {
+      all_kept = false;
+      open_piece = false;
+      continue;
+    }
+    const bool whole = begin == *a && end == *b;
+    if (!open_piece) {
+      pieces.push_back({semantic_class, false, {begin}});
+    }
+    pieces.back().points_in_vehicle_m.push_back(end);
+    all_kept = all_kept && whole;
+    // A clipped end leaves the range: the next edge starts a new piece.
+    open_piece = end == *b;
+  }
+  if (closed && all_kept && pieces.size() == 1) {
+    // The whole outline is in range: closed again (its last point is its first).
+    pieces.front().points_in_vehicle_m.pop_back();
+    pieces.front().closed = true;
+  } else if (closed && pieces.size() > 1 && open_piece &&
+             pieces.front().points_in_vehicle_m.front() == *ground[0]) {
+    // The last piece runs into the first across the outline's starting point.
+    GroundPolyline& last = pieces.back();
+    last.points_in_vehicle_m.insert(last.points_in_vehicle_m.end(), pieces.front().points_in_vehicle_m.begin() + 1,
+                                    pieces.front().points_in_vehicle_m.end());
+    pieces.front() = std::move(last);
+    pieces.pop_back();
+  }
+  return pieces;
 }
 
 GroundMotionEstimate GroundMotion::Estimate(const std::vector<GroundPolyline>& a,

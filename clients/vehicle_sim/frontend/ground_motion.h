@@ -29,6 +29,7 @@
 
 #pragma once
 
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -107,6 +108,12 @@ class GroundMotion {
   // The ground polylines of one keyframe's contours within range; contours are split where
   // a point is out of range or above the horizon.
   std::vector<GroundPolyline> Project(const std::vector<submap::Contour>& contours) const;
+
+  // The pieces within range of one outline of ground points in the vehicle frame (nullopt:
+  // a point above the horizon), split where an edge leaves the range and closed again where
+  // the whole outline is in it: what Project does with each contour once on the ground.
+  std::vector<GroundPolyline> InRange(submap::SemanticClass semantic_class, bool closed,
+                                      const std::vector<std::optional<Eigen::Vector2d>>& ground) const;
 
   // Covariance of a ground point's position per px^2 of isotropic image noise, in m^2 per
   // px^2: about
